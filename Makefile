@@ -1,0 +1,39 @@
+# Quick start: `make run` plays a seeded episode, `make test` runs the test suite.
+# Both create .venv (Python >= 3.11) and install the package when it is missing.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: run test test-slow lint format bench clean
+
+$(STAMP): pyproject.toml
+	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "mrpp-bench needs Python >= 3.11: run make PYTHON=python3.11")'
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e ".[dev]"
+	touch $(STAMP)
+
+run: $(STAMP)
+	$(BIN)/mrpp-bench play mrpp/PaperStatic-v0 --seed 0 --render ansi
+
+test: $(STAMP)
+	$(BIN)/ruff check mrpp_bench tests benchmarks
+	$(BIN)/ruff format --check mrpp_bench tests benchmarks
+	$(BIN)/python -m pytest -m "not slow" -q
+
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -m slow -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check mrpp_bench tests benchmarks
+
+format: $(STAMP)
+	$(BIN)/ruff format mrpp_bench tests benchmarks
+	$(BIN)/ruff check --fix mrpp_bench tests benchmarks
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/env_throughput.py
+
+clean:
+	rm -rf $(VENV) .pytest_cache .hypothesis

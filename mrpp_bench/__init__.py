@@ -1,0 +1,16 @@
+"""mrpp-bench: multi-robot path planning benchmark.
+
+Importing the package registers every environment id in PettingZoo's parallel registry, so
+``pettingzoo.make("parallel", "mrpp/PaperStatic-v0")`` works after ``import mrpp_bench``.
+"""
+
+from __future__ import annotations
+
+from mrpp_bench.core.config import ConfigError, EnvConfig
+from mrpp_bench.envs import MultiRobotGridEnv, make, register_all, registered_ids
+
+__version__ = "0.1.0"
+
+register_all()
+
+__all__ = ["ConfigError", "EnvConfig", "MultiRobotGridEnv", "__version__", "make", "registered_ids"]

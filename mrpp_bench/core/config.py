@@ -1,0 +1,163 @@
+"""The one configuration of a multi-robot world and its environment: a frozen dataclass.
+
+Every field is overridable through ``mrpp_bench.make(env_id, **overrides)``. Values are checked
+when the config is built, so a bad value fails at ``make`` and not in the middle of an episode.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Literal
+
+MapKind = Literal["blocks", "density", "open", "ascii", "movingai"]
+GoalMode = Literal["upper_right", "random"]
+MovingModel = Literal["bounce", "random_walk"]
+ActionSet = Literal["absolute", "relative"]
+View = Literal["global", "local"]
+RewardKind = Literal["paper", "paper_astar", "sparse"]
+OnGoal = Literal["remove", "stay"]
+CollisionMode = Literal["continue", "terminate"]
+
+_CHOICES: dict[str, tuple[str, ...]] = {
+    "map_kind": ("blocks", "density", "open", "ascii", "movingai"),
+    "goal_mode": ("upper_right", "random"),
+    "moving_model": ("bounce", "random_walk"),
+    "action_set": ("absolute", "relative"),
+    "view": ("global", "local"),
+    "reward": ("paper", "paper_astar", "sparse"),
+    "on_goal": ("remove", "stay"),
+    "collision": ("continue", "terminate"),
+}
+
+
+class ConfigError(ValueError):
+    """A configuration value is invalid or the configuration cannot be satisfied."""
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines an episode distribution and the rules.
+
+    Attributes:
+        height: Map rows (ignored for ``ascii`` and ``movingai`` maps, which have their own size).
+        width: Map columns (same).
+        map_kind: ``blocks`` (random rectangles), ``density`` (each cell blocked with probability
+            ``density``), ``open``, ``ascii`` (``map_text``) or ``movingai`` (``map_path``).
+        min_blocks: Fewest rectangular blocks for ``blocks`` maps.
+        max_blocks: Most blocks (count uniform in ``[min_blocks, max_blocks]``).
+        min_block_size: Smallest block side in cells.
+        max_block_size: Largest block side in cells.
+        density: Obstacle probability per cell for ``density`` maps.
+        map_text: ASCII map for ``map_kind="ascii"`` (`.` free, `#`/`@` blocked).
+        map_path: MovingAI ``.map`` file for ``map_kind="movingai"``.
+        scen_path: Optional MovingAI ``.scen`` file; its first ``num_robots`` entries give the
+            starts and goals instead of random ones.
+        num_robots: Number of robots ``robot_0 .. robot_{n-1}``.
+        goal_mode: ``upper_right`` (every robot's goal is ``(0, W-1)``, the study) or ``random``
+            (distinct random goals, each reachable from its robot's start).
+        num_moving: Moving obstacles: an int, or ``(low, high)`` for a uniform count per episode.
+        moving_model: ``bounce`` (straight on, reverse when blocked) or ``random_walk``.
+        action_set: ``absolute`` (0 stay, 1 up, 2 down, 3 left, 4 right) or ``relative``
+            (0 forward, 1 turn left and move, 2 turn right and move, 3 turn back and move, 4 wait).
+        view: ``global`` (whole map) or ``local`` (robot-centred crop of ``view_radius``).
+        view_radius: Radius ``r`` of the local crop, which is ``2r+1`` cells wide.
+        reward: ``paper``, ``paper_astar`` or ``sparse`` (see ``docs/rules.md``).
+        on_goal: ``remove`` takes an arrived robot off the grid, ``stay`` leaves it as an obstacle.
+        collision: ``continue`` (a collided robot stays in place and goes on) or ``terminate``
+            (its episode ends as a failure; it stays on the grid as an obstacle).
+        max_steps: Steps after which all live robots are truncated.
+        max_retries: Map and scenario draws tried before giving up with ``ConfigError``.
+    """
+
+    height: int = 32
+    width: int = 32
+    map_kind: MapKind = "blocks"
+    min_blocks: int = 0
+    max_blocks: int = 50
+    min_block_size: int = 1
+    max_block_size: int = 3
+    density: float = 0.2
+    map_text: str | None = None
+    map_path: str | None = None
+    scen_path: str | None = None
+    num_robots: int = 4
+    goal_mode: GoalMode = "upper_right"
+    num_moving: int | tuple[int, int] = 0
+    moving_model: MovingModel = "bounce"
+    action_set: ActionSet = "relative"
+    view: View = "global"
+    view_radius: int = 5
+    reward: RewardKind = "paper_astar"
+    on_goal: OnGoal = "remove"
+    collision: CollisionMode = "continue"
+    max_steps: int = 256
+    max_retries: int = 100
+
+    def __post_init__(self) -> None:
+        for name, choices in _CHOICES.items():
+            value = getattr(self, name)
+            if value not in choices:
+                raise ConfigError(f"{name}={value!r} is not valid; choose one of {choices}")
+        for name in ("height", "width", "num_robots", "max_steps", "max_retries"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ConfigError(f"{name} must be a positive integer, got {value!r}")
+        if not isinstance(self.view_radius, int) or self.view_radius < 1:
+            raise ConfigError(f"view_radius must be an integer >= 1, got {self.view_radius!r}")
+        if not 0.0 <= float(self.density) < 1.0:
+            raise ConfigError(f"density must be in [0, 1), got {self.density!r}")
+        if not 0 <= self.min_blocks <= self.max_blocks:
+            raise ConfigError(
+                f"need 0 <= min_blocks <= max_blocks, got {self.min_blocks}, {self.max_blocks}"
+            )
+        if not 1 <= self.min_block_size <= self.max_block_size:
+            raise ConfigError(
+                "need 1 <= min_block_size <= max_block_size, got "
+                f"{self.min_block_size}, {self.max_block_size}"
+            )
+        low, high = self.moving_range
+        if not 0 <= low <= high:
+            raise ConfigError(
+                f"num_moving must be an int >= 0 or a (low, high) pair, got {self.num_moving!r}"
+            )
+        if self.map_kind == "ascii" and not self.map_text:
+            raise ConfigError("map_kind='ascii' needs map_text (rows of '.', '#' or '@')")
+        if self.map_kind == "movingai" and not self.map_path:
+            raise ConfigError(
+                "map_kind='movingai' needs map_path= pointing to a MovingAI .map file"
+            )
+        if self.scen_path is not None and self.map_kind != "movingai":
+            raise ConfigError("scen_path is only read with map_kind='movingai' (and map_path)")
+        if self.goal_mode == "upper_right" and self.on_goal == "stay" and self.num_robots > 1:
+            raise ConfigError(
+                "a shared goal with on_goal='stay' lets only the first robot arrive: "
+                "use on_goal='remove' or goal_mode='random'"
+            )
+
+    @property
+    def moving_range(self) -> tuple[int, int]:
+        """``num_moving`` as a ``(low, high)`` pair."""
+        value = self.num_moving
+        if isinstance(value, int) and not isinstance(value, bool):
+            return (value, value)
+        if isinstance(value, tuple | list) and len(value) == 2:
+            return (int(value[0]), int(value[1]))
+        raise ConfigError(f"num_moving must be an int or a (low, high) pair, got {value!r}")
+
+    @property
+    def num_channels(self) -> int:
+        """Observation channels: 5, plus the cell ahead with relative actions."""
+        return 6 if self.action_set == "relative" else 5
+
+    def replace(self, **overrides: Any) -> EnvConfig:
+        """A copy with some fields changed; unknown names raise ``ConfigError``."""
+        names = {f.name for f in dataclasses.fields(self)}
+        unknown = sorted(set(overrides) - names)
+        if unknown:
+            raise ConfigError(
+                f"unknown config field(s) {unknown}; valid fields are {sorted(names)}"
+            )
+        if isinstance(overrides.get("num_moving"), list):
+            overrides["num_moving"] = tuple(overrides["num_moving"])
+        return dataclasses.replace(self, **overrides)

@@ -1,0 +1,238 @@
+"""Scenario sampling: a map, robot starts and goals, and moving obstacles.
+
+Every robot can reach its goal on the static map. Generated maps are redrawn up to
+``config.max_retries`` times; a fixed map (ASCII or MovingAI) that cannot hold the scenario fails at
+once with a ``ConfigError`` saying why.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mrpp_bench.core.config import ConfigError, EnvConfig
+from mrpp_bench.core.maps import (
+    GridMap,
+    load_ascii_map,
+    load_movingai_map,
+    load_movingai_scen,
+    open_map,
+    random_blocks_map,
+    random_density_map,
+)
+from mrpp_bench.core.search import bfs_distances, connected_components
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """One episode's layout.
+
+    Attributes:
+        grid: The static map.
+        starts: ``int64 (N, 2)`` robot start cells ``(row, col)``.
+        goals: ``int64 (N, 2)`` goal cells.
+        optimal_lengths: ``int64 (N,)`` 4-connected shortest path length L* from start to goal on
+            the static map.
+        moving_cells: ``int64 (M, 2)`` initial moving-obstacle cells.
+        moving_dirs: ``int64 (M,)`` initial directions (0 up, 1 down, 2 left, 3 right).
+    """
+
+    grid: GridMap
+    starts: np.ndarray
+    goals: np.ndarray
+    optimal_lengths: np.ndarray
+    moving_cells: np.ndarray
+    moving_dirs: np.ndarray
+
+
+class _Unsatisfiable(Exception):
+    """This map cannot hold the scenario; the message says why."""
+
+
+def load_fixed_map(config: EnvConfig) -> GridMap | None:
+    """The map of an ``ascii`` or ``movingai`` config (read once), else None."""
+    if config.map_kind == "ascii":
+        return load_ascii_map(config.map_text or "")
+    if config.map_kind == "movingai":
+        return load_movingai_map(config.map_path or "")
+    return None
+
+
+def generate_map(config: EnvConfig, rng: np.random.Generator) -> GridMap:
+    """Draw a map from the config's generator (``blocks``, ``density`` or ``open``)."""
+    if config.map_kind == "blocks":
+        return random_blocks_map(
+            rng,
+            config.height,
+            config.width,
+            config.min_blocks,
+            config.max_blocks,
+            config.min_block_size,
+            config.max_block_size,
+        )
+    if config.map_kind == "density":
+        return random_density_map(rng, config.height, config.width, config.density)
+    if config.map_kind == "open":
+        return open_map(config.height, config.width)
+    raise ConfigError(f"map_kind={config.map_kind!r} is a fixed map, not a generator")
+
+
+def sample_scenario(
+    config: EnvConfig,
+    rng: np.random.Generator,
+    fixed_map: GridMap | None = None,
+    scen_cells: tuple[np.ndarray, np.ndarray] | None = None,
+) -> Scenario:
+    """Sample a scenario in which every robot can reach its goal.
+
+    Args:
+        config: The environment config.
+        rng: Source of all randomness for this scenario.
+        fixed_map: The map to use instead of generating one (from ``load_fixed_map``).
+        scen_cells: Optional ``(starts, goals)`` arrays taken from a ``.scen`` file.
+
+    Raises:
+        ConfigError: if the config cannot be satisfied (more robots than free cells, a goal that
+            is walled in, ...) within ``config.max_retries`` draws.
+    """
+    last_reason = ""
+    tries = 1 if fixed_map is not None and scen_cells is not None else config.max_retries
+    for _ in range(tries):
+        grid = fixed_map if fixed_map is not None else generate_map(config, rng)
+        try:
+            return _sample_on(config, grid, rng, generated=fixed_map is None, scen=scen_cells)
+        except _Unsatisfiable as why:
+            last_reason = str(why)
+    where = "the given map" if fixed_map is not None else f"{tries} generated maps"
+    raise ConfigError(
+        f"cannot place the scenario on {where}: {last_reason}. Use fewer robots or moving "
+        "obstacles, a lower obstacle density, or another map"
+    )
+
+
+def _sample_on(
+    config: EnvConfig,
+    grid: GridMap,
+    rng: np.random.Generator,
+    generated: bool,
+    scen: tuple[np.ndarray, np.ndarray] | None,
+) -> Scenario:
+    n = config.num_robots
+    height, width = grid.shape
+    obstacles = grid.obstacles
+    if scen is not None:
+        starts, goals = scen
+        optimal = _check_reachable(obstacles, starts, goals)
+    elif config.goal_mode == "upper_right":
+        goal = (0, width - 1)
+        if obstacles[goal]:
+            if not generated:
+                raise _Unsatisfiable(f"the shared goal {goal} is an obstacle")
+            # The study's goal corner is always free: clear it on generated maps.
+            cleared = obstacles.copy()
+            cleared[goal] = False
+            grid = GridMap(cleared, name=grid.name)
+            obstacles = grid.obstacles
+        dist = bfs_distances(obstacles, goal)
+        candidates = np.flatnonzero(dist.ravel() > 0)
+        if candidates.size < n:
+            raise _Unsatisfiable(
+                f"only {candidates.size} free cells can reach the goal {goal}, need {n} starts"
+            )
+        flat = rng.choice(candidates, size=n, replace=False)
+        starts = np.stack(np.divmod(flat, width), axis=1).astype(np.int64)
+        goals = np.tile(np.array(goal, dtype=np.int64), (n, 1))
+        optimal = dist.ravel()[flat].astype(np.int64)
+    else:
+        starts, goals = _sample_random_goals(obstacles, n, rng)
+        optimal = _check_reachable(obstacles, starts, goals)
+
+    moving_cells, moving_dirs = _sample_moving(config, obstacles, starts, goals, rng)
+    return Scenario(grid, starts, goals, optimal, moving_cells, moving_dirs)
+
+
+def _sample_random_goals(
+    obstacles: np.ndarray, n: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    height, width = obstacles.shape
+    labels, _ = connected_components(obstacles)
+    flat_labels = labels.ravel()
+    sizes = np.bincount(flat_labels[flat_labels >= 0], minlength=1)
+    # A start needs at least one other cell in its component to hold its goal.
+    usable = np.flatnonzero((flat_labels >= 0) & (sizes[np.maximum(flat_labels, 0)] >= 2))
+    if usable.size < n:
+        raise _Unsatisfiable(f"only {usable.size} free cells with room for a goal, need {n} starts")
+    start_flat = rng.choice(usable, size=n, replace=False)
+    goal_flat = np.empty(n, dtype=np.int64)
+    taken = np.zeros(height * width, dtype=bool)
+    for i, s in enumerate(start_flat):
+        candidates = np.flatnonzero((flat_labels == flat_labels[s]) & ~taken)
+        candidates = candidates[candidates != s]
+        if candidates.size == 0:
+            raise _Unsatisfiable(f"no free goal cell left in the component of robot_{i}'s start")
+        goal_flat[i] = candidates[rng.integers(candidates.size)]
+        taken[goal_flat[i]] = True
+    starts = np.stack(np.divmod(start_flat, width), axis=1).astype(np.int64)
+    goals = np.stack(np.divmod(goal_flat, width), axis=1).astype(np.int64)
+    return starts, goals
+
+
+def _check_reachable(obstacles: np.ndarray, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    optimal = np.empty(len(starts), dtype=np.int64)
+    cache: dict[tuple[int, int], np.ndarray] = {}
+    for i, (start, goal) in enumerate(zip(starts, goals, strict=True)):
+        key = (int(goal[0]), int(goal[1]))
+        for what, cell in (("start", start), ("goal", goal)):
+            r, c = int(cell[0]), int(cell[1])
+            if not (0 <= r < obstacles.shape[0] and 0 <= c < obstacles.shape[1]) or obstacles[r, c]:
+                raise _Unsatisfiable(f"robot_{i}'s {what} {(r, c)} is outside the map or blocked")
+        if key not in cache:
+            cache[key] = bfs_distances(obstacles, key)
+        d = int(cache[key][int(start[0]), int(start[1])])
+        if d < 0:
+            raise _Unsatisfiable(f"robot_{i}'s goal {key} is walled off from its start")
+        optimal[i] = d
+    return optimal
+
+
+def _sample_moving(
+    config: EnvConfig,
+    obstacles: np.ndarray,
+    starts: np.ndarray,
+    goals: np.ndarray,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray]:
+    low, high = config.moving_range
+    count = int(rng.integers(low, high + 1)) if high > 0 else 0
+    if count == 0:
+        return np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64)
+    height, width = obstacles.shape
+    free = ~obstacles.copy()
+    free[starts[:, 0], starts[:, 1]] = False
+    free[goals[:, 0], goals[:, 1]] = False
+    candidates = np.flatnonzero(free.ravel())
+    if candidates.size < count:
+        raise _Unsatisfiable(f"only {candidates.size} free cells left for {count} moving obstacles")
+    flat = rng.choice(candidates, size=count, replace=False)
+    cells = np.stack(np.divmod(flat, width), axis=1).astype(np.int64)
+    dirs = rng.integers(0, 4, size=count).astype(np.int64)
+    return cells, dirs
+
+
+def load_scen_cells(config: EnvConfig) -> tuple[np.ndarray, np.ndarray] | None:
+    """Starts and goals from the config's ``.scen`` file (its first ``num_robots`` entries)."""
+    if config.scen_path is None:
+        return None
+    entries = load_movingai_scen(config.scen_path)
+    if len(entries) < config.num_robots:
+        raise ConfigError(
+            f"{config.scen_path} has {len(entries)} entries but num_robots={config.num_robots}: "
+            "lower num_robots or use a larger scenario file"
+        )
+    chosen = entries[: config.num_robots]
+    starts = np.array([e.start for e in chosen], dtype=np.int64)
+    goals = np.array([e.goal for e in chosen], dtype=np.int64)
+    if len({tuple(s) for s in starts.tolist()}) < len(starts):
+        raise ConfigError(f"{config.scen_path}: two of the first {len(starts)} starts coincide")
+    return starts, goals

@@ -1,0 +1,332 @@
+"""The PettingZoo Parallel-API environment of mrpp-bench."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from mrpp_bench.core.config import EnvConfig
+from mrpp_bench.core.observation import ObservationBuilder, build_state
+from mrpp_bench.core.rewards import compute_rewards
+from mrpp_bench.core.scenario import load_fixed_map, load_scen_cells, sample_scenario
+from mrpp_bench.core.world import (
+    COLLISION_KINDS,
+    DIRECTION_NAMES,
+    STAY,
+    World,
+    direction_to_relative,
+    relative_to_direction,
+)
+
+NUM_ACTIONS = 5
+ROBOT_SYMBOLS = "0123456789abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ"
+_PALETTE = np.array(
+    [
+        [31, 119, 180],
+        [214, 39, 40],
+        [148, 103, 189],
+        [23, 190, 207],
+        [227, 119, 194],
+        [140, 86, 75],
+        [188, 189, 34],
+        [127, 127, 127],
+    ],
+    dtype=np.uint8,
+)
+
+
+class MultiRobotGridEnv(ParallelEnv):
+    """Robots on a grid with static and moving obstacles, each heading for its goal.
+
+    The world rules are in ``docs/rules.md`` (and ``mrpp_bench.core.world``). Agents are
+    ``robot_0 .. robot_{n-1}``; a robot leaves ``agents`` when it is terminated or truncated.
+
+    Observation:
+        ``Box(0, 1, (C, H, W), float32)`` per robot. Channels, in order: 0 static obstacles,
+        1 moving obstacles, 2 other robots, 3 self, 4 own goal, and with ``action_set="relative"``
+        5 the cell ahead. ``view="global"`` shows the whole map; ``view="local"`` a
+        ``(C, 2r+1, 2r+1)`` crop centred on the robot, outside-the-map reading as a static
+        obstacle and a goal outside the crop drawn on the nearest border cell. ``state()`` is
+        ``(4, H, W)``: static obstacles, moving obstacles, robots, goals of live robots.
+
+    Action:
+        ``Discrete(5)`` per robot. ``absolute``: 0 stay, 1 up, 2 down, 3 left, 4 right.
+        ``relative``: 0 forward, 1 turn left and move, 2 turn right and move, 3 turn back and
+        move, 4 wait. A robot's heading is the direction of its last attempted move (it turns
+        even when the move is blocked); it starts towards the goal along the axis with the larger
+        remaining distance, ties vertical. Actions must be ints (Python or numpy integer, or a
+        one-element integer array) in ``[0, 5)`` and every live robot needs one; actions for
+        robots that are already done are ignored; unknown agent names raise ``KeyError``.
+
+    Reward:
+        ``paper`` (the study's Algorithm 1): +0.2 if the Euclidean distance to the goal shrank,
+        else -0.2; then +0.1 forward, -0.1 turn, -0.2 back or wait (absolute moves are read
+        relative to the heading); then -10 on a collision, else +100 on arrival.
+        ``paper_astar``: the same with arrival worth ``100 * min(1, L*/T)`` (L* the robot's A*
+        length from its start, T its steps). ``sparse``: +1 on arrival, else 0.
+
+    Episode end:
+        A robot is terminated when it reaches its goal (``on_goal="remove"`` takes it off the
+        grid, ``"stay"`` leaves it as an obstacle) or, with ``collision="terminate"``, when it
+        collides. All live robots are truncated after ``max_steps`` steps.
+
+    Arguments:
+        config: An ``EnvConfig`` (defaults to ``EnvConfig()``), see its docstring for fields.
+        render_mode: ``None``, ``"ansi"`` (text) or ``"rgb_array"`` (8 px per cell).
+        **overrides: Config fields to change, e.g. ``num_robots=8``.
+
+    ``info[agent]`` has ``cell``, ``goal`` (``(row, col)`` tuples), ``heading`` (``"up"``, ...),
+    ``steps``, ``optimal_length`` (L*), ``collided`` (``None``, ``"wall"``, ``"obstacle"`` or
+    ``"robot"``) and ``reached``.
+
+    Version history:
+        v0: first release.
+    """
+
+    metadata = {
+        "name": "mrpp_v0",
+        "render_modes": ["ansi", "rgb_array"],
+        "is_parallelizable": True,
+        "render_fps": 4,
+    }
+
+    def __init__(
+        self, config: EnvConfig | None = None, render_mode: str | None = None, **overrides: Any
+    ) -> None:
+        config = config if config is not None else EnvConfig()
+        if overrides:
+            config = config.replace(**overrides)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode={render_mode!r} is not supported; use one of "
+                f"{self.metadata['render_modes']} or None"
+            )
+        self.config = config
+        self.render_mode = render_mode
+        self._fixed_map = load_fixed_map(config)
+        self._scen_cells = load_scen_cells(config)
+        if self._fixed_map is not None:
+            self.map_height, self.map_width = self._fixed_map.shape
+        else:
+            self.map_height, self.map_width = config.height, config.width
+        self.possible_agents = [f"robot_{i}" for i in range(config.num_robots)]
+        self.agents: list[str] = []
+        self._agent_index = {a: i for i, a in enumerate(self.possible_agents)}
+        self._observer = ObservationBuilder(
+            config.view, config.view_radius, config.action_set == "relative"
+        )
+        obs_shape = self._observer.shape(self.map_height, self.map_width)
+        self.observation_spaces = {
+            a: spaces.Box(0.0, 1.0, obs_shape, dtype=np.float32) for a in self.possible_agents
+        }
+        self.action_spaces = {a: spaces.Discrete(NUM_ACTIONS) for a in self.possible_agents}
+        self.state_space = spaces.Box(
+            0.0, 1.0, (4, self.map_height, self.map_width), dtype=np.float32
+        )
+        self._reset_rng: np.random.Generator | None = None
+        self.world: World | None = None
+        self._relative = config.action_set == "relative"
+        self._needs_relative = config.reward in ("paper", "paper_astar")
+
+    # -- spaces -------------------------------------------------------------------------------
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self.observation_spaces[self._check_agent(agent)]
+
+    def action_space(self, agent: str) -> spaces.Discrete:
+        return self.action_spaces[self._check_agent(agent)]
+
+    def _check_agent(self, agent: str) -> str:
+        if agent not in self._agent_index:
+            raise KeyError(
+                f"unknown agent {agent!r}; this env has agents "
+                f"robot_0 .. robot_{len(self.possible_agents) - 1}"
+            )
+        return agent
+
+    # -- episode ------------------------------------------------------------------------------
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        """Start an episode. The same ``seed`` gives the same episode, bit for bit; without a
+        seed the env continues the sequence of its last seed (or fresh entropy the first time)."""
+        if seed is not None:
+            self._reset_rng = np.random.default_rng(seed)
+        elif self._reset_rng is None:
+            self._reset_rng = np.random.default_rng()
+        scenario_seed, motion_seed = self._reset_rng.bit_generator.seed_seq.spawn(2)
+        scenario = sample_scenario(
+            self.config,
+            np.random.default_rng(scenario_seed),
+            fixed_map=self._fixed_map,
+            scen_cells=self._scen_cells,
+        )
+        self.world = World(self.config, scenario, np.random.default_rng(motion_seed))
+        self._observer.reset(self.world)
+        self.agents = self.possible_agents[:]
+        everyone = np.arange(self.config.num_robots)
+        zeros = np.zeros(self.config.num_robots, dtype=np.int64)
+        return self._observations(everyone), self._infos(everyone, zeros)
+
+    def step(
+        self, actions: dict[str, Any]
+    ) -> tuple[
+        dict[str, np.ndarray],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
+        world = self.world
+        if world is None:
+            raise RuntimeError("step() called before reset(): call env.reset(seed=...) first")
+        if not self.agents:
+            raise RuntimeError("the episode is over (no live robots): call env.reset() first")
+        n = self.config.num_robots
+        chosen = np.full(n, -1, dtype=np.int64)
+        for agent, action in actions.items():
+            idx = self._agent_index.get(agent)
+            if idx is None:
+                self._check_agent(agent)
+            if world.live[idx]:
+                chosen[idx] = self._check_action(agent, action)
+        live = world.live
+        if (chosen[live] < 0).any():
+            missing = [self.possible_agents[i] for i in np.flatnonzero(live & (chosen < 0))]
+            raise ValueError(f"no action given for live agent(s) {missing}; send one per agent")
+
+        headings_before = world.headings
+        if self._relative:
+            directions = relative_to_direction(np.maximum(chosen, 0), headings_before)
+            relative_actions = chosen
+        else:
+            directions = np.where(chosen > 0, chosen - 1, STAY)
+            relative_actions = (
+                direction_to_relative(directions, headings_before) if self._needs_relative else None
+            )
+        prev_positions = world.positions.copy()
+        outcome = world.step(directions)
+        active = np.flatnonzero(outcome.active)
+
+        collided = outcome.collision > 0
+        reward = compute_rewards(
+            self.config.reward,
+            prev_positions,
+            world.positions,
+            world.goals,
+            np.maximum(relative_actions, 0) if relative_actions is not None else chosen,
+            collided,
+            outcome.reached,
+            world.steps,
+            world.scenario.optimal_lengths,
+        )
+        terminated = outcome.reached | (outcome.active & ~world.live)
+        truncated = np.zeros(n, dtype=bool)
+        if world.t >= self.config.max_steps:
+            truncated = outcome.active & ~terminated
+            world.live[:] = False
+        names = self.possible_agents
+        self.agents = [names[i] for i in np.flatnonzero(world.live)]
+        obs = self._observations(active)
+        rewards = {names[i]: float(reward[i]) for i in active}
+        terms = {names[i]: bool(terminated[i]) for i in active}
+        truncs = {names[i]: bool(truncated[i]) for i in active}
+        infos = self._infos(active, outcome.collision)
+        return obs, rewards, terms, truncs, infos
+
+    def _check_action(self, agent: str, action: Any) -> int:
+        # Fast path first: plain ints are what most callers send.
+        if type(action) is int:
+            value = action
+        elif isinstance(action, np.integer):
+            value = int(action)
+        elif isinstance(action, np.ndarray) and action.size == 1 and action.dtype.kind in "iu":
+            value = int(action.reshape(()))
+        else:
+            raise TypeError(
+                f"action for {agent} must be an integer in [0, {NUM_ACTIONS}), "
+                f"got {action!r} of type {type(action).__name__}"
+            )
+        if not 0 <= value < NUM_ACTIONS:
+            raise ValueError(
+                f"action for {agent} is {value}, outside Discrete({NUM_ACTIONS}): "
+                f"use 0..{NUM_ACTIONS - 1}"
+            )
+        return value
+
+    def _observations(self, robots: np.ndarray) -> dict[str, np.ndarray]:
+        obs = self._observer.build(self.world, robots)
+        names = self.possible_agents
+        return {names[i]: obs[k] for k, i in enumerate(robots)}
+
+    def _infos(self, robots: np.ndarray, collision: np.ndarray) -> dict[str, dict[str, Any]]:
+        world = self.world
+        names = self.possible_agents
+        positions = world.positions.tolist()
+        goals = world.goals.tolist()
+        headings = world.headings.tolist()
+        steps = world.steps.tolist()
+        optimal = world.scenario.optimal_lengths.tolist()
+        reached = world.reached.tolist()
+        kinds = collision.tolist()
+        return {
+            names[i]: {
+                "cell": tuple(positions[i]),
+                "goal": tuple(goals[i]),
+                "heading": DIRECTION_NAMES[headings[i]],
+                "steps": steps[i],
+                "optimal_length": optimal[i],
+                "collided": COLLISION_KINDS[kinds[i]],
+                "reached": reached[i],
+            }
+            for i in robots.tolist()
+        }
+
+    def state(self) -> np.ndarray:
+        if self.world is None:
+            raise RuntimeError("state() called before reset(): call env.reset(seed=...) first")
+        return build_state(self.world)
+
+    # -- rendering ----------------------------------------------------------------------------
+    def render(self) -> str | np.ndarray | None:
+        if self.render_mode is None:
+            return None
+        if self.world is None:
+            raise RuntimeError("render() called before reset(): call env.reset(seed=...) first")
+        if self.render_mode == "ansi":
+            return self._render_ansi()
+        return self._render_rgb()
+
+    def _render_ansi(self) -> str:
+        world = self.world
+        chars = np.where(world.obstacles, "#", ".").astype("<U1")
+        live = world.live
+        waiting = ~world.reached
+        chars[world.goals[waiting, 0], world.goals[waiting, 1]] = "G"
+        if len(world.moving_positions):
+            chars[world.moving_positions[:, 0], world.moving_positions[:, 1]] = "o"
+        for i in np.flatnonzero(world.on_grid):
+            symbol = ROBOT_SYMBOLS[i] if i < len(ROBOT_SYMBOLS) else "R"
+            chars[world.positions[i, 0], world.positions[i, 1]] = symbol
+        header = (
+            f"step {world.t}/{self.config.max_steps}  live {int(live.sum())}/{world.num_robots}"
+            f"  reached {int(world.reached.sum())}"
+        )
+        return header + "\n" + "\n".join("".join(row) for row in chars) + "\n"
+
+    def _render_rgb(self, cell_px: int = 8) -> np.ndarray:
+        world = self.world
+        image = np.full((world.height, world.width, 3), 255, dtype=np.uint8)
+        image[world.obstacles] = (60, 60, 60)
+        waiting = ~world.reached
+        image[world.goals[waiting, 0], world.goals[waiting, 1]] = (44, 160, 44)
+        if len(world.moving_positions):
+            image[world.moving_positions[:, 0], world.moving_positions[:, 1]] = (255, 127, 14)
+        on = np.flatnonzero(world.on_grid)
+        image[world.positions[on, 0], world.positions[on, 1]] = _PALETTE[on % len(_PALETTE)]
+        return np.repeat(np.repeat(image, cell_px, axis=0), cell_px, axis=1)
+
+    def close(self) -> None:
+        self.world = None

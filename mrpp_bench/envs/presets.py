@@ -1,0 +1,136 @@
+"""Presets: frozen dataclasses that name a config; looping over them registers the ids."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from mrpp_bench.core.config import ConfigError, EnvConfig
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A registered environment id and the config it makes.
+
+    Attributes:
+        env_id: ``mrpp/Name-vN``.
+        description: One line for ``mrpp-bench envs`` and the README table.
+        config: The config ``make(env_id)`` builds (overrides replace fields of it).
+    """
+
+    env_id: str
+    description: str
+    config: EnvConfig = field(default_factory=EnvConfig)
+    requires: tuple[str, ...] = ()
+    fixed: tuple[tuple[str, object], ...] = ()
+
+    def build(self, **overrides: object) -> EnvConfig:
+        """The preset's config with ``overrides`` applied.
+
+        Raises:
+            ConfigError: if a field the preset requires (``requires``) is missing.
+        """
+        missing = [name for name in self.requires if overrides.get(name) is None]
+        if missing:
+            raise ConfigError(
+                f"{self.env_id} needs {', '.join(f'{m}=...' for m in missing)}: {self.description}"
+            )
+        return self.config.replace(**dict(self.fixed), **overrides)
+
+
+#: The study's setting: 32x32, four robots, shared upper-right goal, relative actions, global view.
+PAPER_BASE = EnvConfig(
+    height=32,
+    width=32,
+    map_kind="blocks",
+    min_blocks=0,
+    max_blocks=50,
+    min_block_size=1,
+    max_block_size=3,
+    num_robots=4,
+    goal_mode="upper_right",
+    action_set="relative",
+    view="global",
+    reward="paper_astar",
+    on_goal="remove",
+    max_steps=256,
+)
+
+PAPER_PRESETS = (
+    Preset(
+        "mrpp/PaperStatic-v0",
+        "Bae et al. 2019 static: 32x32, 4 robots, shared upper-right goal, 0-50 blocks",
+        PAPER_BASE,
+    ),
+    Preset(
+        "mrpp/PaperDynamic-v0",
+        "Bae et al. 2019 dynamic: 0-25 blocks and 1-4 bouncing moving obstacles",
+        PAPER_BASE.replace(max_blocks=25, num_moving=(1, 4), moving_model="bounce"),
+    ),
+    Preset(
+        "mrpp/PaperOpen-v0",
+        "Bae et al. 2019 open map: no obstacles, 4 robots, shared upper-right goal",
+        PAPER_BASE.replace(map_kind="open"),
+    ),
+)
+
+FAMILY_SIZES = (16, 32, 64)
+FAMILY_ROBOTS = (4, 16, 64)
+
+
+def _family_base(size: int, robots: int) -> EnvConfig:
+    return EnvConfig(
+        height=size,
+        width=size,
+        map_kind="density",
+        density=0.2,
+        num_robots=robots,
+        goal_mode="random",
+        action_set="absolute",
+        view="local",
+        view_radius=5,
+        reward="sparse",
+        on_goal="remove",
+        max_steps=64 if size <= 32 else 128,
+    )
+
+
+def _fits(size: int, robots: int) -> bool:
+    # Keep at most one robot per 8 cells so that starts and goals are not a packed crowd.
+    return robots * 8 <= size * size
+
+
+def family_presets() -> tuple[Preset, ...]:
+    """``mrpp/Random-{S}x{S}-{N}r-v0`` and ``mrpp/Moving-{S}x{S}-{N}r-v0`` for the sizes that fit."""
+    presets = []
+    for size in FAMILY_SIZES:
+        for robots in FAMILY_ROBOTS:
+            if not _fits(size, robots):
+                continue
+            base = _family_base(size, robots)
+            presets.append(
+                Preset(
+                    f"mrpp/Random-{size}x{size}-{robots}r-v0",
+                    f"{size}x{size} density 0.2, {robots} robots, random goals, local view r=5",
+                    base,
+                )
+            )
+            presets.append(
+                Preset(
+                    f"mrpp/Moving-{size}x{size}-{robots}r-v0",
+                    f"as Random-{size}x{size}-{robots}r plus {size // 8} random-walk obstacles",
+                    base.replace(num_moving=size // 8, moving_model="random_walk"),
+                )
+            )
+    return tuple(presets)
+
+
+MOVINGAI_PRESET = Preset(
+    "mrpp/MovingAI-v0",
+    "a MovingAI .map file (map_path=, optional scen_path=), 4 robots, random goals, local view",
+    # Validated as an open map until make() adds the map file.
+    _family_base(32, 4).replace(map_kind="open", max_steps=256),
+    requires=("map_path",),
+    fixed=(("map_kind", "movingai"),),
+)
+
+ALL_PRESETS: tuple[Preset, ...] = (*PAPER_PRESETS, *family_presets(), MOVINGAI_PRESET)

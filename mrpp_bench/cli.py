@@ -37,12 +37,12 @@ def _cmd_play(args: argparse.Namespace) -> int:
     overrides = dict(args.set or [])
     env = make(args.env_id, render_mode=args.render, **overrides)
     rng = np.random.default_rng(args.seed)
-    observations, infos = env.reset(seed=args.seed)
+    _, infos = env.reset(seed=args.seed)
     trace = EpisodeTrace(infos)
     total_reward = dict.fromkeys(env.possible_agents, 0.0)
     while env.agents:
         actions = {agent: int(rng.integers(env.action_space(agent).n)) for agent in env.agents}
-        observations, rewards, _, _, infos = env.step(actions)
+        _, rewards, _, _, infos = env.step(actions)
         trace.record(infos)
         for agent, reward in rewards.items():
             total_reward[agent] += reward

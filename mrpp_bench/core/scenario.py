@@ -119,7 +119,7 @@ def _sample_on(
     scen: tuple[np.ndarray, np.ndarray] | None,
 ) -> Scenario:
     n = config.num_robots
-    height, width = grid.shape
+    width = grid.width
     obstacles = grid.obstacles
     if scen is not None:
         starts, goals = scen
@@ -155,7 +155,7 @@ def _sample_on(
 def _sample_random_goals(
     obstacles: np.ndarray, n: int, rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray]:
-    height, width = obstacles.shape
+    width = obstacles.shape[1]
     labels, _ = connected_components(obstacles)
     flat_labels = labels.ravel()
     sizes = np.bincount(flat_labels[flat_labels >= 0], minlength=1)
@@ -165,7 +165,7 @@ def _sample_random_goals(
         raise _Unsatisfiable(f"only {usable.size} free cells with room for a goal, need {n} starts")
     start_flat = rng.choice(usable, size=n, replace=False)
     goal_flat = np.empty(n, dtype=np.int64)
-    taken = np.zeros(height * width, dtype=bool)
+    taken = np.zeros(obstacles.size, dtype=bool)
     for i, s in enumerate(start_flat):
         candidates = np.flatnonzero((flat_labels == flat_labels[s]) & ~taken)
         candidates = candidates[candidates != s]
@@ -207,7 +207,7 @@ def _sample_moving(
     count = int(rng.integers(low, high + 1)) if high > 0 else 0
     if count == 0:
         return np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64)
-    height, width = obstacles.shape
+    width = obstacles.shape[1]
     free = ~obstacles.copy()
     free[starts[:, 0], starts[:, 1]] = False
     free[goals[:, 0], goals[:, 1]] = False

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
@@ -86,7 +86,7 @@ class MultiRobotGridEnv(ParallelEnv):
         v0: first release.
     """
 
-    metadata = {
+    metadata: ClassVar[dict[str, Any]] = {
         "name": "mrpp_v0",
         "render_modes": ["ansi", "rgb_array"],
         "is_parallelizable": True,

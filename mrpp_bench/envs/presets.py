@@ -100,7 +100,7 @@ def _fits(size: int, robots: int) -> bool:
 
 
 def family_presets() -> tuple[Preset, ...]:
-    """``mrpp/Random-{S}x{S}-{N}r-v0`` and ``mrpp/Moving-{S}x{S}-{N}r-v0`` for the sizes that fit."""
+    """``mrpp/Random-{S}x{S}-{N}r-v0`` and ``mrpp/Moving-{S}x{S}-{N}r-v0`` where they fit."""
     presets = []
     for size in FAMILY_SIZES:
         for robots in FAMILY_ROBOTS:

@@ -1,0 +1,128 @@
+"""Bad input raises an exception that says what is wrong; nothing crashes later."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import mrpp_bench
+from mrpp_bench.core.config import ConfigError
+
+
+@pytest.fixture
+def env():
+    env = mrpp_bench.make("mrpp/PaperStatic-v0")
+    env.reset(seed=0)
+    return env
+
+
+def all_wait(env):
+    return {a: 4 for a in env.agents}
+
+
+@pytest.mark.parametrize("bad", [5, -1, 99])
+def test_action_out_of_range(env, bad):
+    actions = all_wait(env) | {"robot_1": bad}
+    with pytest.raises(ValueError, match=r"robot_1.*Discrete\(5\)"):
+        env.step(actions)
+    # The failed step changed nothing: a good step still works from t=0.
+    env.step(all_wait(env))
+    assert env.world.t == 1
+
+
+@pytest.mark.parametrize("bad", [1.0, "1", None, True, np.array([1, 2]), np.float32(2)])
+def test_action_of_wrong_type(env, bad):
+    with pytest.raises(TypeError, match="robot_0 must be an integer"):
+        env.step(all_wait(env) | {"robot_0": bad})
+
+
+@pytest.mark.parametrize("good", [np.int64(1), np.array(2), np.array([3], dtype=np.int32)])
+def test_numpy_integer_actions_are_accepted(env, good):
+    env.step(all_wait(env) | {"robot_0": good})
+    assert env.world.t == 1
+
+
+def test_unknown_agent(env):
+    with pytest.raises(KeyError, match="robot_7"):
+        env.step(all_wait(env) | {"robot_7": 0})
+
+
+def test_missing_action(env):
+    actions = all_wait(env)
+    del actions["robot_2"]
+    with pytest.raises(ValueError, match="robot_2"):
+        env.step(actions)
+
+
+def test_step_before_reset():
+    env = mrpp_bench.make("mrpp/PaperStatic-v0")
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step({"robot_0": 0})
+    with pytest.raises(RuntimeError, match="reset"):
+        env.state()
+
+
+def test_step_after_the_episode_ended():
+    env = mrpp_bench.make("mrpp/PaperStatic-v0", max_steps=1)
+    env.reset(seed=0)
+    env.step(all_wait(env))
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step({"robot_0": 4})
+
+
+def test_actions_for_done_robots_are_ignored():
+    env = mrpp_bench.make("mrpp/PaperOpen-v0", on_goal="remove")
+    env.reset(seed=0)
+    # Force robot_0 next to the shared goal so that it arrives in one step.
+    world = env.world
+    target = np.array([0, 30])
+    assert world.robot_grid[0, 30] < 0, "seed 0 must leave (0, 30) free for this case"
+    world.robot_grid[tuple(world.positions[0])] = -1
+    world.positions[0] = target
+    world.robot_grid[0, 30] = 0
+    world.headings[0] = 3  # right
+    _, _, terms, _, _ = env.step(all_wait(env) | {"robot_0": 0})
+    assert terms["robot_0"] and "robot_0" not in env.agents
+    # TorchRL's wrapper keeps sending actions for finished robots, even invalid ones.
+    env.step(all_wait(env) | {"robot_0": 0})
+    env.step(all_wait(env) | {"robot_0": 17})
+    assert env.world.t == 3
+
+
+@pytest.mark.parametrize(
+    ("overrides", "match"),
+    [
+        ({"num_robots": 2000}, "free cells"),
+        ({"view": "panorama"}, "view='panorama' is not valid"),
+        ({"num_robots": 0}, "num_robots must be a positive integer"),
+        ({"density": 1.5}, "density"),
+        ({"no_such_field": 1}, "unknown config field"),
+        ({"on_goal": "stay"}, "shared goal"),
+        ({"num_moving": (3, 1)}, "num_moving"),
+    ],
+)
+def test_impossible_or_invalid_config(overrides, match):
+    with pytest.raises(ConfigError, match=match):
+        env = mrpp_bench.make("mrpp/PaperStatic-v0", **overrides)
+        env.reset(seed=0)
+
+
+def test_walled_in_goal_on_a_fixed_map():
+    text = """
+    ......#.
+    ......##
+    ........
+    """
+    env = mrpp_bench.make("mrpp/PaperStatic-v0", map_kind="ascii", map_text=text)
+    with pytest.raises(ConfigError, match=r"goal \(0, 7\)"):
+        env.reset(seed=0)
+
+
+def test_movingai_without_a_map_path():
+    with pytest.raises(ConfigError, match="map_path"):
+        mrpp_bench.make("mrpp/MovingAI-v0")
+
+
+def test_bad_render_mode():
+    with pytest.raises(ValueError, match="render_mode"):
+        mrpp_bench.make("mrpp/PaperStatic-v0", render_mode="human")

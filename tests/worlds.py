@@ -1,0 +1,71 @@
+"""Build worlds from ASCII pictures for golden rule tests.
+
+Picture characters: `.` free, `#` wall, `0`-`9` robots (robot i at digit i), `o` a moving obstacle
+(in reading order; its initial direction comes from ``moving_dirs``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mrpp_bench.core.config import EnvConfig
+from mrpp_bench.core.maps import GridMap
+from mrpp_bench.core.scenario import Scenario
+from mrpp_bench.core.search import bfs_distances
+from mrpp_bench.core.world import World
+
+UP, DOWN, LEFT, RIGHT, STAY = 0, 1, 2, 3, -1
+
+
+def world_from_picture(
+    picture: str,
+    goals: dict[int, tuple[int, int]],
+    moving_dirs: tuple[int, ...] = (),
+    seed: int = 0,
+    **config: object,
+) -> World:
+    rows = [line.strip() for line in picture.strip().splitlines()]
+    obstacles = np.array([[ch == "#" for ch in row] for row in rows], dtype=bool)
+    robots: dict[int, tuple[int, int]] = {}
+    moving: list[tuple[int, int]] = []
+    for r, row in enumerate(rows):
+        for c, ch in enumerate(row):
+            if ch.isdigit():
+                robots[int(ch)] = (r, c)
+            elif ch == "o":
+                moving.append((r, c))
+    n = len(robots)
+    starts = np.array([robots[i] for i in range(n)], dtype=np.int64).reshape(-1, 2)
+    goal_arr = np.array([goals[i] for i in range(n)], dtype=np.int64).reshape(-1, 2)
+    optimal = np.array(
+        [bfs_distances(obstacles, tuple(g))[tuple(s)] for s, g in zip(starts, goal_arr)],
+        dtype=np.int64,
+    )
+    scenario = Scenario(
+        grid=GridMap(obstacles),
+        starts=starts,
+        goals=goal_arr,
+        optimal_lengths=optimal,
+        moving_cells=np.array(moving, dtype=np.int64).reshape(-1, 2),
+        moving_dirs=np.array(moving_dirs or (0,) * len(moving), dtype=np.int64),
+    )
+    settings = {"goal_mode": "random", **config}
+    # The config only carries the rules here; the scenario above fixes the layout.
+    cfg = EnvConfig(
+        height=obstacles.shape[0], width=obstacles.shape[1], num_robots=max(n, 1), **settings
+    )
+    return World(cfg, scenario, np.random.default_rng(seed))
+
+
+def picture_of(world: World) -> str:
+    """The world drawn back as a picture (robots on the grid, moving obstacles)."""
+    chars = np.where(world.obstacles, "#", ".").astype("<U1")
+    for r, c in world.moving_positions:
+        chars[r, c] = "o"
+    for i in np.flatnonzero(world.on_grid):
+        chars[world.positions[i, 0], world.positions[i, 1]] = str(i)
+    return "\n".join("".join(row) for row in chars)
+
+
+def dedent(picture: str) -> str:
+    return "\n".join(line.strip() for line in picture.strip().splitlines())

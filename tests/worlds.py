@@ -38,7 +38,10 @@ def world_from_picture(
     starts = np.array([robots[i] for i in range(n)], dtype=np.int64).reshape(-1, 2)
     goal_arr = np.array([goals[i] for i in range(n)], dtype=np.int64).reshape(-1, 2)
     optimal = np.array(
-        [bfs_distances(obstacles, tuple(g))[tuple(s)] for s, g in zip(starts, goal_arr)],
+        [
+            bfs_distances(obstacles, tuple(g))[tuple(s)]
+            for s, g in zip(starts, goal_arr, strict=True)
+        ],
         dtype=np.int64,
     )
     scenario = Scenario(

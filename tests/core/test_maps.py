@@ -74,7 +74,7 @@ def test_malformed_movingai_map(tmp_path, text, match):
 def test_malformed_scen_names_the_line(tmp_path):
     path = tmp_path / "a.scen"
     path.write_text("version 1\n0\ta.map\t9\t6\t0\t0\t8\t5\t10.6\n0\ta.map\t9\t6\t0\t0\n")
-    with pytest.raises(MapFormatError, match="a.scen:3: expected 9 fields"):
+    with pytest.raises(MapFormatError, match=r"a\.scen:3: expected 9 fields"):
         load_movingai_scen(path)
 
 

@@ -192,7 +192,7 @@ def test_overrides_through_make():
 def test_truncation_at_max_steps():
     env = mrpp_bench.make("mrpp/PaperStatic-v0", max_steps=3)
     env.reset(seed=0)
-    for t in range(3):
+    for _ in range(3):
         _, _, terms, truncs, _ = env.step({a: 4 for a in env.agents})
     assert all(truncs.values()) and not any(terms.values())
     assert env.agents == []

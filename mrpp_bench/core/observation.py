@@ -8,6 +8,7 @@ goal outside the crop is drawn at the nearest cell of the crop's border (as POGE
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from mrpp_bench.core.world import DIRECTIONS, World
@@ -17,7 +18,7 @@ STATE_CHANNELS = ("static_obstacles", "moving_obstacles", "robots", "goals")
 
 
 class ObservationBuilder:
-    """Builds the observations of all robots of a world at once.
+    """Builds the observations of many robots at once (one compiled loop).
 
     Args:
         view: ``global`` or ``local``.
@@ -30,7 +31,6 @@ class ObservationBuilder:
         self.radius = radius
         self.num_channels = 6 if with_ahead else 5
         self.with_ahead = with_ahead
-        self._padded: np.ndarray | None = None
 
     def shape(self, height: int, width: int) -> tuple[int, int, int]:
         """Observation shape for a map of ``height x width``."""
@@ -39,72 +39,66 @@ class ObservationBuilder:
             return (self.num_channels, k, k)
         return (self.num_channels, height, width)
 
-    def reset(self, world: World) -> None:
-        """Cache what does not change during an episode (the padded static layer)."""
-        if self.local:
-            r = self.radius
-            h, w = world.height, world.width
-            padded = np.zeros((3, h + 2 * r, w + 2 * r), dtype=np.float32)
-            padded[0] = 1.0
-            padded[0, r : r + h, r : r + w] = world.obstacles
-            self._padded = padded
-
     def build(self, world: World, robots: np.ndarray) -> np.ndarray:
         """Observations of the robots with indices ``robots``: ``float32 (len, C, h, w)``."""
-        if self.local:
-            return self._build_local(world, robots)
-        return self._build_global(world, robots)
+        c, h, w = self.shape(world.height, world.width)
+        out = np.zeros((len(robots), c, h, w), dtype=np.float32)
+        _fill(
+            world.obstacles,
+            world.moving_grid,
+            world.robot_grid,
+            world.positions,
+            world.goals,
+            world.headings,
+            np.ascontiguousarray(robots, dtype=np.int64),
+            self.radius if self.local else -1,
+            self.with_ahead,
+            out,
+        )
+        return out
 
-    def _base_layers(self, world: World, out: np.ndarray, r0: int, c0: int) -> None:
-        out[1, r0 : r0 + world.height, c0 : c0 + world.width] = 0.0
-        out[2, r0 : r0 + world.height, c0 : c0 + world.width] = 0.0
-        if len(world.moving_positions):
-            out[1, world.moving_positions[:, 0] + r0, world.moving_positions[:, 1] + c0] = 1.0
-        on = world.on_grid
-        out[2, world.positions[on, 0] + r0, world.positions[on, 1] + c0] = 1.0
 
-    def _build_global(self, world: World, robots: np.ndarray) -> np.ndarray:
-        h, w = world.height, world.width
-        base = np.empty((3, h, w), dtype=np.float32)
-        base[0] = world.obstacles
-        self._base_layers(world, base, 0, 0)
-        n = len(robots)
-        obs = np.zeros((n, self.num_channels, h, w), dtype=np.float32)
-        obs[:, :3] = base
-        rows, cols = world.positions[robots, 0], world.positions[robots, 1]
-        ar = np.arange(n)
-        obs[ar, 2, rows, cols] = 0.0
-        obs[ar, 3, rows, cols] = 1.0
-        obs[ar, 4, world.goals[robots, 0], world.goals[robots, 1]] = 1.0
-        if self.with_ahead:
-            ahead = world.positions[robots] + DIRECTIONS[world.headings[robots]]
-            inside = (ahead[:, 0] >= 0) & (ahead[:, 0] < h) & (ahead[:, 1] >= 0) & (ahead[:, 1] < w)
-            obs[ar[inside], 5, ahead[inside, 0], ahead[inside, 1]] = 1.0
-        return obs
+_DR = DIRECTIONS[:, 0].copy()
+_DC = DIRECTIONS[:, 1].copy()
 
-    def _build_local(self, world: World, robots: np.ndarray) -> np.ndarray:
-        r = self.radius
-        k = 2 * r + 1
-        padded = self._padded
-        if padded is None:
-            raise RuntimeError("ObservationBuilder.reset(world) must be called before build")
-        self._base_layers(world, padded, r, r)
-        windows = np.lib.stride_tricks.sliding_window_view(padded, (k, k), axis=(1, 2))
-        rows, cols = world.positions[robots, 0], world.positions[robots, 1]
-        n = len(robots)
-        obs = np.zeros((n, self.num_channels, k, k), dtype=np.float32)
-        # windows[:, row, col] is the crop centred on (row, col) of the unpadded map.
-        obs[:, :3] = windows[:, rows, cols].transpose(1, 0, 2, 3)
-        ar = np.arange(n)
-        obs[:, 2, r, r] = 0.0
-        obs[:, 3, r, r] = 1.0
-        goal_r = np.clip(world.goals[robots, 0] - rows + r, 0, k - 1)
-        goal_c = np.clip(world.goals[robots, 1] - cols + r, 0, k - 1)
-        obs[ar, 4, goal_r, goal_c] = 1.0
-        if self.with_ahead:
-            ahead = DIRECTIONS[world.headings[robots]] + r
-            obs[ar, 5, ahead[:, 0], ahead[:, 1]] = 1.0
-        return obs
+
+@numba.njit(cache=True, nogil=True)
+def _fill(
+    obstacles, moving_grid, robot_grid, positions, goals, headings, robots, radius, with_ahead, out
+):
+    """Write the observations of ``robots`` into ``out`` (zeros on entry). ``radius < 0`` means
+    the global view."""
+    height, width = obstacles.shape
+    size_r, size_c = out.shape[2], out.shape[3]
+    for k in range(robots.shape[0]):
+        i = robots[k]
+        r, c = positions[i, 0], positions[i, 1]
+        # Crop origin in map coordinates: the global view starts at (0, 0).
+        r0 = r - radius if radius >= 0 else 0
+        c0 = c - radius if radius >= 0 else 0
+        for a in range(size_r):
+            rr = r0 + a
+            for b in range(size_c):
+                cc = c0 + b
+                if rr < 0 or rr >= height or cc < 0 or cc >= width:
+                    out[k, 0, a, b] = 1.0  # outside the map reads as obstacle
+                    continue
+                if obstacles[rr, cc]:
+                    out[k, 0, a, b] = 1.0
+                if moving_grid[rr, cc]:
+                    out[k, 1, a, b] = 1.0
+                j = robot_grid[rr, cc]
+                if j >= 0 and j != i:
+                    out[k, 2, a, b] = 1.0
+        out[k, 3, r - r0, c - c0] = 1.0
+        # A goal outside a local crop is drawn on the nearest border cell.
+        gr = min(max(goals[i, 0] - r0, 0), size_r - 1)
+        gc = min(max(goals[i, 1] - c0, 0), size_c - 1)
+        out[k, 4, gr, gc] = 1.0
+        if with_ahead:
+            ar, ac = r - r0 + _DR[headings[i]], c - c0 + _DC[headings[i]]
+            if 0 <= ar < size_r and 0 <= ac < size_c:
+                out[k, 5, ar, ac] = 1.0
 
 
 def build_state(world: World) -> np.ndarray:

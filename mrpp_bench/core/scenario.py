@@ -21,7 +21,7 @@ from mrpp_bench.core.maps import (
     random_blocks_map,
     random_density_map,
 )
-from mrpp_bench.core.search import bfs_distances, connected_components
+from mrpp_bench.core.search import bfs_distances, connected_components, pair_distances
 
 
 @dataclass(frozen=True, eq=False)
@@ -156,43 +156,55 @@ def _sample_random_goals(
     obstacles: np.ndarray, n: int, rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray]:
     width = obstacles.shape[1]
-    labels, _ = connected_components(obstacles)
+    labels, count = connected_components(obstacles)
     flat_labels = labels.ravel()
-    sizes = np.bincount(flat_labels[flat_labels >= 0], minlength=1)
+    sizes = np.bincount(flat_labels[flat_labels >= 0], minlength=max(count, 1))
     # A start needs at least one other cell in its component to hold its goal.
     usable = np.flatnonzero((flat_labels >= 0) & (sizes[np.maximum(flat_labels, 0)] >= 2))
     if usable.size < n:
         raise _Unsatisfiable(f"only {usable.size} free cells with room for a goal, need {n} starts")
     start_flat = rng.choice(usable, size=n, replace=False)
+    # Cells grouped by component: a goal is a uniform pick from its start's group.
+    by_label = np.argsort(flat_labels, kind="stable")
+    first = np.searchsorted(flat_labels[by_label], np.arange(max(count, 1)))
     goal_flat = np.empty(n, dtype=np.int64)
     taken = np.zeros(obstacles.size, dtype=bool)
-    for i, s in enumerate(start_flat):
-        candidates = np.flatnonzero((flat_labels == flat_labels[s]) & ~taken)
-        candidates = candidates[candidates != s]
-        if candidates.size == 0:
-            raise _Unsatisfiable(f"no free goal cell left in the component of robot_{i}'s start")
-        goal_flat[i] = candidates[rng.integers(candidates.size)]
-        taken[goal_flat[i]] = True
+    for i, s in enumerate(start_flat.tolist()):
+        label = flat_labels[s]
+        lo, size = first[label], sizes[label]
+        # Rejection sampling is exact for a uniform pick among the cells still allowed.
+        for _ in range(16):
+            cell = int(by_label[lo + rng.integers(size)])
+            if cell != s and not taken[cell]:
+                break
+        else:
+            group = by_label[lo : lo + size]
+            group = group[(group != s) & ~taken[group]]
+            if group.size == 0:
+                raise _Unsatisfiable(
+                    f"no free goal cell left in the component of robot_{i}'s start"
+                )
+            cell = int(group[rng.integers(group.size)])
+        goal_flat[i] = cell
+        taken[cell] = True
     starts = np.stack(np.divmod(start_flat, width), axis=1).astype(np.int64)
     goals = np.stack(np.divmod(goal_flat, width), axis=1).astype(np.int64)
     return starts, goals
 
 
 def _check_reachable(obstacles: np.ndarray, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
-    optimal = np.empty(len(starts), dtype=np.int64)
-    cache: dict[tuple[int, int], np.ndarray] = {}
-    for i, (start, goal) in enumerate(zip(starts, goals, strict=True)):
-        key = (int(goal[0]), int(goal[1]))
-        for what, cell in (("start", start), ("goal", goal)):
-            r, c = int(cell[0]), int(cell[1])
-            if not (0 <= r < obstacles.shape[0] and 0 <= c < obstacles.shape[1]) or obstacles[r, c]:
-                raise _Unsatisfiable(f"robot_{i}'s {what} {(r, c)} is outside the map or blocked")
-        if key not in cache:
-            cache[key] = bfs_distances(obstacles, key)
-        d = int(cache[key][int(start[0]), int(start[1])])
-        if d < 0:
-            raise _Unsatisfiable(f"robot_{i}'s goal {key} is walled off from its start")
-        optimal[i] = d
+    height, width = obstacles.shape
+    for name, cells in (("start", starts), ("goal", goals)):
+        for i, (r, c) in enumerate(cells.tolist()):
+            if not (0 <= r < height and 0 <= c < width) or obstacles[r, c]:
+                raise _Unsatisfiable(f"robot_{i}'s {name} {(r, c)} is outside the map or blocked")
+    optimal = pair_distances(obstacles, starts, goals)
+    walled = np.flatnonzero(optimal < 0)
+    if walled.size:
+        i = int(walled[0])
+        raise _Unsatisfiable(
+            f"robot_{i}'s goal {tuple(goals[i].tolist())} is walled off from its start"
+        )
     return optimal
 
 

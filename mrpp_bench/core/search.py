@@ -69,6 +69,103 @@ def _label(obstacles: np.ndarray, labels: np.ndarray) -> int:
     return count
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _heap_push(heap: np.ndarray, size: int, key: int) -> int:
+    i = size
+    heap[i] = key
+    while i > 0:
+        parent = (i - 1) >> 1
+        if heap[parent] <= key:
+            break
+        heap[i] = heap[parent]
+        i = parent
+    heap[i] = key
+    return size + 1
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _heap_pop(heap: np.ndarray, size: int) -> tuple[int, int]:
+    top = heap[0]
+    size -= 1
+    last = heap[size]
+    i = 0
+    while True:
+        child = 2 * i + 1
+        if child >= size:
+            break
+        if child + 1 < size and heap[child + 1] < heap[child]:
+            child += 1
+        if heap[child] >= last:
+            break
+        heap[i] = heap[child]
+        i = child
+    if size > 0:
+        heap[i] = last
+    return top, size
+
+
+@numba.njit(cache=True, nogil=True)
+def _pair_lengths(obstacles: np.ndarray, starts: np.ndarray, goals: np.ndarray, out: np.ndarray):
+    """A* (Manhattan, ties towards larger g) from each start to its goal; -1 if unreachable."""
+    height, width = obstacles.shape
+    cells = height * width
+    g = np.empty(cells, dtype=np.int64)
+    seen = np.zeros(cells, dtype=np.int32)  # search stamp: g is valid for this search
+    closed = np.zeros(cells, dtype=np.int32)
+    heap = np.empty(4 * cells + 4, dtype=np.int64)
+    # key = (f * (cells + 1) + (cells - g)) * cells + cell: smallest f, then largest g.
+    for p in range(starts.shape[0]):
+        sr, sc, gr, gc = starts[p, 0], starts[p, 1], goals[p, 0], goals[p, 1]
+        out[p] = -1
+        if obstacles[sr, sc] or obstacles[gr, gc]:
+            continue
+        mark = p + 1
+        start, goal = sr * width + sc, gr * width + gc
+        g[start] = 0
+        seen[start] = mark
+        f0 = abs(sr - gr) + abs(sc - gc)
+        size = _heap_push(heap, 0, (f0 * (cells + 1) + cells) * cells + start)
+        while size > 0:
+            key, size = _heap_pop(heap, size)
+            cell = key % cells
+            if closed[cell] == mark:
+                continue  # stale entry
+            closed[cell] = mark
+            if cell == goal:
+                out[p] = g[cell]
+                break
+            r, c = cell // width, cell % width
+            ng = g[cell] + 1
+            for k in range(4):
+                nr, nc = r + _DR[k], c + _DC[k]
+                if nr < 0 or nr >= height or nc < 0 or nc >= width or obstacles[nr, nc]:
+                    continue
+                n = nr * width + nc
+                if closed[n] == mark or (seen[n] == mark and g[n] <= ng):
+                    continue
+                seen[n] = mark
+                g[n] = ng
+                f = ng + abs(nr - gr) + abs(nc - gc)
+                size = _heap_push(heap, size, (f * (cells + 1) + (cells - ng)) * cells + n)
+
+
+def pair_distances(obstacles: np.ndarray, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """4-connected shortest path length from each ``starts[i]`` to ``goals[i]`` (A*).
+
+    Returns:
+        ``int64 (N,)``; ``UNREACHABLE`` (-1) where the goal cannot be reached.
+    """
+    grid = np.ascontiguousarray(obstacles, dtype=np.bool_)
+    out = np.empty(len(starts), dtype=np.int64)
+    _pair_lengths(
+        grid,
+        np.ascontiguousarray(starts, dtype=np.int64).reshape(-1, 2),
+        np.ascontiguousarray(goals, dtype=np.int64).reshape(-1, 2),
+        out,
+    )
+    return out
+
+
 def bfs_distances(obstacles: np.ndarray, source: tuple[int, int]) -> np.ndarray:
     """4-connected step distance from ``source`` to every cell.
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from mrpp_bench.core.config import EnvConfig
@@ -94,6 +95,9 @@ class StepOutcome:
 class World:
     """Mutable state of one episode: robots, moving obstacles, and the step rules.
 
+    The rules run in one compiled kernel (``_step_kernel``) over plain arrays; this class owns
+    the arrays and is what observations, rewards and renderers read.
+
     Args:
         config: Rules (``on_goal``, ``collision``, ``moving_model``).
         scenario: Map, starts, goals and moving obstacles.
@@ -103,7 +107,7 @@ class World:
     def __init__(self, config: EnvConfig, scenario: Scenario, rng: np.random.Generator) -> None:
         self.config = config
         self.scenario = scenario
-        self.obstacles = scenario.grid.obstacles
+        self.obstacles = np.ascontiguousarray(scenario.grid.obstacles)
         self.height, self.width = self.obstacles.shape
         self.rng = rng
         self.remove_on_goal = config.on_goal == "remove"
@@ -111,8 +115,8 @@ class World:
         self.random_walk = config.moving_model == "random_walk"
         n = len(scenario.starts)
         self.num_robots = n
-        self.positions = scenario.starts.copy()
-        self.goals = scenario.goals.copy()
+        self.positions = np.array(scenario.starts, dtype=np.int64).reshape(-1, 2)
+        self.goals = np.array(scenario.goals, dtype=np.int64).reshape(-1, 2)
         self.headings = initial_headings(self.positions, self.goals)
         self.live = np.ones(n, dtype=bool)
         self.on_grid = np.ones(n, dtype=bool)
@@ -121,51 +125,15 @@ class World:
         self.t = 0
         self.robot_grid = np.full((self.height, self.width), -1, dtype=np.int64)
         self.robot_grid[self.positions[:, 0], self.positions[:, 1]] = np.arange(n)
-        self.moving_positions = scenario.moving_cells.copy()
-        self.moving_dirs = scenario.moving_dirs.copy()
+        self.moving_positions = np.array(scenario.moving_cells, dtype=np.int64).reshape(-1, 2)
+        self.moving_dirs = np.array(scenario.moving_dirs, dtype=np.int64)
         self.moving_grid = np.zeros((self.height, self.width), dtype=bool)
         if len(self.moving_positions):
             self.moving_grid[self.moving_positions[:, 0], self.moving_positions[:, 1]] = True
-        self._arange = np.arange(n)
+        # Scratch for the vertex-conflict count; the kernel leaves it all zero.
+        self._target_count = np.zeros((self.height, self.width), dtype=np.int64)
+        self._no_draws = np.zeros(len(self.moving_positions), dtype=np.float64)
 
-    # -- step 1 -----------------------------------------------------------------------------
-    def _passable_for_obstacle(self, r: int, c: int, claimed: np.ndarray) -> bool:
-        return (
-            0 <= r < self.height
-            and 0 <= c < self.width
-            and not self.obstacles[r, c]
-            and not self.moving_grid[r, c]
-            and not claimed[r, c]
-        )
-
-    def _plan_moving(self) -> np.ndarray:
-        """Next cell of every moving obstacle (step 1); may update bounce directions."""
-        nxt = self.moving_positions.copy()
-        if not len(nxt):
-            return nxt
-        claimed = np.zeros((self.height, self.width), dtype=bool)
-        for m in range(len(nxt)):
-            r, c = int(nxt[m, 0]), int(nxt[m, 1])
-            if self.random_walk:
-                options = [(r, c)]
-                for dr, dc in DIRECTIONS.tolist():
-                    if self._passable_for_obstacle(r + dr, c + dc, claimed):
-                        options.append((r + dr, c + dc))
-                nr, nc = options[int(self.rng.integers(len(options)))]
-            else:
-                d = int(self.moving_dirs[m])
-                nr, nc = r + DIRECTIONS[d, 0], c + DIRECTIONS[d, 1]
-                if not self._passable_for_obstacle(nr, nc, claimed):
-                    d = int(TURN_BACK[d])
-                    self.moving_dirs[m] = d
-                    nr, nc = r + DIRECTIONS[d, 0], c + DIRECTIONS[d, 1]
-                    if not self._passable_for_obstacle(nr, nc, claimed):
-                        nr, nc = r, c
-            claimed[nr, nc] = True
-            nxt[m] = (nr, nc)
-        return nxt
-
-    # -- the whole step ---------------------------------------------------------------------
     def step(self, directions: np.ndarray) -> StepOutcome:
         """Advance one step.
 
@@ -176,99 +144,209 @@ class World:
         n = self.num_robots
         active = self.live.copy()
         collision = np.zeros(n, dtype=np.int64)
-        directions = np.where(active, directions, STAY)
-
-        # 1. moving obstacles pick their next cells.
-        moving_next = self._plan_moving()
-        if len(moving_next):
-            moving_next_grid = np.zeros((self.height, self.width), dtype=bool)
-            moving_next_grid[moving_next[:, 0], moving_next[:, 1]] = True
-        # Headings turn even when the move is then blocked: the robot turns, then tries.
-        wants = directions >= 0
-        self.headings = np.where(wants, directions, self.headings)
-
-        # 2. intended cells.
-        pos = self.positions
-        target = pos + DIRECTIONS[np.maximum(directions, 0)] * wants[:, None]
-
-        # 3. walls, map edge and moving obstacles.
-        tr, tc = target[:, 0], target[:, 1]
-        inside = (tr >= 0) & (tr < self.height) & (tc >= 0) & (tc < self.width)
-        cr, cc = np.where(inside, tr, 0), np.where(inside, tc, 0)
-        wall = wants & (~inside | self.obstacles[cr, cc])
-        collision[wall] = WALL
-        movers = wants & ~wall
-        if len(moving_next):
-            hit = movers & (self.moving_grid[cr, cc] | moving_next_grid[cr, cc])
-            collision[hit] = OBSTACLE
-            movers &= ~hit
-
-        # 4. robot against robot, to a fixpoint.
-        if movers.any():
-            self._resolve_robots(movers, cr, cc, collision)
-        moved = movers  # _resolve_robots clears the movers that had to stay
-
-        # Apply robot moves.
-        if moved.any():
-            idx = np.flatnonzero(moved)
-            self.robot_grid[pos[idx, 0], pos[idx, 1]] = -1
-            pos[idx, 0] = cr[idx]
-            pos[idx, 1] = cc[idx]
-            self.robot_grid[pos[idx, 0], pos[idx, 1]] = idx
-
-        # 5. moving obstacles blocked by a robot stay (bounce reverses).
-        if len(moving_next):
-            stopped = self.robot_grid[moving_next[:, 0], moving_next[:, 1]] >= 0
-            if stopped.any():
-                moving_next[stopped] = self.moving_positions[stopped]
-                if not self.random_walk:
-                    self.moving_dirs[stopped] = TURN_BACK[self.moving_dirs[stopped]]
-            self.moving_grid[self.moving_positions[:, 0], self.moving_positions[:, 1]] = False
-            self.moving_positions = moving_next
-            self.moving_grid[moving_next[:, 0], moving_next[:, 1]] = True
-
-        # 6. arrivals, then the per-robot clocks.
+        moved = np.zeros(n, dtype=bool)
+        reached = np.zeros(n, dtype=bool)
+        m = len(self.moving_positions)
+        # Random-walk choices are drawn here, one uniform per obstacle, so the kernel is pure.
+        draws = self.rng.random(m) if self.random_walk and m else self._no_draws
+        _step_kernel(
+            self.obstacles,
+            self.robot_grid,
+            self.moving_grid,
+            self._target_count,
+            self.positions,
+            self.goals,
+            self.headings,
+            self.live,
+            self.on_grid,
+            self.steps,
+            np.ascontiguousarray(directions, dtype=np.int64),
+            self.moving_positions,
+            self.moving_dirs,
+            draws,
+            self.random_walk,
+            self.remove_on_goal,
+            self.terminate_on_collision,
+            collision,
+            moved,
+            reached,
+        )
+        self.reached |= reached
         self.t += 1
-        self.steps[active] += 1
-        reached = active & (pos[:, 0] == self.goals[:, 0]) & (pos[:, 1] == self.goals[:, 1])
-        if reached.any():
-            self.reached |= reached
-            self.live &= ~reached
-            if self.remove_on_goal:
-                idx = np.flatnonzero(reached)
-                self.robot_grid[pos[idx, 0], pos[idx, 1]] = -1
-                self.on_grid[idx] = False
-        if self.terminate_on_collision:
-            self.live &= ~(active & (collision > 0) & ~reached)
         return StepOutcome(active=active, collision=collision, reached=reached, moved=moved)
 
-    def _resolve_robots(
-        self, movers: np.ndarray, tr: np.ndarray, tc: np.ndarray, collision: np.ndarray
-    ) -> None:
-        """Step 4: clear ``movers`` entries of robots stopped by other robots (in place)."""
-        width = self.width
-        flat_target = tr * width + tc
-        pos_flat = self.positions[:, 0] * width + self.positions[:, 1]
-        mover_idx = np.flatnonzero(movers)
-        # Vertex conflicts: two or more movers intend the same cell.
-        targets = flat_target[mover_idx]
-        _, inverse, counts = np.unique(targets, return_inverse=True, return_counts=True)
-        stopped = mover_idx[counts[inverse] > 1]
-        # Swaps: i intends j's cell while j intends i's.
-        occupant = self.robot_grid[tr, tc]
-        occ = occupant[mover_idx]
-        has = occ >= 0
-        swap = np.zeros(mover_idx.size, dtype=bool)
-        swap[has] = movers[occ[has]] & (flat_target[occ[has]] == pos_flat[mover_idx[has]])
-        stopped = np.concatenate([stopped, mover_idx[swap]])
-        movers[stopped] = False
-        collision[stopped] = ROBOT
-        # Following into a cell whose robot stays: propagate until nothing changes.
-        while True:
-            idx = np.flatnonzero(movers)
-            occ = occupant[idx]
-            blocked = idx[(occ >= 0) & ~movers[np.maximum(occ, 0)]]
-            if blocked.size == 0:
-                return
-            movers[blocked] = False
-            collision[blocked] = ROBOT
+
+_DR = DIRECTIONS[:, 0].copy()
+_DC = DIRECTIONS[:, 1].copy()
+_BACK = TURN_BACK.copy()
+
+
+@numba.njit(cache=True, nogil=True)
+def _obstacle_may_enter(obstacles, moving_grid, next_cells, m, r, c):
+    """Step 1 test: inside, no wall, no moving obstacle now, not picked by obstacles 0..m-1."""
+    height, width = obstacles.shape
+    if r < 0 or r >= height or c < 0 or c >= width:
+        return False
+    if obstacles[r, c] or moving_grid[r, c]:
+        return False
+    for k in range(m):
+        if next_cells[k, 0] == r and next_cells[k, 1] == c:
+            return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def _step_kernel(
+    obstacles,
+    robot_grid,
+    moving_grid,
+    target_count,
+    positions,
+    goals,
+    headings,
+    live,
+    on_grid,
+    steps,
+    directions,
+    moving_positions,
+    moving_dirs,
+    draws,
+    random_walk,
+    remove_on_goal,
+    terminate_on_collision,
+    collision,
+    moved,
+    reached,
+):
+    height, width = obstacles.shape
+    n = positions.shape[0]
+    m_count = moving_positions.shape[0]
+
+    # 1. moving obstacles pick their next cells, in index order.
+    next_cells = moving_positions.copy()
+    for m in range(m_count):
+        r, c = moving_positions[m, 0], moving_positions[m, 1]
+        if random_walk:
+            options = 1
+            for d in range(4):
+                if _obstacle_may_enter(
+                    obstacles, moving_grid, next_cells, m, r + _DR[d], c + _DC[d]
+                ):
+                    options += 1
+            pick = min(int(draws[m] * options), options - 1)
+            if pick > 0:
+                seen = 0
+                for d in range(4):
+                    nr, nc = r + _DR[d], c + _DC[d]
+                    if _obstacle_may_enter(obstacles, moving_grid, next_cells, m, nr, nc):
+                        seen += 1
+                        if seen == pick:
+                            next_cells[m, 0], next_cells[m, 1] = nr, nc
+                            break
+        else:
+            d = moving_dirs[m]
+            nr, nc = r + _DR[d], c + _DC[d]
+            if not _obstacle_may_enter(obstacles, moving_grid, next_cells, m, nr, nc):
+                d = _BACK[d]
+                moving_dirs[m] = d
+                nr, nc = r + _DR[d], c + _DC[d]
+                if not _obstacle_may_enter(obstacles, moving_grid, next_cells, m, nr, nc):
+                    nr, nc = r, c
+            next_cells[m, 0], next_cells[m, 1] = nr, nc
+
+    # 2. and 3. intended cells; walls, the map edge and moving obstacles block.
+    target = positions.copy()
+    mover = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        if not live[i] or directions[i] < 0:
+            continue
+        d = directions[i]
+        headings[i] = d  # the robot turns even when the move is then blocked
+        tr, tc = positions[i, 0] + _DR[d], positions[i, 1] + _DC[d]
+        if tr < 0 or tr >= height or tc < 0 or tc >= width or obstacles[tr, tc]:
+            collision[i] = 1  # wall
+            continue
+        hit = moving_grid[tr, tc]
+        for k in range(m_count):
+            if next_cells[k, 0] == tr and next_cells[k, 1] == tc:
+                hit = True
+        if hit:
+            collision[i] = 2  # obstacle
+            continue
+        target[i, 0], target[i, 1] = tr, tc
+        mover[i] = True
+
+    # 4. robot against robot. Vertex conflicts and swaps first, then "the robot in my target
+    # cell stays" until nothing changes.
+    for i in range(n):
+        if mover[i]:
+            target_count[target[i, 0], target[i, 1]] += 1
+    stop = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        if not mover[i]:
+            continue
+        tr, tc = target[i, 0], target[i, 1]
+        if target_count[tr, tc] > 1:
+            stop[i] = True
+        j = robot_grid[tr, tc]
+        if (
+            j >= 0
+            and mover[j]
+            and target[j, 0] == positions[i, 0]
+            and target[j, 1] == positions[i, 1]
+        ):
+            stop[i] = True
+    for i in range(n):
+        if mover[i]:
+            target_count[target[i, 0], target[i, 1]] = 0
+        if stop[i]:
+            mover[i] = False
+            collision[i] = 3  # robot
+    changed = True
+    while changed:
+        changed = False
+        for i in range(n):
+            if not mover[i]:
+                continue
+            j = robot_grid[target[i, 0], target[i, 1]]
+            if j >= 0 and not mover[j]:
+                mover[i] = False
+                collision[i] = 3
+                changed = True
+
+    # Apply the moves: clear every mover's old cell before writing the new ones (chains).
+    for i in range(n):
+        if mover[i]:
+            robot_grid[positions[i, 0], positions[i, 1]] = -1
+    for i in range(n):
+        if mover[i]:
+            positions[i, 0], positions[i, 1] = target[i, 0], target[i, 1]
+            robot_grid[target[i, 0], target[i, 1]] = i
+            moved[i] = True
+
+    # 5. a moving obstacle whose next cell now holds a robot stays (bounce reverses).
+    for m in range(m_count):
+        r, c = moving_positions[m, 0], moving_positions[m, 1]
+        nr, nc = next_cells[m, 0], next_cells[m, 1]
+        if (nr != r or nc != c) and robot_grid[nr, nc] >= 0:
+            next_cells[m, 0], next_cells[m, 1] = r, c
+            if not random_walk:
+                moving_dirs[m] = _BACK[moving_dirs[m]]
+        moving_grid[r, c] = False
+    for m in range(m_count):
+        moving_positions[m, 0], moving_positions[m, 1] = next_cells[m, 0], next_cells[m, 1]
+        moving_grid[next_cells[m, 0], next_cells[m, 1]] = True
+
+    # 6. arrivals and the per-robot clocks.
+    for i in range(n):
+        if not live[i]:
+            continue
+        steps[i] += 1
+        if positions[i, 0] == goals[i, 0] and positions[i, 1] == goals[i, 1]:
+            reached[i] = True
+            live[i] = False
+            if remove_on_goal:
+                robot_grid[positions[i, 0], positions[i, 1]] = -1
+                on_grid[i] = False
+        elif terminate_on_collision and collision[i] > 0:
+            live[i] = False

@@ -164,7 +164,6 @@ class MultiRobotGridEnv(ParallelEnv):
             scen_cells=self._scen_cells,
         )
         self.world = World(self.config, scenario, np.random.default_rng(motion_seed))
-        self._observer.reset(self.world)
         self.agents = self.possible_agents[:]
         everyone = np.arange(self.config.num_robots)
         zeros = np.zeros(self.config.num_robots, dtype=np.int64)

@@ -2,6 +2,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mrpp_bench.core import (
     MapFormatError,
@@ -11,7 +13,7 @@ from mrpp_bench.core import (
     random_blocks_map,
     random_density_map,
 )
-from mrpp_bench.core.search import UNREACHABLE, bfs_distances, connected_components
+from mrpp_bench.core.search import UNREACHABLE, bfs_distances, connected_components, pair_distances
 
 
 def test_ascii_map_non_square():
@@ -102,3 +104,25 @@ def test_bfs_and_components_on_a_non_square_map():
     assert count == 2
     assert labels[0, 0] == labels[2, 2] != labels[0, 6] == labels[2, 4]
     assert labels[0, 3] == -1
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    height=st.integers(1, 12),
+    width=st.integers(1, 15),
+    density=st.floats(0.0, 0.5),
+)
+def test_pair_distances_equal_bfs(seed, height, width, density):
+    rng = np.random.default_rng(seed)
+    obstacles = rng.random((height, width)) < density
+    free = np.argwhere(~obstacles)
+    if len(free) == 0:
+        return
+    starts = free[rng.integers(len(free), size=6)]
+    goals = free[rng.integers(len(free), size=6)]
+    got = pair_distances(obstacles, starts, goals)
+    want = [
+        bfs_distances(obstacles, tuple(g))[tuple(s)] for s, g in zip(starts, goals, strict=True)
+    ]
+    assert got.tolist() == [int(w) for w in want]

@@ -189,7 +189,7 @@ def _obstacle_may_enter(obstacles, moving_grid, next_cells, m, r, c):
         return False
     if obstacles[r, c] or moving_grid[r, c]:
         return False
-    for k in range(m):
+    for k in range(m):  # noqa: SIM110 (a loop: numba compiles no generators)
         if next_cells[k, 0] == r and next_cells[k, 1] == c:
             return False
     return True

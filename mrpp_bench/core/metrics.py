@@ -1,36 +1,46 @@
-"""Per-robot episode metrics (SPEC section 4) computed from a trace of ``info`` dicts.
+"""The metrics of SPEC section 4, computed from an episode trace for any method.
 
-The trace only reads the env's public ``info[agent]`` keys, so it measures any policy the same way.
+A trace is built from what every method produces the same way: the env's ``info`` dicts, plus,
+per step and robot, the cells the method searched (a planner's expanded cells; nothing for a
+learned policy) and the wall time it spent choosing actions. ``robot_metrics`` and
+``episode_metrics`` turn a trace into rows.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any
+
+import numpy as np
 
 from mrpp_bench.core.world import COLLISION_KINDS
 
 Cell = tuple[int, int]
+KINDS = tuple(k for k in COLLISION_KINDS if k is not None)
 
 
 @dataclass
 class RobotTrace:
-    """What one robot did: its cells per step and its collisions."""
+    """What one robot did: its cell after every step, collisions, and what was searched for it."""
 
     start: Cell
     goal: Cell
     optimal_length: int
     cells: list[Cell] = field(default_factory=list)
-    collisions: dict[str, int] = field(
-        default_factory=lambda: {k: 0 for k in COLLISION_KINDS if k is not None}
-    )
+    collisions: dict[str, int] = field(default_factory=lambda: dict.fromkeys(KINDS, 0))
     steps: int = 0
     reached: bool = False
+    searched: set[Cell] = field(default_factory=set)
+    searched_per_step: list[np.ndarray] = field(default_factory=list)
+    decision_s: float = 0.0
+    expansions: int = 0
+    replans: int = 0
+    bypasses: int = 0
 
 
 class EpisodeTrace:
-    """Accumulates ``info`` dicts of one episode, from reset to the end.
+    """Accumulates one episode, from the ``info`` dict of ``reset`` to the end.
 
     Args:
         infos: The ``info`` dict returned by ``reset``.
@@ -38,6 +48,7 @@ class EpisodeTrace:
 
     def __init__(self, infos: dict[str, dict[str, Any]]) -> None:
         self.robots: dict[str, RobotTrace] = {}
+        self.length = 0
         for agent, info in infos.items():
             cell = tuple(info["cell"])
             self.robots[agent] = RobotTrace(
@@ -47,8 +58,23 @@ class EpisodeTrace:
                 cells=[cell],
             )
 
+    def record_decision(
+        self,
+        searched: dict[str, np.ndarray] | None = None,
+        decision_s: dict[str, float] | None = None,
+    ) -> None:
+        """Add what the method searched (``(k, 2)`` cells per robot) and the time it took."""
+        for agent, cells in (searched or {}).items():
+            robot = self.robots[agent]
+            arr = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+            robot.searched_per_step.append(arr)
+            robot.searched.update(map(tuple, arr.tolist()))
+        for agent, seconds in (decision_s or {}).items():
+            self.robots[agent].decision_s += seconds
+
     def record(self, infos: dict[str, dict[str, Any]]) -> None:
         """Add the ``info`` dict of one step (only robots that acted in it appear)."""
+        self.length += 1
         for agent, info in infos.items():
             robot = self.robots[agent]
             robot.cells.append(tuple(info["cell"]))
@@ -57,14 +83,20 @@ class EpisodeTrace:
             if info["collided"] is not None:
                 robot.collisions[info["collided"]] += 1
 
+    def set_planner_stats(self, agent: str, expansions: int, replans: int, bypasses: int) -> None:
+        """Cumulative planner counters of one robot (0 for learned policies)."""
+        robot = self.robots[agent]
+        robot.expansions, robot.replans, robot.bypasses = expansions, replans, bypasses
+
 
 @dataclass(frozen=True)
 class RobotMetrics:
-    """SPEC section 4 per-robot metrics (the planner columns come with the baselines)."""
+    """Per-robot metrics of one episode (SPEC section 4)."""
 
     agent: str
     reached: bool
     steps: int
+    arrival: int
     path_length: int
     optimal_length: int
     path_ratio: float
@@ -72,10 +104,59 @@ class RobotMetrics:
     collisions_obstacle: int
     collisions_robot: int
     cells_visited: int
+    cells_searched: int
+    expansions: int
+    replans: int
+    bypasses: int
+    decision_ms: float
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class EpisodeMetrics:
+    """Per-episode metrics (SPEC section 4).
+
+    ``search_range`` is the number of distinct cells in the union over robots of what the method
+    searched and where the robots went; ``search_range_planner`` and ``search_range_visited`` are
+    the two parts (a planner's expanded cells, the robots' visited cells).
+    """
+
+    success: bool
+    reached_fraction: float
+    makespan: int
+    sum_of_costs: int
+    search_range: int
+    search_range_planner: int
+    search_range_visited: int
+    mean_path_length: float
+    collisions_wall: int
+    collisions_obstacle: int
+    collisions_robot: int
+    expansions: int
+    replans: int
+    bypasses: int
+    decision_ms: float
+    length: int
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def arrival_time(robot: RobotTrace) -> int:
+    """MAPF cost of a robot: the step from which it stays on its goal (later waits not counted);
+    its number of steps if it never arrives."""
+    if not robot.reached:
+        return robot.steps
+    t = len(robot.cells) - 1
+    while t > 0 and robot.cells[t - 1] == robot.goal:
+        t -= 1
+    return t
 
 
 def robot_metrics(trace: EpisodeTrace) -> list[RobotMetrics]:
-    """Per-robot metrics: ``path_length`` counts moves (waits excluded), ``path_ratio`` is
+    """Per-robot rows: ``path_length`` counts moves (waits excluded), ``path_ratio`` is
     ``path_length / optimal_length`` for robots that reached (NaN otherwise)."""
     rows = []
     for agent, robot in trace.robots.items():
@@ -86,6 +167,7 @@ def robot_metrics(trace: EpisodeTrace) -> list[RobotMetrics]:
                 agent=agent,
                 reached=robot.reached,
                 steps=robot.steps,
+                arrival=arrival_time(robot),
                 path_length=moves,
                 optimal_length=robot.optimal_length,
                 path_ratio=ratio,
@@ -93,16 +175,47 @@ def robot_metrics(trace: EpisodeTrace) -> list[RobotMetrics]:
                 collisions_obstacle=robot.collisions["obstacle"],
                 collisions_robot=robot.collisions["robot"],
                 cells_visited=len(set(robot.cells)),
+                cells_searched=len(robot.searched),
+                expansions=robot.expansions,
+                replans=robot.replans,
+                bypasses=robot.bypasses,
+                decision_ms=robot.decision_s * 1e3,
             )
         )
     return rows
+
+
+def episode_metrics(trace: EpisodeTrace) -> EpisodeMetrics:
+    """Episode row: success, makespan and sum of costs (MAPF), and the search range."""
+    robots = list(trace.robots.values())
+    rows = robot_metrics(trace)
+    planner: set[Cell] = set().union(*(r.searched for r in robots))
+    visited: set[Cell] = set().union(*(set(r.cells) for r in robots))
+    return EpisodeMetrics(
+        success=all(r.reached for r in robots),
+        reached_fraction=sum(r.reached for r in robots) / len(robots),
+        makespan=max(m.arrival for m in rows),
+        sum_of_costs=sum(m.arrival for m in rows),
+        search_range=len(planner | visited),
+        search_range_planner=len(planner),
+        search_range_visited=len(visited),
+        mean_path_length=float(np.mean([m.path_length for m in rows])),
+        collisions_wall=sum(m.collisions_wall for m in rows),
+        collisions_obstacle=sum(m.collisions_obstacle for m in rows),
+        collisions_robot=sum(m.collisions_robot for m in rows),
+        expansions=sum(m.expansions for m in rows),
+        replans=sum(m.replans for m in rows),
+        bypasses=sum(m.bypasses for m in rows),
+        decision_ms=sum(m.decision_ms for m in rows),
+        length=trace.length,
+    )
 
 
 def format_robot_metrics(rows: list[RobotMetrics]) -> str:
     """A plain-text table of per-robot metrics."""
     header = (
         f"{'agent':<10}{'reached':>8}{'steps':>7}{'path':>6}{'L*':>5}{'ratio':>7}"
-        f"{'c_wall':>8}{'c_obst':>8}{'c_robot':>8}{'visited':>8}"
+        f"{'c_wall':>8}{'c_obst':>8}{'c_robot':>8}{'visited':>8}{'expand':>8}{'replan':>7}"
     )
     lines = [header]
     for m in rows:
@@ -110,6 +223,6 @@ def format_robot_metrics(rows: list[RobotMetrics]) -> str:
         lines.append(
             f"{m.agent:<10}{m.reached!s:>8}{m.steps:>7}{m.path_length:>6}{m.optimal_length:>5}"
             f"{ratio:>7}{m.collisions_wall:>8}{m.collisions_obstacle:>8}"
-            f"{m.collisions_robot:>8}{m.cells_visited:>8}"
+            f"{m.collisions_robot:>8}{m.cells_visited:>8}{m.expansions:>8}{m.replans:>7}"
         )
     return "\n".join(lines)

@@ -1,0 +1,1 @@
+"""Experiment runner, sweeps and reports."""

@@ -16,12 +16,14 @@ map
 .OO......
 .........
 """
+# Optimal lengths: 8-connected octile distances without corner cutting (checked by Dijkstra).
 MOVINGAI_SCEN = (
     "version 1\n"
-    "0\tsmall.map\t9\t6\t0\t0\t8\t5\t10.65685425\n"
-    "0\tsmall.map\t9\t6\t8\t0\t0\t5\t10.65685425\n"
-    "0\tsmall.map\t9\t6\t4\t0\t4\t5\t7.00000000\n"
-    "0\tsmall.map\t9\t6\t0\t3\t8\t3\t8.82842712\n"
+    "0\tsmall.map\t9\t6\t0\t0\t8\t5\t11.24264069\n"
+    "0\tsmall.map\t9\t6\t8\t0\t0\t5\t11.24264069\n"
+    "0\tsmall.map\t9\t6\t4\t0\t4\t5\t6.41421356\n"
+    "0\tsmall.map\t9\t6\t0\t3\t8\t3\t8.00000000\n"
+    "0\tsmall.map\t9\t6\t1\t2\t7\t4\t7.41421356\n"
 )
 
 

@@ -28,3 +28,26 @@ def test_play_accepts_config_overrides(capsys):
     assert main(["play", "mrpp/Random-16x16-4r-v0", "--set", "num_robots=2"]) == 0
     rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("robot_")]
     assert len(rows) == 2
+
+
+def test_eval_prints_a_summary_and_writes_rows(tmp_path, capsys):
+    out = tmp_path / "results.parquet"
+    args = ["eval", "--env", "mrpp/PaperStatic-v0", "--method", "astar", "--episodes", "3"]
+    assert main([*args, "--seed", "0", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert re.search(r"^success\s+3\s+", text, re.M)
+    assert re.search(r"^path_length\s+12\s+", text, re.M)
+    import pyarrow.parquet as pq
+
+    assert pq.read_table(out).num_rows == 12
+
+
+def test_eval_rejects_an_unwritable_path_before_running(tmp_path, capsys):
+    args = ["eval", "--env", "mrpp/PaperStatic-v0", "--method", "astar", "--episodes", "500"]
+    assert main([*args, "--out", str(tmp_path)]) == 2
+    assert "is a folder" in capsys.readouterr().err
+
+
+def test_play_with_a_planner(capsys):
+    assert main(["play", "mrpp/PaperDynamic-v0", "--seed", "1", "--method", "dstar_lite"]) == 0
+    assert "success True" in capsys.readouterr().out

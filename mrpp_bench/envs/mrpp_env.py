@@ -106,6 +106,8 @@ class MultiRobotGridEnv(ParallelEnv):
             )
         self.config = config
         self.render_mode = render_mode
+        #: The registered id this env was made from (set by ``make``), else None.
+        self.env_id: str | None = None
         self._fixed_map = load_fixed_map(config)
         self._scen_cells = load_scen_cells(config)
         if self._fixed_map is not None:

@@ -26,7 +26,9 @@ def make_env(env_id: str, render_mode: str | None = None, **overrides: Any) -> M
         raise ConfigError(
             f"unknown env id {env_id!r}; `mrpp-bench envs` lists them: {sorted(PRESETS)}"
         )
-    return MultiRobotGridEnv(PRESETS[env_id].build(**overrides), render_mode=render_mode)
+    env = MultiRobotGridEnv(PRESETS[env_id].build(**overrides), render_mode=render_mode)
+    env.env_id = env_id
+    return env
 
 
 def make(env_id: str, **overrides: Any) -> MultiRobotGridEnv:

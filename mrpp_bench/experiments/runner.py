@@ -66,7 +66,7 @@ def run_episode(
     """
     if isinstance(env, str):
         env_id, env = env, make(env)
-    env_id = env_id or getattr(env, "spec_id", None) or type(env).__name__
+    env_id = env_id or getattr(env.unwrapped, "env_id", None) or type(env).__name__
     observations, infos = env.reset(seed=seed)
     trace = EpisodeTrace(infos)
     start = time.perf_counter()

@@ -49,10 +49,10 @@ def test_movingai_map_and_scen(movingai_files):
     assert grid.obstacles[1, 2] and grid.obstacles[2, 6] and grid.obstacles[4, 1]
     assert not grid.obstacles[3, 5]  # 'G' is passable
     entries = load_movingai_scen(scen_path)
-    assert len(entries) == 4
+    assert len(entries) == 5
     # x is the column, y the row: "8 0 0 5" is start (0, 8), goal (5, 0).
     assert entries[1].start == (0, 8) and entries[1].goal == (5, 0)
-    assert entries[0].optimal_length == pytest.approx(10.65685425)
+    assert entries[2].optimal_length == pytest.approx(6.41421356)
 
 
 @pytest.mark.parametrize(

@@ -1,0 +1,94 @@
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mrpp_bench.baselines import DStarLite, astar
+from tests.reference import dijkstra_length
+
+
+def reference(obstacles, start, goal, connectivity):
+    if connectivity == 4:
+        return dijkstra_length(obstacles, start, goal, 1, None)
+    return dijkstra_length(obstacles, start, goal, 10, 14)
+
+
+@settings(max_examples=120, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    connectivity=st.sampled_from([4, 8]),
+    height=st.integers(2, 12),
+    width=st.integers(2, 12),
+)
+def test_cost_equals_dijkstra_after_every_change(seed, connectivity, height, width):
+    """Cells toggle along the walk; after each change D* Lite agrees with a fresh Dijkstra."""
+    rng = np.random.default_rng(seed)
+    world = rng.random((height, width)) < 0.25
+    free = np.argwhere(~world)
+    if len(free) < 2:
+        return
+    cell = tuple(free[rng.integers(len(free))].tolist())
+    goal = tuple(free[rng.integers(len(free))].tolist())
+    planner = DStarLite(world, cell, goal, connectivity)
+    assert planner.plan() == reference(world, cell, goal, connectivity)
+    for _ in range(12):
+        changes = []
+        for _ in range(int(rng.integers(1, 4))):
+            toggled = (int(rng.integers(height)), int(rng.integers(width)))
+            if toggled in (cell, goal):
+                continue
+            world[toggled] = not world[toggled]
+            changes.append((toggled, bool(world[toggled])))
+        planner.update_cells(changes)
+        cost = planner.plan()
+        assert cost == reference(world, cell, goal, connectivity)
+        path = planner.path()
+        if math.isfinite(cost):
+            assert tuple(path[0]) == cell and tuple(path[-1]) == goal
+            assert not world[path[:, 0], path[:, 1]].any()
+        if len(path) > 1:
+            cell = tuple(path[1].tolist())
+            planner.move_to(cell)
+
+
+def test_repair_after_one_blocked_cell_is_cheap_when_the_length_holds():
+    obstacles = np.zeros((32, 32), dtype=bool)
+    planner = DStarLite(obstacles, (31, 0), (0, 31))
+    assert planner.plan() == 62
+    path = [tuple(p) for p in planner.path().tolist()]
+    before = planner.expansions
+    blocked = path[len(path) // 2]
+    planner.update_cells([(blocked, True)])
+    assert planner.plan() == 62  # an open grid has many equally short detours
+    repair = planner.expansions - before
+    obstacles[blocked] = True
+    scratch = astar(obstacles, (31, 0), (0, 31)).expansions
+    assert repair * 5 <= scratch, (repair, scratch)
+    assert blocked not in {tuple(p) for p in planner.path().tolist()}
+
+
+def test_counters_and_searched_cells():
+    obstacles = np.zeros((6, 9), dtype=bool)
+    planner = DStarLite(obstacles, (5, 0), (0, 8))
+    planner.plan()
+    assert planner.expansions == len(planner.last_searched) > 0
+    assert planner.key_updates == 0  # km is still 0: no key is ever out of date
+    planner.move_to((4, 0))
+    planner.update_cells([((3, 3), True)])
+    planner.plan()
+    assert planner.stats.computes == 2
+
+
+def test_unreachable_goal_and_bad_cells():
+    obstacles = np.zeros((3, 4), dtype=bool)
+    obstacles[:, 2] = True
+    planner = DStarLite(obstacles, (0, 0), (0, 3))
+    assert math.isinf(planner.plan()) and len(planner.path()) == 0
+    planner.update_cells([((1, 2), False)])
+    assert planner.plan() == 5
+    with pytest.raises(ValueError, match="outside"):
+        DStarLite(obstacles, (5, 0), (0, 3))

@@ -1,0 +1,90 @@
+"""Metrics on hand-built traces."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mrpp_bench.core.metrics import EpisodeTrace, episode_metrics, robot_metrics
+
+
+def info(cell, goal=(0, 3), steps=0, collided=None, reached=False, optimal=3):
+    return {
+        "cell": cell,
+        "goal": goal,
+        "steps": steps,
+        "collided": collided,
+        "reached": reached,
+        "optimal_length": optimal,
+        "heading": "up",
+    }
+
+
+def two_robot_trace():
+    trace = EpisodeTrace({"robot_0": info((0, 0)), "robot_1": info((1, 3), optimal=1)})
+    # Step 1: robot_0 moves right, robot_1 is blocked by a wall.
+    trace.record_decision({"robot_0": [(0, 0), (0, 1), (0, 2)], "robot_1": [(1, 3), (0, 3)]})
+    trace.record(
+        {"robot_0": info((0, 1), steps=1), "robot_1": info((1, 3), steps=1, collided="wall")}
+    )
+    # Step 2: robot_0 waits (robot collision), robot_1 arrives.
+    trace.record(
+        {
+            "robot_0": info((0, 1), steps=2, collided="robot"),
+            "robot_1": info((0, 3), steps=2, reached=True, optimal=1),
+        }
+    )
+    # Steps 3, 4: robot_0 moves twice and arrives.
+    trace.record({"robot_0": info((0, 2), steps=3)})
+    trace.record({"robot_0": info((0, 3), steps=4, reached=True)})
+    return trace
+
+
+def test_robot_rows():
+    rows = {m.agent: m for m in robot_metrics(two_robot_trace())}
+    r0, r1 = rows["robot_0"], rows["robot_1"]
+    assert (r0.path_length, r0.steps, r0.arrival, r0.cells_visited) == (3, 4, 4, 4)
+    assert r0.path_ratio == 1.0
+    assert (r0.collisions_robot, r0.collisions_wall) == (1, 0)
+    assert (r1.path_length, r1.path_ratio, r1.collisions_wall) == (1, 1.0, 1)
+    assert r0.cells_searched == 3 and r1.cells_searched == 2
+
+
+def test_episode_row_search_range_is_a_union():
+    episode = episode_metrics(two_robot_trace())
+    # Searched: (0,0) (0,1) (0,2) (1,3) (0,3); visited: (0,0) (0,1) (0,2) (0,3) (1,3).
+    assert episode.search_range_planner == 5
+    assert episode.search_range_visited == 5
+    assert episode.search_range == 5  # not 5 + 5, and not 3 + 2
+    assert episode.success and episode.makespan == 4 and episode.sum_of_costs == 4 + 2
+    assert (episode.collisions_robot, episode.collisions_wall) == (1, 1)
+
+
+def test_sum_of_costs_ignores_trailing_waits_on_the_goal():
+    # A planner trace in which the robot reaches its goal at step 2 and waits there till step 5.
+    trace = EpisodeTrace({"robot_0": info((0, 1))})
+    cells = [(0, 2), (0, 3), (0, 3), (0, 3), (0, 3)]
+    for t, cell in enumerate(cells, start=1):
+        trace.record({"robot_0": info(cell, steps=t, reached=t == 5)})
+    row = robot_metrics(trace)[0]
+    assert row.arrival == 2 and row.steps == 5
+    assert episode_metrics(trace).sum_of_costs == 2
+
+
+def test_path_ratio_only_for_robots_that_reached():
+    trace = EpisodeTrace({"robot_0": info((0, 0), optimal=3)})
+    trace.record({"robot_0": info((0, 1), steps=1)})
+    row = robot_metrics(trace)[0]
+    assert not row.reached and math.isnan(row.path_ratio) and row.arrival == 1
+    episode = episode_metrics(trace)
+    assert not episode.success and episode.reached_fraction == 0.0
+
+
+def test_learned_policy_search_range_is_its_visited_cells():
+    trace = EpisodeTrace({"robot_0": info((0, 0))})
+    trace.record_decision({"robot_0": np.zeros((0, 2))})
+    trace.record({"robot_0": info((0, 1), steps=1)})
+    episode = episode_metrics(trace)
+    assert episode.search_range == episode.search_range_visited == 2
+    assert episode.search_range_planner == 0

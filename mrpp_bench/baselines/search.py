@@ -143,6 +143,21 @@ def _astar_kernel(obstacles, start, goal, diagonal, parent, expanded):
     return np.inf, count
 
 
+@numba.njit(cache=True, nogil=True)
+def _reconstruct(parent, start, goal, out):
+    """Write the path goal -> start backwards into ``out`` and return its length."""
+    length = 0
+    cell = goal
+    while True:
+        out[length] = cell
+        length += 1
+        if cell == start:
+            break
+        cell = parent[cell]
+    out[:length] = out[:length][::-1].copy()
+    return length
+
+
 def _cell(obstacles: np.ndarray, cell: tuple[int, int], what: str) -> int:
     r, c = int(cell[0]), int(cell[1])
     height, width = obstacles.shape
@@ -182,10 +197,8 @@ def astar(
     expanded_cells = np.stack(np.divmod(order, width), axis=1)
     if not math.isfinite(cost):
         return SearchResult(np.zeros((0, 2), dtype=np.int64), math.inf, int(count), expanded_cells)
-    path = [t]
-    while path[-1] != s:
-        path.append(int(parent[path[-1]]))
-    flat = np.array(path[::-1], dtype=np.int64)
+    flat = np.empty(grid.size, dtype=np.int64)
+    flat = flat[: _reconstruct(parent, s, t, flat)]
     return SearchResult(
         np.stack(np.divmod(flat, width), axis=1), float(cost), int(count), expanded_cells
     )

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from mrpp_bench.baselines.policies import POLICIES, make_policy
 from mrpp_bench.core.metrics import format_robot_metrics
@@ -78,21 +80,130 @@ def _cmd_play(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_methods(text: str) -> list[str]:
+    methods = [m.strip() for m in text.split(",") if m.strip()]
+    for method in methods:
+        if method == "dqn" or method.startswith("dqn:"):
+            raise ValueError(
+                f"method {method!r}: learned DQN policies come with mrpp_bench.agents, which this "
+                f"version does not have yet; use {', '.join(METHODS)}"
+            )
+        if method not in METHODS:
+            raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+    if not methods:
+        raise ValueError("--methods is empty: give e.g. --methods astar,dstar_lite")
+    return methods
+
+
+def _check_output_file(path: str, suffix: str) -> Path:
+    """Fail before any episode runs if ``path`` cannot be written."""
+    out = Path(path)
+    if out.is_dir():
+        raise ValueError(f"{out} is a folder: give a file name ending in {suffix}")
+    folder = out.parent
+    while not folder.exists():
+        folder = folder.parent
+    if not os.access(folder, os.W_OK):
+        raise ValueError(f"cannot write {out}: {folder} is not writable")
+    return out
+
+
+def _check_output_dir(path: str) -> Path:
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"-o {out} is a file: recordings go into a folder")
+    folder = out
+    while not folder.exists():
+        folder = folder.parent
+    if not os.access(folder, os.W_OK):
+        raise ValueError(f"cannot write recordings into {out}: {folder} is not writable")
+    return out
+
+
+def _recording_name(env_id: str, seed: int, method: str) -> str:
+    return f"{env_id.replace('/', '_')}-seed{seed}-{method}.rrd"
+
+
+def _require_record_extra() -> None:
+    try:
+        import matplotlib  # noqa: F401
+        import rerun  # noqa: F401
+    except ImportError as err:
+        raise ValueError(
+            f"{err.name} is missing: recordings and figures need the record extra, "
+            "pip install 'mrpp-bench[record]'"
+        ) from err
+
+
+def _cmd_record(args: argparse.Namespace) -> int:
+    methods = _parse_methods(args.methods)
+    out = _check_output_file(args.output, ".rrd")
+    _require_record_extra()
+    from mrpp_bench.experiments.runner import run_methods
+    from mrpp_bench.recording.rerun_recording import write_recording
+
+    obstacles, results = run_methods(args.env, args.seed, methods, dict(args.set or []))
+    traces = {method: result.trace for method, result in results.items()}
+    write_recording(out, args.env, args.seed, obstacles, traces)
+    for method, result in results.items():
+        e = result.episode
+        print(
+            f"{method:<12} success {e.success}  search_range {e.search_range}  "
+            f"makespan {e.makespan}  sum_of_costs {e.sum_of_costs}"
+        )
+    print(f"wrote {out}  (open it with: rerun {out})")
+    return 0
+
+
+def _cmd_figure(args: argparse.Namespace) -> int:
+    methods = _parse_methods(args.methods)
+    out = _check_output_file(args.output, ".png")
+    _require_record_extra()
+    from mrpp_bench.experiments.runner import run_methods
+    from mrpp_bench.recording.figures import draw_figure
+
+    obstacles, results = run_methods(args.env, args.seed, methods, dict(args.set or []))
+    traces = {method: result.trace for method, result in results.items()}
+    draw_figure(out, f"{args.env}  seed {args.seed}", obstacles, traces)
+    print(f"wrote {out}")
+    return 0
+
+
 def _cmd_eval(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from mrpp_bench.experiments.runner import check_writable, run_episodes, summarize, write_parquet
+    from mrpp_bench.experiments.runner import run_episodes, summarize, write_parquet
 
-    if args.out is not None:
-        check_writable(args.out)
     if args.method not in METHODS:
-        raise SystemExit(f"unknown method {args.method!r}; choose one of {', '.join(METHODS)}")
+        raise ValueError(f"unknown method {args.method!r}; choose one of {', '.join(METHODS)}")
+    if args.out is not None:
+        _check_output_file(args.out, ".parquet")
+    on_recorded = None
+    if args.record_first:
+        if args.record_dir is None:
+            raise ValueError("--record-first needs -o DIR, the folder for the recordings")
+        record_dir = _check_output_dir(args.record_dir)
+        _require_record_extra()
+        from mrpp_bench.recording.rerun_recording import write_recording
+
+        def on_recorded(result, obstacles) -> None:
+            name = _recording_name(args.env, result.seed, args.method)
+            write_recording(
+                record_dir / name, args.env, result.seed, obstacles, {args.method: result.trace}
+            )
 
     def progress(seeds):
         return tqdm(seeds, desc=f"{args.method} on {args.env}", unit="ep", disable=None)
 
     table = run_episodes(
-        args.env, args.method, args.episodes, args.seed, dict(args.set or []), progress=progress
+        args.env,
+        args.method,
+        args.episodes,
+        args.seed,
+        dict(args.set or []),
+        progress=progress,
+        record_first=args.record_first,
+        on_recorded=on_recorded,
     )
     print(f"{args.env}  method {args.method}  episodes {args.episodes}  seeds {args.seed}..")
     print(f"{'metric':<24}{'n':>6}{'mean':>12}{'95% ±':>10}")
@@ -101,6 +212,10 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     if args.out is not None:
         path = write_parquet(table, args.out)
         print(f"wrote {table.num_rows} robot rows to {path}")
+    if args.record_first:
+        print(
+            f"recorded the first {min(args.record_first, args.episodes)} episodes in {args.record_dir}"
+        )
     return 0
 
 
@@ -132,7 +247,26 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
     ev.add_argument("--out", default=None, help="write per-robot rows to this Parquet file")
     ev.add_argument("--set", type=_parse_override, action="append", metavar="KEY=VALUE")
+    ev.add_argument(
+        "--record-first", type=int, default=0, metavar="K", help="record the first K episodes"
+    )
+    ev.add_argument("-o", "--record-dir", default=None, help="folder for the recordings")
     ev.set_defaults(func=_cmd_eval)
+    for name, helptext, suffix in (
+        ("record", "record one seeded episode of several methods to a Rerun .rrd", ".rrd"),
+        ("figure", "draw paths and search areas of several methods to a PNG", ".png"),
+    ):
+        cmd = sub.add_parser(name, help=helptext)
+        cmd.add_argument("--env", required=True, help="a registered id")
+        cmd.add_argument("--seed", type=int, default=0, help="reset seed (default 0)")
+        cmd.add_argument(
+            "--methods",
+            default="astar,dstar_lite",
+            help=f"comma-separated, from {', '.join(METHODS)} (default astar,dstar_lite)",
+        )
+        cmd.add_argument("-o", "--output", required=True, help=f"output file ({suffix})")
+        cmd.add_argument("--set", type=_parse_override, action="append", metavar="KEY=VALUE")
+        cmd.set_defaults(func=_cmd_record if name == "record" else _cmd_figure)
     return parser
 
 

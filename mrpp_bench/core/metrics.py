@@ -34,6 +34,7 @@ class RobotTrace:
     searched: set[Cell] = field(default_factory=set)
     searched_per_step: list[np.ndarray] = field(default_factory=list)
     decision_s: float = 0.0
+    rewards: list[float] = field(default_factory=list)
     expansions: int = 0
     replans: int = 0
     bypasses: int = 0
@@ -49,6 +50,9 @@ class EpisodeTrace:
     def __init__(self, infos: dict[str, dict[str, Any]]) -> None:
         self.robots: dict[str, RobotTrace] = {}
         self.length = 0
+        #: Moving-obstacle cells per step (``(M, 2)`` arrays, step 0 first) when the caller keeps
+        #: them (recordings and figures); empty otherwise.
+        self.moving: list[np.ndarray] = []
         for agent, info in infos.items():
             cell = tuple(info["cell"])
             self.robots[agent] = RobotTrace(
@@ -72,9 +76,13 @@ class EpisodeTrace:
         for agent, seconds in (decision_s or {}).items():
             self.robots[agent].decision_s += seconds
 
-    def record(self, infos: dict[str, dict[str, Any]]) -> None:
-        """Add the ``info`` dict of one step (only robots that acted in it appear)."""
+    def record(
+        self, infos: dict[str, dict[str, Any]], rewards: dict[str, float] | None = None
+    ) -> None:
+        """Add the ``info`` dict (and rewards) of one step; only robots that acted appear."""
         self.length += 1
+        for agent, reward in (rewards or {}).items():
+            self.robots[agent].rewards.append(float(reward))
         for agent, info in infos.items():
             robot = self.robots[agent]
             robot.cells.append(tuple(info["cell"]))

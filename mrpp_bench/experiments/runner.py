@@ -57,6 +57,7 @@ def run_episode(
     seed: int,
     env_id: str | None = None,
     on_step: Callable[[EpisodeTrace], None] | None = None,
+    keep_world: bool = False,
 ) -> EpisodeResult:
     """Play one episode of ``env`` (an env or a registered id) with ``policy`` from ``seed``.
 
@@ -69,6 +70,8 @@ def run_episode(
     env_id = env_id or getattr(env.unwrapped, "env_id", None) or type(env).__name__
     observations, infos = env.reset(seed=seed)
     trace = EpisodeTrace(infos)
+    if keep_world:
+        trace.moving.append(np.argwhere(env.state()[1] > 0))
     start = time.perf_counter()
     policy.reset(env, observations, infos, seed)
     reset_s = time.perf_counter() - start
@@ -84,9 +87,11 @@ def run_episode(
         trace.record_decision(
             {a: policy.searched.get(a, ()) for a in agents}, dict.fromkeys(agents, share)
         )
-        observations, _, _, _, infos = env.step(actions)
+        observations, rewards, _, _, infos = env.step(actions)
         all_infos.update(infos)
-        trace.record(infos)
+        trace.record(infos, rewards)
+        if keep_world:
+            trace.moving.append(np.argwhere(env.state()[1] > 0))
         if on_step is not None:
             on_step(trace)
     for agent, stats in policy.stats.items():
@@ -109,17 +114,44 @@ def run_episodes(
     overrides: dict[str, Any] | None = None,
     progress: Callable[[Iterable[int]], Iterable[int]] | None = None,
     policy: Policy | None = None,
+    record_first: int = 0,
+    on_recorded: Callable[[EpisodeResult, np.ndarray], None] | None = None,
 ) -> pa.Table:
-    """Play ``episodes`` episodes with seeds ``seed .. seed+episodes-1``; per-robot rows."""
+    """Play ``episodes`` episodes with seeds ``seed .. seed+episodes-1``; per-robot rows.
+
+    The first ``record_first`` episodes keep their moving obstacles and are handed, with the
+    static map, to ``on_recorded`` (which writes recordings).
+    """
     env = make(env_id, **(overrides or {}))
     policy = policy if policy is not None else make_policy(method)
     seeds: Iterable[int] = range(seed, seed + episodes)
     if progress is not None:
         seeds = progress(seeds)
     rows: list[dict[str, Any]] = []
-    for s in seeds:
-        rows.extend(run_episode(env, policy, s, env_id=env_id).rows())
+    for k, s in enumerate(seeds):
+        keep = k < record_first and on_recorded is not None
+        result = run_episode(env, policy, s, env_id=env_id, keep_world=keep)
+        if keep:
+            on_recorded(result, env.state()[0] > 0)
+        rows.extend(result.rows())
     return pa.Table.from_pylist(rows)
+
+
+def run_methods(
+    env_id: str, seed: int, methods: list[str], overrides: dict[str, Any] | None = None
+) -> tuple[np.ndarray, dict[str, EpisodeResult]]:
+    """The same (env id, seed) episode played by each method, world kept for recordings.
+
+    Returns:
+        ``(static obstacles, {method: result})``.
+    """
+    results = {}
+    obstacles = None
+    for method in methods:
+        env = make(env_id, **(overrides or {}))
+        results[method] = run_episode(env, make_policy(method), seed, env_id, keep_world=True)
+        obstacles = env.state()[0] > 0
+    return obstacles, results
 
 
 def write_parquet(table: pa.Table, path: str | Path) -> Path:
@@ -134,17 +166,6 @@ def write_parquet(table: pa.Table, path: str | Path) -> Path:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
-    return path
-
-
-def check_writable(path: str | Path) -> Path:
-    """Fail early, before any episode runs, if ``path`` cannot be written."""
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    if path.is_dir():
-        raise ValueError(f"--out {path} is a folder: give a file name such as results.parquet")
-    if folder.exists() and not os.access(folder, os.W_OK):
-        raise ValueError(f"cannot write {path}: the folder {folder} is not writable")
     return path
 
 

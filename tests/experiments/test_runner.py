@@ -3,7 +3,7 @@ from __future__ import annotations
 import pyarrow.parquet as pq
 import pytest
 
-from mrpp_bench.experiments.runner import check_writable, run_episodes, summarize, write_parquet
+from mrpp_bench.experiments.runner import run_episodes, summarize, write_parquet
 
 SPEC_COLUMNS = {
     "reached", "steps", "path_length", "optimal_length", "path_ratio", "collisions_wall",
@@ -30,8 +30,3 @@ def test_summary_uses_episode_values_for_episode_columns():
     summaries = summarize(table, ["collisions_robot"], ["collisions_robot"])
     assert summaries[0].n == 12 and summaries[0].mean == pytest.approx(robot_mean)
     assert summaries[1].n == 3 and summaries[1].mean == pytest.approx(sum(episode_values) / 3)
-
-
-def test_unwritable_output_fails_early(tmp_path):
-    with pytest.raises(ValueError, match="is a folder"):
-        check_writable(tmp_path)

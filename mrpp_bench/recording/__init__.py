@@ -1,0 +1,1 @@
+"""Rerun recordings and matplotlib figures of episodes (optional extra `record`)."""

@@ -213,9 +213,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         path = write_parquet(table, args.out)
         print(f"wrote {table.num_rows} robot rows to {path}")
     if args.record_first:
-        print(
-            f"recorded the first {min(args.record_first, args.episodes)} episodes in {args.record_dir}"
-        )
+        count = min(args.record_first, args.episodes)
+        print(f"recorded the first {count} episodes in {args.record_dir}")
     return 0
 
 

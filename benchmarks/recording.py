@@ -41,7 +41,9 @@ def serpentine_files(folder: Path) -> tuple[Path, Path]:
             gap = WIDTH - 1 if (r // 2) % 2 == 0 else 0  # alternate the gap's side
             rows.append("".join("." if c == gap else "@" for c in range(WIDTH)))
     map_path = folder / "serpentine.map"
-    map_path.write_text(f"type octile\nheight {HEIGHT}\nwidth {WIDTH}\nmap\n" + "\n".join(rows) + "\n")
+    map_path.write_text(
+        f"type octile\nheight {HEIGHT}\nwidth {WIDTH}\nmap\n" + "\n".join(rows) + "\n"
+    )
     scen = ["version 1"]
     for k in range(4):  # starts (x=k, y=bottom row), goal (x=W-1, y=0)
         scen.append(f"0\tserpentine.map\t{WIDTH}\t{HEIGHT}\t{k}\t{HEIGHT - 1}\t{WIDTH - 1}\t0\t0")
@@ -122,8 +124,10 @@ def main() -> None:
         print(f"{'run it keeping the world for the recording':<44}{keep_ms:>10.1f} ms")
         print(f"{'write the recording (send_columns)':<44}{write_ms:>10.1f} ms")
         print(f"{'write the same data row by row (log)':<44}{rows_ms:>10.1f} ms")
-        print(f"recording / episode: {write_ms / run_ms:.2f}x   row-by-row / batched: "
-              f"{rows_ms / write_ms:.1f}x")
+        print(
+            f"recording / episode: {write_ms / run_ms:.2f}x   row-by-row / batched: "
+            f"{rows_ms / write_ms:.1f}x"
+        )
 
 
 if __name__ == "__main__":

@@ -135,15 +135,21 @@ def _require_record_extra() -> None:
         ) from err
 
 
-def _cmd_record(args: argparse.Namespace) -> int:
+def _play_methods(args: argparse.Namespace, suffix: str):
+    """Check the output path, then play the (env, seed) episode with every method."""
     methods = _parse_methods(args.methods)
-    out = _check_output_file(args.output, ".rrd")
+    out = _check_output_file(args.output, suffix)
     _require_record_extra()
     from mrpp_bench.experiments.runner import run_methods
-    from mrpp_bench.recording.rerun_recording import write_recording
 
     obstacles, results = run_methods(args.env, args.seed, methods, dict(args.set or []))
-    traces = {method: result.trace for method, result in results.items()}
+    return out, obstacles, results, {method: r.trace for method, r in results.items()}
+
+
+def _cmd_record(args: argparse.Namespace) -> int:
+    out, obstacles, results, traces = _play_methods(args, ".rrd")
+    from mrpp_bench.recording.rerun_recording import write_recording
+
     write_recording(out, args.env, args.seed, obstacles, traces)
     for method, result in results.items():
         e = result.episode
@@ -156,14 +162,9 @@ def _cmd_record(args: argparse.Namespace) -> int:
 
 
 def _cmd_figure(args: argparse.Namespace) -> int:
-    methods = _parse_methods(args.methods)
-    out = _check_output_file(args.output, ".png")
-    _require_record_extra()
-    from mrpp_bench.experiments.runner import run_methods
+    out, obstacles, _, traces = _play_methods(args, ".png")
     from mrpp_bench.recording.figures import draw_figure
 
-    obstacles, results = run_methods(args.env, args.seed, methods, dict(args.set or []))
-    traces = {method: result.trace for method, result in results.items()}
     draw_figure(out, f"{args.env}  seed {args.seed}", obstacles, traces)
     print(f"wrote {out}")
     return 0

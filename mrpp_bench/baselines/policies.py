@@ -132,7 +132,13 @@ class AStarPolicy(_PlannerBase):
         super().__init__()
         self.connectivity = connectivity
 
-    def reset(self, env, observations, infos, seed=None) -> None:
+    def reset(
+        self,
+        env: Any,
+        observations: dict[str, Any],
+        infos: dict[str, dict],
+        seed: int | None = None,
+    ) -> None:
         state = self._begin(env, infos)
         self._static = state[0] > 0
         self._paths: dict[str, list[tuple[int, int]]] = {}
@@ -146,7 +152,7 @@ class AStarPolicy(_PlannerBase):
         self._pending[agent] = result.expanded
         self.stats[agent].expansions += result.expansions
 
-    def act(self, observations, infos) -> dict[str, int]:
+    def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
         agents = self._env.agents
         wanted = {}
         for agent in agents:
@@ -180,7 +186,13 @@ class DStarLitePolicy(_PlannerBase):
         seen[info["cell"]] = False
         return seen
 
-    def reset(self, env, observations, infos, seed=None) -> None:
+    def reset(
+        self,
+        env: Any,
+        observations: dict[str, Any],
+        infos: dict[str, dict],
+        seed: int | None = None,
+    ) -> None:
         state = self._begin(env, infos)
         self._planners: dict[str, DStarLite] = {}
         self._known: dict[str, np.ndarray] = {}
@@ -196,7 +208,7 @@ class DStarLitePolicy(_PlannerBase):
             self._pending[agent] = planner.last_searched
             self.stats[agent].expansions = planner.expansions
 
-    def act(self, observations, infos) -> dict[str, int]:
+    def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
         state = self._env.state()
         wanted: dict[str, tuple[int, int]] = {}
         for agent in self._env.agents:
@@ -241,7 +253,13 @@ class PrioritizedPolicy(_PlannerBase):
 
     name = "prioritized"
 
-    def reset(self, env, observations, infos, seed=None) -> None:
+    def reset(
+        self,
+        env: Any,
+        observations: dict[str, Any],
+        infos: dict[str, dict],
+        seed: int | None = None,
+    ) -> None:
         state = self._begin(env, infos)
         self._static = state[0] > 0
         config = env.unwrapped.config
@@ -283,7 +301,7 @@ class PrioritizedPolicy(_PlannerBase):
         path = self._paths[agent]
         return path[min(t, len(path) - 1)] if path else cell
 
-    def act(self, observations, infos) -> dict[str, int]:
+    def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
         agents = list(self._env.agents)
         off_schedule = any(
             self._scheduled(a, self._t, infos[a]["cell"]) != infos[a]["cell"] for a in agents
@@ -311,11 +329,17 @@ class RandomPolicy(_PlannerBase):
 
     name = "random"
 
-    def reset(self, env, observations, infos, seed=None) -> None:
+    def reset(
+        self,
+        env: Any,
+        observations: dict[str, Any],
+        infos: dict[str, dict],
+        seed: int | None = None,
+    ) -> None:
         self._begin(env, infos)
         self._rng = np.random.default_rng(seed)
 
-    def act(self, observations, infos) -> dict[str, int]:
+    def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
         agents = self._env.agents
         draws = self._rng.integers(0, 5, size=len(agents)).tolist()
         return dict(zip(agents, draws, strict=True))

@@ -23,7 +23,8 @@ from mrpp_bench.core.world import (
 
 NUM_ACTIONS = 5
 ROBOT_SYMBOLS = "0123456789abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ"
-_PALETTE = np.array(
+#: Robot colours (RGB), cycled by robot index; recordings and figures use the same.
+ROBOT_PALETTE = np.array(
     [
         [31, 119, 180],
         [214, 39, 40],
@@ -326,7 +327,9 @@ class MultiRobotGridEnv(ParallelEnv):
         if len(world.moving_positions):
             image[world.moving_positions[:, 0], world.moving_positions[:, 1]] = (255, 127, 14)
         on = np.flatnonzero(world.on_grid)
-        image[world.positions[on, 0], world.positions[on, 1]] = _PALETTE[on % len(_PALETTE)]
+        image[world.positions[on, 0], world.positions[on, 1]] = ROBOT_PALETTE[
+            on % len(ROBOT_PALETTE)
+        ]
         return np.repeat(np.repeat(image, cell_px, axis=0), cell_px, axis=1)
 
     def close(self) -> None:

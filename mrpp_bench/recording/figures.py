@@ -15,9 +15,8 @@ import numpy as np
 from matplotlib.colors import ListedColormap
 
 from mrpp_bench.core.metrics import EpisodeTrace, episode_metrics
+from mrpp_bench.envs.mrpp_env import ROBOT_PALETTE
 from mrpp_bench.recording.rerun_recording import search_area_by_step
-
-_ROBOT_COLORS = ["#1f77b4", "#d62728", "#9467bd", "#17becf", "#e377c2", "#8c564b", "#bcbd22"]
 
 
 def draw_figure(
@@ -57,9 +56,9 @@ def draw_figure(
                 ax.scatter(tracks[:, 1], tracks[:, 0], s=4, c="#ff7f0e", alpha=0.4, linewidths=0)
         for i, robot in enumerate(trace.robots.values()):
             cells = np.array(robot.cells)
-            color = _ROBOT_COLORS[i % len(_ROBOT_COLORS)]
+            color = ROBOT_PALETTE[i % len(ROBOT_PALETTE)] / 255.0
             ax.plot(cells[:, 1], cells[:, 0], color=color, linewidth=1.6)
-            ax.scatter([cells[0, 1]], [cells[0, 0]], s=40, color=color, edgecolors="k", zorder=3)
+            ax.scatter([cells[0, 1]], [cells[0, 0]], s=40, color=[color], edgecolors="k", zorder=3)
         goals = np.array([robot.goal for robot in trace.robots.values()])
         ax.scatter(
             goals[:, 1], goals[:, 0], marker="*", s=140, c="#2ca02c", edgecolors="k", zorder=4

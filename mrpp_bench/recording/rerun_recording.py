@@ -28,22 +28,10 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from mrpp_bench.core.metrics import EpisodeTrace, episode_metrics, robot_metrics
+from mrpp_bench.envs.mrpp_env import ROBOT_PALETTE
 
 APPLICATION_ID = "mrpp-bench"
 TIMELINE = "step"
-_PALETTE = np.array(
-    [
-        [31, 119, 180],
-        [214, 39, 40],
-        [148, 103, 189],
-        [23, 190, 207],
-        [227, 119, 194],
-        [140, 86, 75],
-        [188, 189, 34],
-        [127, 127, 127],
-    ],
-    dtype=np.uint8,
-)
 _MAP_CLASSES = [(0, "free", (245, 245, 245)), (1, "static obstacle", (60, 60, 60))]
 _MASK_CLASSES = [(0, "not searched", (0, 0, 0, 0)), (1, "searched", (255, 200, 0, 110))]
 
@@ -146,7 +134,7 @@ def _log_method(
     for i, (agent, robot) in enumerate(trace.robots.items()):
         cells = np.array(robot.cells, dtype=np.int64)
         steps = np.arange(len(cells))
-        color = _PALETTE[i % len(_PALETTE)]
+        color = ROBOT_PALETTE[i % len(ROBOT_PALETTE)]
         rec.send_columns(
             f"{root}/robots/{agent}",
             indexes=[rr.TimeColumn(TIMELINE, sequence=steps)],

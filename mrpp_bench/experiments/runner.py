@@ -8,8 +8,6 @@ columns alongside; ``write_parquet`` writes it atomically.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -21,6 +19,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from mrpp_bench.baselines.policies import Policy, make_policy
+from mrpp_bench.core.files import atomic_output
 from mrpp_bench.core.metrics import (
     EpisodeMetrics,
     EpisodeTrace,
@@ -156,17 +155,9 @@ def run_methods(
 
 def write_parquet(table: pa.Table, path: str | Path) -> Path:
     """Write ``table`` to ``path`` atomically (a temporary file in the same folder, renamed)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
+    with atomic_output(path) as tmp:
         pq.write_table(table, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return Path(path)
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.colors import ListedColormap
 
+from mrpp_bench.core.files import atomic_output
 from mrpp_bench.core.metrics import EpisodeTrace, episode_metrics
 from mrpp_bench.envs.mrpp_env import ROBOT_PALETTE
 from mrpp_bench.recording.rerun_recording import search_area_by_step
@@ -32,8 +33,6 @@ def draw_figure(
     planner expanded or its robots visited), moving obstacles' tracks (orange dots), each robot's
     path (a coloured line from a circle at the start), and the goals (green stars).
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     obstacles = np.asarray(obstacles, dtype=bool)
     height, width = obstacles.shape
     panels = len(traces)
@@ -73,6 +72,7 @@ def draw_figure(
         ax.set_yticks([])
     fig.suptitle(title, fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 0.95))
-    fig.savefig(path, dpi=dpi)
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
     plt.close(fig)
-    return path
+    return Path(path)

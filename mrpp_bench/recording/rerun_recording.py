@@ -27,6 +27,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from mrpp_bench.core.files import atomic_output
 from mrpp_bench.core.metrics import EpisodeTrace, episode_metrics, robot_metrics
 from mrpp_bench.envs.mrpp_env import ROBOT_PALETTE
 
@@ -101,8 +102,18 @@ def write_recording(
         traces: Method name to its episode trace (built with ``keep_world=True`` for moving
             obstacles).
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_output(path) as tmp:
+        _write(tmp, env_id, seed, obstacles, traces)
+    return Path(path)
+
+
+def _write(
+    path: Path,
+    env_id: str,
+    seed: int,
+    obstacles: np.ndarray,
+    traces: Mapping[str, EpisodeTrace],
+) -> None:
     methods = list(traces)
     agents = list(next(iter(traces.values())).robots)
     rec = rr.RecordingStream(
@@ -124,7 +135,6 @@ def write_recording(
         _log_method(rec, method, trace, np.asarray(obstacles).shape)
     rec.flush()
     rec.disconnect()
-    return path
 
 
 def _log_method(

@@ -18,15 +18,15 @@ run: $(STAMP)
 	$(BIN)/mrpp-bench play mrpp/PaperStatic-v0 --seed 0 --render ansi
 
 test: $(STAMP)
-	$(BIN)/ruff check mrpp_bench tests benchmarks
-	$(BIN)/ruff format --check mrpp_bench tests benchmarks
+	$(BIN)/ruff check mrpp_bench tests benchmarks docs
+	$(BIN)/ruff format --check mrpp_bench tests benchmarks docs
 	$(BIN)/python -m pytest -m "not slow" -q
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow -q
 
 lint: $(STAMP)
-	$(BIN)/ruff check mrpp_bench tests benchmarks
+	$(BIN)/ruff check mrpp_bench tests benchmarks docs
 
 format: $(STAMP)
 	$(BIN)/ruff format mrpp_bench tests benchmarks

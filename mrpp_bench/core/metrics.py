@@ -234,3 +234,18 @@ def format_robot_metrics(rows: list[RobotMetrics]) -> str:
             f"{m.collisions_robot:>8}{m.cells_visited:>8}{m.expansions:>8}{m.replans:>7}"
         )
     return "\n".join(lines)
+
+
+def situation_class(map_has_obstacles: bool, learned: EpisodeMetrics, astar: EpisodeMetrics) -> int:
+    """The study's situation class (its Table 3) of a paired learned-vs-A* episode.
+
+    3 if the map has no obstacles; else 4 if the mean path lengths are equal; else 1 if the
+    learned search range is below 90% of A*'s; else 2.
+    """
+    if not map_has_obstacles:
+        return 3
+    if math.isclose(learned.mean_path_length, astar.mean_path_length):
+        return 4
+    if learned.search_range < 0.9 * astar.search_range:
+        return 1
+    return 2

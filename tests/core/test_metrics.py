@@ -88,3 +88,16 @@ def test_learned_policy_search_range_is_its_visited_cells():
     episode = episode_metrics(trace)
     assert episode.search_range == episode.search_range_visited == 2
     assert episode.search_range_planner == 0
+
+
+def test_situation_classes():
+    from dataclasses import replace
+
+    from mrpp_bench.core.metrics import situation_class
+
+    base = episode_metrics(two_robot_trace())
+    astar = replace(base, search_range=100, mean_path_length=30.0)
+    assert situation_class(False, replace(astar, search_range=10), astar) == 3
+    assert situation_class(True, replace(astar, search_range=10), astar) == 4
+    assert situation_class(True, replace(astar, search_range=89, mean_path_length=31.0), astar) == 1
+    assert situation_class(True, replace(astar, search_range=90, mean_path_length=31.0), astar) == 2

@@ -29,8 +29,8 @@ lint: $(STAMP)
 	$(BIN)/ruff check mrpp_bench tests benchmarks docs
 
 format: $(STAMP)
-	$(BIN)/ruff format mrpp_bench tests benchmarks
-	$(BIN)/ruff check --fix mrpp_bench tests benchmarks
+	$(BIN)/ruff format mrpp_bench tests benchmarks docs
+	$(BIN)/ruff check --fix mrpp_bench tests benchmarks docs
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/env_throughput.py

@@ -6,11 +6,12 @@ from hypothesis import strategies as st
 
 from mrpp_bench.baselines import prioritized_plan
 from mrpp_bench.core import load_ascii_map
+from mrpp_bench.core.search import bfs_distances
 
 
 def conflicts(paths, remove_on_goal=True):
     """Vertex and swap conflicts of timed paths; a removed robot leaves after its last step."""
-    horizon = max(len(p) for p in paths)
+    horizon = max((len(p) for p in paths), default=0)
     found = []
     for t in range(horizon):
         where = {}
@@ -32,23 +33,23 @@ def conflicts(paths, remove_on_goal=True):
     return found
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=80, deadline=None)
 @given(
     seed=st.integers(0, 2**32 - 1),
     robots=st.integers(1, 6),
     height=st.integers(4, 10),
     width=st.integers(4, 12),
+    density=st.sampled_from([0.0, 0.1, 0.2]),
 )
-def test_plans_are_conflict_free_and_reach_every_goal(seed, robots, height, width):
+def test_plans_are_conflict_free_and_valid(seed, robots, height, width, density):
     rng = np.random.default_rng(seed)
-    # Sparse obstacles on an open border keep instances solvable for prioritized planning.
-    obstacles = rng.random((height, width)) < 0.1
-    obstacles[[0, -1], :] = False
-    obstacles[:, [0, -1]] = False
+    obstacles = rng.random((height, width)) < density
     free = np.argwhere(~obstacles)
+    if len(free) < 2 * robots:
+        return
     picks = rng.choice(len(free), size=2 * robots, replace=False)
     starts, goals = free[picks[:robots]], free[picks[robots:]]
-    result = prioritized_plan(obstacles, starts, goals, remove_on_goal=True, horizon=200)
+    result = prioritized_plan(obstacles, starts, goals, remove_on_goal=True, horizon=100)
     paths = [[tuple(c) for c in plan.path.tolist()] for plan in result.plans if plan.found]
     assert not conflicts(paths)
     for plan, start, goal in zip(result.plans, starts.tolist(), goals.tolist(), strict=True):
@@ -59,8 +60,13 @@ def test_plans_are_conflict_free_and_reach_every_goal(seed, robots, height, widt
             assert not obstacles[plan.path[:, 0], plan.path[:, 1]].any()
             # Arriving ends a robot's episode: it never passes its goal before the end.
             assert (plan.path[:-1] != goal).any(axis=1).all()
-    # On open-bordered sparse maps with few robots every robot gets a plan.
-    assert result.success
+    # The first robot plans around nobody: it fails only if its goal is walled off.
+    reachable = bfs_distances(obstacles, tuple(goals[0]))[tuple(starts[0])] >= 0
+    assert result.plans[0].found == reachable
+    # Prioritized planning is incomplete in crowds, but two robots on an open map always
+    # succeed: the second can always step aside from the first one's single path.
+    if density == 0.0 and robots <= 2:
+        assert result.success
 
 
 def test_corridor_swap_is_solved_with_a_siding():

@@ -227,7 +227,8 @@ class DStarLitePolicy(_PlannerBase):
                 stats = self.stats[agent]
                 stats.replans += 1
                 stats.expansions += planner.expansions - before
-                searched = planner.last_searched
+                # Keep the cells of a plan made at reset that no act reported yet.
+                searched = np.concatenate([searched, planner.last_searched])
                 path = [tuple(p) for p in planner.path().tolist()]
                 old = self._paths[agent]
                 remainder = old[old.index(cell) :] if cell in old else []

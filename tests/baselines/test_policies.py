@@ -87,3 +87,14 @@ def test_searched_cells_match_expansions_for_astar():
     for agent, robot in result.trace.robots.items():
         searched = np.concatenate(robot.searched_per_step)
         assert len(searched) == robot.expansions, agent
+
+
+def test_dstar_lite_reports_its_reset_plan_in_the_first_step():
+    env = mrpp_bench.make("mrpp/PaperDynamic-v0")
+    observations, infos = env.reset(seed=2)
+    policy = make_policy("dstar_lite")
+    policy.reset(env, observations, infos, 2)
+    at_reset = {agent: len(policy._pending[agent]) for agent in infos}
+    policy.act(observations, infos)
+    for agent in infos:
+        assert len(policy.searched[agent]) >= at_reset[agent] > 0

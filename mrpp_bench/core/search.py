@@ -1,10 +1,12 @@
-"""Compiled breadth-first searches on 4-connected grids: distances and connected components.
+"""Compiled grid searches: BFS distances, connected components, and the A* loop.
 
 The world needs these at every reset (reachability of goals and the optimal length L*), so they are
 compiled with numba; a reset of 64 robots on 64x64 runs 64 searches.
 """
 
 from __future__ import annotations
+
+import math
 
 import numba
 import numpy as np
@@ -14,6 +16,9 @@ UNREACHABLE = -1
 
 _DR = np.array([-1, 1, 0, 0], dtype=np.int64)
 _DC = np.array([0, 0, -1, 1], dtype=np.int64)
+# With diagonals: the four orthogonal moves first, then the diagonals.
+_DR8 = np.array([-1, 1, 0, 0, -1, -1, 1, 1], dtype=np.int64)
+_DC8 = np.array([0, 0, -1, 1, -1, 1, -1, 1], dtype=np.int64)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -70,83 +75,140 @@ def _label(obstacles: np.ndarray, labels: np.ndarray) -> int:
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _heap_push(heap: np.ndarray, size: int, key: int) -> int:
-    i = size
-    heap[i] = key
-    while i > 0:
-        parent = (i - 1) >> 1
-        if heap[parent] <= key:
-            break
-        heap[i] = heap[parent]
-        i = parent
-    heap[i] = key
-    return size + 1
+def _less(f1: float, g1: float, c1: int, f2: float, g2: float, c2: int) -> bool:
+    # Smaller f first; on equal f the larger g; then the lower cell index.
+    if f1 != f2:
+        return f1 < f2
+    if g1 != g2:
+        return g1 > g2
+    return c1 < c2
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _heap_pop(heap: np.ndarray, size: int) -> tuple[int, int]:
-    top = heap[0]
-    size -= 1
-    last = heap[size]
-    i = 0
+def _heuristic(dr: int, dc: int, diagonal: bool) -> float:
+    if diagonal:
+        return max(dr, dc) + (math.sqrt(2.0) - 1.0) * min(dr, dc)
+    return float(dr + dc)
+
+
+@numba.njit(cache=True, nogil=True)
+def astar_kernel(obstacles, start, goal, diagonal, parent, expanded):
+    """A* from flat cell ``start`` to ``goal``: 4-connected (Manhattan) or, with ``diagonal``,
+    8-connected with octile costs and no corner cutting. Ties on f go to the larger g, then the
+    lower cell index. Writes parents and the expanded cells in order (an expansion is a
+    non-stale pop, goal included); returns ``(cost, expansions)``, cost ``inf`` if unreachable.
+    """
+    height, width = obstacles.shape
+    cells = height * width
+    g = np.full(cells, np.inf)
+    closed = np.zeros(cells, dtype=np.bool_)
+    cap = 8 * cells + 8
+    heap_f = np.empty(cap)
+    heap_g = np.empty(cap)
+    heap_c = np.empty(cap, dtype=np.int64)
+    gr, gc = goal // width, goal % width
+    sqrt2 = math.sqrt(2.0)
+    moves = 8 if diagonal else 4
+
+    g[start] = 0.0
+    parent[start] = -1
+    sr, sc = start // width, start % width
+    h0 = _heuristic(abs(sr - gr), abs(sc - gc), diagonal)
+    heap_f[0], heap_g[0], heap_c[0] = h0, 0.0, start
+    size = 1
+    count = 0
+    while size > 0:
+        # pop
+        g_top, cell = heap_g[0], heap_c[0]
+        size -= 1
+        lf, lg, lc = heap_f[size], heap_g[size], heap_c[size]
+        i = 0
+        while True:
+            child = 2 * i + 1
+            if child >= size:
+                break
+            if child + 1 < size and _less(
+                heap_f[child + 1],
+                heap_g[child + 1],
+                heap_c[child + 1],
+                heap_f[child],
+                heap_g[child],
+                heap_c[child],
+            ):
+                child += 1
+            if not _less(heap_f[child], heap_g[child], heap_c[child], lf, lg, lc):
+                break
+            heap_f[i], heap_g[i], heap_c[i] = heap_f[child], heap_g[child], heap_c[child]
+            i = child
+        if size > 0:
+            heap_f[i], heap_g[i], heap_c[i] = lf, lg, lc
+        if closed[cell] or g_top > g[cell]:
+            continue  # stale entry
+        closed[cell] = True
+        expanded[count] = cell
+        count += 1
+        if cell == goal:
+            return g[cell], count
+        r, c = cell // width, cell % width
+        for k in range(moves):
+            nr, nc = r + _DR8[k], c + _DC8[k]
+            if nr < 0 or nr >= height or nc < 0 or nc >= width or obstacles[nr, nc]:
+                continue
+            if k >= 4:
+                # No corner cutting: both orthogonal cells must be free.
+                if obstacles[r, nc] or obstacles[nr, c]:
+                    continue
+                ng = g_top + sqrt2
+            else:
+                ng = g_top + 1.0
+            n = nr * width + nc
+            if closed[n] or ng >= g[n]:
+                continue
+            g[n] = ng
+            parent[n] = cell
+            h = _heuristic(abs(nr - gr), abs(nc - gc), diagonal)
+            # push
+            f = ng + h
+            j = size
+            size += 1
+            while j > 0:
+                p = (j - 1) >> 1
+                if not _less(f, ng, n, heap_f[p], heap_g[p], heap_c[p]):
+                    break
+                heap_f[j], heap_g[j], heap_c[j] = heap_f[p], heap_g[p], heap_c[p]
+                j = p
+            heap_f[j], heap_g[j], heap_c[j] = f, ng, n
+    return np.inf, count
+
+
+@numba.njit(cache=True, nogil=True)
+def reconstruct_path(parent, start, goal, out):
+    """Write the path goal -> start backwards into ``out`` and return its length."""
+    length = 0
+    cell = goal
     while True:
-        child = 2 * i + 1
-        if child >= size:
+        out[length] = cell
+        length += 1
+        if cell == start:
             break
-        if child + 1 < size and heap[child + 1] < heap[child]:
-            child += 1
-        if heap[child] >= last:
-            break
-        heap[i] = heap[child]
-        i = child
-    if size > 0:
-        heap[i] = last
-    return top, size
+        cell = parent[cell]
+    out[:length] = out[:length][::-1].copy()
+    return length
 
 
 @numba.njit(cache=True, nogil=True)
 def _pair_lengths(obstacles: np.ndarray, starts: np.ndarray, goals: np.ndarray, out: np.ndarray):
-    """A* (Manhattan, ties towards larger g) from each start to its goal; -1 if unreachable."""
-    height, width = obstacles.shape
-    cells = height * width
-    g = np.empty(cells, dtype=np.int64)
-    seen = np.zeros(cells, dtype=np.int32)  # search stamp: g is valid for this search
-    closed = np.zeros(cells, dtype=np.int32)
-    heap = np.empty(4 * cells + 4, dtype=np.int64)
-    # key = (f * (cells + 1) + (cells - g)) * cells + cell: smallest f, then largest g.
+    width = obstacles.shape[1]
+    parent = np.empty(obstacles.size, dtype=np.int64)
+    expanded = np.empty(obstacles.size, dtype=np.int64)
     for p in range(starts.shape[0]):
-        sr, sc, gr, gc = starts[p, 0], starts[p, 1], goals[p, 0], goals[p, 1]
         out[p] = -1
+        sr, sc, gr, gc = starts[p, 0], starts[p, 1], goals[p, 0], goals[p, 1]
         if obstacles[sr, sc] or obstacles[gr, gc]:
             continue
-        mark = p + 1
-        start, goal = sr * width + sc, gr * width + gc
-        g[start] = 0
-        seen[start] = mark
-        f0 = abs(sr - gr) + abs(sc - gc)
-        size = _heap_push(heap, 0, (f0 * (cells + 1) + cells) * cells + start)
-        while size > 0:
-            key, size = _heap_pop(heap, size)
-            cell = key % cells
-            if closed[cell] == mark:
-                continue  # stale entry
-            closed[cell] = mark
-            if cell == goal:
-                out[p] = g[cell]
-                break
-            r, c = cell // width, cell % width
-            ng = g[cell] + 1
-            for k in range(4):
-                nr, nc = r + _DR[k], c + _DC[k]
-                if nr < 0 or nr >= height or nc < 0 or nc >= width or obstacles[nr, nc]:
-                    continue
-                n = nr * width + nc
-                if closed[n] == mark or (seen[n] == mark and g[n] <= ng):
-                    continue
-                seen[n] = mark
-                g[n] = ng
-                f = ng + abs(nr - gr) + abs(nc - gc)
-                size = _heap_push(heap, size, (f * (cells + 1) + (cells - ng)) * cells + n)
+        cost, _ = astar_kernel(obstacles, sr * width + sc, gr * width + gc, False, parent, expanded)
+        if cost < np.inf:
+            out[p] = int(cost)
 
 
 def pair_distances(obstacles: np.ndarray, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:

@@ -21,11 +21,11 @@ import rerun as rr
 
 import mrpp_bench
 from mrpp_bench.baselines import make_policy
+from mrpp_bench.core.metrics import search_area_by_step
 from mrpp_bench.experiments.runner import run_episode
 from mrpp_bench.recording.rerun_recording import (
     APPLICATION_ID,
     recording_id,
-    search_area_by_step,
     write_recording,
 )
 

@@ -219,6 +219,29 @@ def episode_metrics(trace: EpisodeTrace) -> EpisodeMetrics:
     )
 
 
+def search_area_by_step(trace: EpisodeTrace) -> list[np.ndarray]:
+    """Cells that join the search area (planner-searched or visited) at each step ``0..T``.
+
+    Their total count is the episode's ``search_range``; recordings and figures draw them.
+    """
+    seen: set[tuple[int, int]] = set()
+    new_by_step: list[np.ndarray] = []
+    for t in range(trace.length + 1):
+        fresh = []
+        for robot in trace.robots.values():
+            candidates = []
+            if t < len(robot.cells):
+                candidates.append(robot.cells[t])
+            if t < len(robot.searched_per_step):
+                candidates.extend(map(tuple, robot.searched_per_step[t].tolist()))
+            for cell in candidates:
+                if cell not in seen:
+                    seen.add(cell)
+                    fresh.append(cell)
+        new_by_step.append(np.array(fresh, dtype=np.int64).reshape(-1, 2))
+    return new_by_step
+
+
 def format_robot_metrics(rows: list[RobotMetrics]) -> str:
     """A plain-text table of per-robot metrics."""
     header = (

@@ -15,9 +15,8 @@ import numpy as np
 from matplotlib.colors import ListedColormap
 
 from mrpp_bench.core.files import atomic_output
-from mrpp_bench.core.metrics import EpisodeTrace, episode_metrics
+from mrpp_bench.core.metrics import EpisodeTrace, episode_metrics, search_area_by_step
 from mrpp_bench.envs.mrpp_env import ROBOT_PALETTE
-from mrpp_bench.recording.rerun_recording import search_area_by_step
 
 
 def draw_figure(

@@ -28,7 +28,12 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from mrpp_bench.core.files import atomic_output
-from mrpp_bench.core.metrics import EpisodeTrace, episode_metrics, robot_metrics
+from mrpp_bench.core.metrics import (
+    EpisodeTrace,
+    episode_metrics,
+    robot_metrics,
+    search_area_by_step,
+)
 from mrpp_bench.envs.mrpp_env import ROBOT_PALETTE
 
 APPLICATION_ID = "mrpp-bench"
@@ -187,26 +192,6 @@ def _log_method(
         )
     _log_search(rec, root, trace, shape)
     _log_metrics(rec, root, trace)
-
-
-def search_area_by_step(trace: EpisodeTrace) -> list[np.ndarray]:
-    """Cells that join the search area (planner-searched or visited) at each step ``0..T``."""
-    seen: set[tuple[int, int]] = set()
-    new_by_step: list[np.ndarray] = []
-    for t in range(trace.length + 1):
-        fresh = []
-        for robot in trace.robots.values():
-            candidates = []
-            if t < len(robot.cells):
-                candidates.append(robot.cells[t])
-            if t < len(robot.searched_per_step):
-                candidates.extend(map(tuple, robot.searched_per_step[t].tolist()))
-            for cell in candidates:
-                if cell not in seen:
-                    seen.add(cell)
-                    fresh.append(cell)
-        new_by_step.append(np.array(fresh, dtype=np.int64).reshape(-1, 2))
-    return new_by_step
 
 
 def _log_search(rec: rr.RecordingStream, root: str, trace: EpisodeTrace, shape) -> None:

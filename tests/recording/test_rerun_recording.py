@@ -14,11 +14,11 @@ from rerun.chunk import RrdReader
 
 from mrpp_bench.baselines import make_policy
 from mrpp_bench.cli import main
+from mrpp_bench.core.metrics import search_area_by_step
 from mrpp_bench.experiments.runner import run_episode, run_methods
 from mrpp_bench.recording.rerun_recording import (
     APPLICATION_ID,
     recording_id,
-    search_area_by_step,
     write_recording,
 )
 

@@ -83,7 +83,15 @@ class _PlannerBase:
         self._action_set = env.unwrapped.config.action_set
         self.stats = {agent: PlannerStats() for agent in infos}
         self.searched = {agent: _EMPTY for agent in infos}
+        # Cells searched by plans made outside act (at reset or on a replan) and not yet
+        # reported in ``searched``.
+        self._pending: dict[str, np.ndarray] = {}
         return env.state()
+
+    def _report(self, agent: str, *searched_now: np.ndarray) -> None:
+        """Set ``searched[agent]`` for this step: pending cells plus what this act searched."""
+        parts = [self._pending.pop(agent, _EMPTY), *searched_now]
+        self.searched[agent] = parts[0] if len(parts) == 1 else np.concatenate(parts)
 
     def _action(self, info: dict, target: tuple[int, int]) -> int:
         return move_to_action(info["cell"], target, info["heading"], self._action_set)
@@ -142,7 +150,6 @@ class AStarPolicy(_PlannerBase):
         state = self._begin(env, infos)
         self._static = state[0] > 0
         self._paths: dict[str, list[tuple[int, int]]] = {}
-        self._pending: dict[str, np.ndarray] = {}
         for agent, info in infos.items():
             self._plan(agent, info)
 
@@ -163,7 +170,7 @@ class AStarPolicy(_PlannerBase):
                 self.stats[agent].replans += 1
                 self._plan(agent, info)
                 path = self._paths[agent]
-            self.searched[agent] = self._pending.pop(agent, _EMPTY)
+            self._report(agent)
             wanted[agent] = path[min(path.index(cell) + 1, len(path) - 1)] if path else cell
         # The world blocks a robot (obstacle or robot in the way): it waits.
         cells = {agent: infos[agent]["cell"] for agent in agents}
@@ -181,9 +188,15 @@ class DStarLitePolicy(_PlannerBase):
         super().__init__()
         self.connectivity = connectivity
 
-    def _seen(self, state: np.ndarray, info: dict) -> np.ndarray:
-        seen = (state[0] > 0) | (state[1] > 0) | (state[2] > 0)
-        seen[info["cell"]] = False
+    @staticmethod
+    def _occupied(state: np.ndarray) -> np.ndarray:
+        """Static obstacles, moving obstacles and robots: what every robot sees this step."""
+        return (state[0] > 0) | (state[1] > 0) | (state[2] > 0)
+
+    @staticmethod
+    def _seen(occupied: np.ndarray, cell: tuple[int, int]) -> np.ndarray:
+        seen = occupied.copy()
+        seen[cell] = False  # a robot is not an obstacle to itself
         return seen
 
     def reset(
@@ -197,9 +210,9 @@ class DStarLitePolicy(_PlannerBase):
         self._planners: dict[str, DStarLite] = {}
         self._known: dict[str, np.ndarray] = {}
         self._paths: dict[str, list[tuple[int, int]]] = {}
-        self._pending: dict[str, np.ndarray] = {}
+        occupied = self._occupied(state)
         for agent, info in infos.items():
-            known = self._seen(state, info)
+            known = self._seen(occupied, info["cell"])
             planner = DStarLite(known, info["cell"], info["goal"], self.connectivity)
             planner.plan()
             self._planners[agent] = planner
@@ -210,15 +223,16 @@ class DStarLitePolicy(_PlannerBase):
 
     def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
         state = self._env.state()
+        occupied = self._occupied(state)
         wanted: dict[str, tuple[int, int]] = {}
         for agent in self._env.agents:
             info = infos[agent]
             cell = info["cell"]
             planner = self._planners[agent]
             planner.move_to(cell)
-            seen = self._seen(state, info)
+            seen = self._seen(occupied, cell)
             changed = np.argwhere(seen != self._known[agent])
-            searched = self._pending.pop(agent, _EMPTY)
+            searched_now = _EMPTY
             if len(changed):
                 self._known[agent] = seen
                 planner.update_cells([((r, c), bool(seen[r, c])) for r, c in changed.tolist()])
@@ -227,8 +241,7 @@ class DStarLitePolicy(_PlannerBase):
                 stats = self.stats[agent]
                 stats.replans += 1
                 stats.expansions += planner.expansions - before
-                # Keep the cells of a plan made at reset that no act reported yet.
-                searched = np.concatenate([searched, planner.last_searched])
+                searched_now = planner.last_searched
                 path = [tuple(p) for p in planner.path().tolist()]
                 old = self._paths[agent]
                 remainder = old[old.index(cell) :] if cell in old else []
@@ -237,7 +250,7 @@ class DStarLitePolicy(_PlannerBase):
                 self._paths[agent] = path
             elif cell not in self._paths[agent]:
                 self._paths[agent] = [tuple(p) for p in planner.path().tolist()]
-            self.searched[agent] = searched
+            self._report(agent, searched_now)
             path = self._paths[agent]
             wanted[agent] = cell
             if cell in path and path.index(cell) + 1 < len(path):
@@ -292,7 +305,6 @@ class PrioritizedPolicy(_PlannerBase):
         )
         self._t = 0
         self._paths = {}
-        self._pending = {}
         for agent, plan in zip(agents, result.plans, strict=True):
             self._paths[agent] = [tuple(p) for p in plan.path.tolist()]
             self._pending[agent] = plan.expanded
@@ -316,7 +328,7 @@ class PrioritizedPolicy(_PlannerBase):
         actions = {}
         for agent in agents:
             cell = infos[agent]["cell"]
-            self.searched[agent] = self._pending.pop(agent, _EMPTY)
+            self._report(agent)
             target = self._scheduled(agent, self._t + 1, cell)
             if moving[target]:
                 target = cell  # a moving obstacle is in the way: wait, and replan next step

@@ -95,16 +95,21 @@ def _parse_methods(text: str) -> list[str]:
     return methods
 
 
+def _require_writable(out: Path, what: str) -> None:
+    # The nearest folder that exists is where the missing ones would be created.
+    folder = out
+    while not folder.exists():
+        folder = folder.parent
+    if not os.access(folder, os.W_OK):
+        raise ValueError(f"cannot write {what} {out}: {folder} is not writable")
+
+
 def _check_output_file(path: str, suffix: str) -> Path:
     """Fail before any episode runs if ``path`` cannot be written."""
     out = Path(path)
     if out.is_dir():
         raise ValueError(f"{out} is a folder: give a file name ending in {suffix}")
-    folder = out.parent
-    while not folder.exists():
-        folder = folder.parent
-    if not os.access(folder, os.W_OK):
-        raise ValueError(f"cannot write {out}: {folder} is not writable")
+    _require_writable(out.parent, "into")
     return out
 
 
@@ -112,11 +117,7 @@ def _check_output_dir(path: str) -> Path:
     out = Path(path)
     if out.exists() and not out.is_dir():
         raise ValueError(f"-o {out} is a file: recordings go into a folder")
-    folder = out
-    while not folder.exists():
-        folder = folder.parent
-    if not os.access(folder, os.W_OK):
-        raise ValueError(f"cannot write recordings into {out}: {folder} is not writable")
+    _require_writable(out, "recordings into")
     return out
 
 

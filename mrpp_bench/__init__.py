@@ -8,9 +8,30 @@ from __future__ import annotations
 
 from mrpp_bench.core.config import ConfigError, EnvConfig
 from mrpp_bench.envs import MultiRobotGridEnv, make, register_all, registered_ids
+from mrpp_bench.envs.mrpp_env import (
+    COLLISION_KINDS,
+    HEADING_NAMES,
+    NO_COLLISION,
+    OBSTACLE,
+    ROBOT,
+    WALL,
+)
 
 __version__ = "0.1.0"
 
 register_all()
 
-__all__ = ["ConfigError", "EnvConfig", "MultiRobotGridEnv", "__version__", "make", "registered_ids"]
+__all__ = [
+    "COLLISION_KINDS",
+    "HEADING_NAMES",
+    "NO_COLLISION",
+    "OBSTACLE",
+    "ROBOT",
+    "WALL",
+    "ConfigError",
+    "EnvConfig",
+    "MultiRobotGridEnv",
+    "__version__",
+    "make",
+    "registered_ids",
+]

@@ -21,7 +21,6 @@ from mrpp_bench.baselines.dstar_lite import DStarLite
 from mrpp_bench.baselines.prioritized import prioritized_plan
 from mrpp_bench.baselines.search import astar
 
-_HEADINGS = {"up": 0, "down": 1, "left": 2, "right": 3}
 _OFFSETS = {(-1, 0): 0, (1, 0): 1, (0, -1): 2, (0, 1): 3}
 _TURN_LEFT = (2, 3, 1, 0)
 _TURN_RIGHT = (3, 2, 0, 1)
@@ -52,15 +51,19 @@ class Policy(Protocol):
 
 
 def move_to_action(
-    cell: tuple[int, int], target: tuple[int, int], heading: str, action_set: str
+    cell: tuple[int, int], target: tuple[int, int], heading: int, action_set: str
 ) -> int:
-    """The env action that moves from ``cell`` to the neighbouring ``target`` (or waits)."""
+    """The env action that moves from ``cell`` to the neighbouring ``target`` (or waits).
+
+    ``heading`` is the info code (0 up, 1 down, 2 left, 3 right); it matters for relative
+    actions only.
+    """
     if target == cell:
         return 0 if action_set == "absolute" else 4
     direction = _OFFSETS[(target[0] - cell[0], target[1] - cell[1])]
     if action_set == "absolute":
         return direction + 1
-    h = _HEADINGS[heading]
+    h = int(heading)
     if direction == h:
         return 0
     if direction == _TURN_LEFT[h]:

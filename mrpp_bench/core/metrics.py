@@ -88,8 +88,9 @@ class EpisodeTrace:
             robot.cells.append(tuple(info["cell"]))
             robot.steps = int(info["steps"])
             robot.reached = bool(info["reached"])
-            if info["collided"] is not None:
-                robot.collisions[info["collided"]] += 1
+            kind = int(info["collided"])  # a code: 0 none, else an index into COLLISION_KINDS
+            if kind:
+                robot.collisions[COLLISION_KINDS[kind]] += 1
 
     def set_planner_stats(self, agent: str, expansions: int, replans: int, bypasses: int) -> None:
         """Cumulative planner counters of one robot (0 for learned policies)."""

@@ -28,12 +28,14 @@ from mrpp_bench.core.scenario import Scenario
 #: Directions as (d_row, d_col): 0 up, 1 down, 2 left, 3 right.
 DIRECTIONS = np.array([[-1, 0], [1, 0], [0, -1], [0, 1]], dtype=np.int64)
 DIRECTION_NAMES = ("up", "down", "left", "right")
+#: Heading codes as they appear in ``info["heading"]`` (index into ``DIRECTION_NAMES``).
+HEADING_UP, HEADING_DOWN, HEADING_LEFT, HEADING_RIGHT = 0, 1, 2, 3
 STAY = -1
 TURN_LEFT = np.array([2, 3, 1, 0], dtype=np.int64)
 TURN_RIGHT = np.array([3, 2, 0, 1], dtype=np.int64)
 TURN_BACK = np.array([1, 0, 3, 2], dtype=np.int64)
 
-#: Collision kinds, indexed by the codes in ``StepOutcome.collision``.
+#: Collision kinds, indexed by the codes in ``StepOutcome.collision`` and ``info["collided"]``.
 COLLISION_KINDS: tuple[str | None, ...] = (None, "wall", "obstacle", "robot")
 NO_COLLISION, WALL, OBSTACLE, ROBOT = 0, 1, 2, 3
 

@@ -15,11 +15,28 @@ from mrpp_bench.core.scenario import load_fixed_map, load_scen_cells, sample_sce
 from mrpp_bench.core.world import (
     COLLISION_KINDS,
     DIRECTION_NAMES,
+    NO_COLLISION,
+    OBSTACLE,
+    ROBOT,
     STAY,
+    WALL,
     World,
     direction_to_relative,
     relative_to_direction,
 )
+
+#: Names of the ``info["heading"]`` codes (0 up, 1 down, 2 left, 3 right).
+HEADING_NAMES = DIRECTION_NAMES
+#: Info codes exported with the env (``info["collided"]`` is one of these).
+__all__ = [
+    "COLLISION_KINDS",
+    "HEADING_NAMES",
+    "NO_COLLISION",
+    "OBSTACLE",
+    "ROBOT",
+    "WALL",
+    "MultiRobotGridEnv",
+]
 
 NUM_ACTIONS = 5
 ROBOT_SYMBOLS = "0123456789abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ"
@@ -79,9 +96,11 @@ class MultiRobotGridEnv(ParallelEnv):
         render_mode: ``None``, ``"ansi"`` (text) or ``"rgb_array"`` (8 px per cell).
         **overrides: Config fields to change, e.g. ``num_robots=8``.
 
-    ``info[agent]`` has ``cell``, ``goal`` (``(row, col)`` tuples), ``heading`` (``"up"``, ...),
-    ``steps``, ``optimal_length`` (L*), ``collided`` (``None``, ``"wall"``, ``"obstacle"`` or
-    ``"robot"``) and ``reached``.
+    ``info[agent]`` holds numbers only (so TorchRL's ``PettingZooWrapper`` can make tensors of
+    them): ``cell``, ``goal`` (``(row, col)`` int tuples), ``heading`` (int code: 0 up, 1 down,
+    2 left, 3 right; names in ``HEADING_NAMES``), ``steps``, ``optimal_length`` (L*),
+    ``collided`` (int code: 0 none, 1 wall, 2 obstacle, 3 robot; names in ``COLLISION_KINDS``,
+    constants ``NO_COLLISION``, ``WALL``, ``OBSTACLE``, ``ROBOT``) and ``reached`` (bool).
 
     Version history:
         v0: first release.
@@ -277,10 +296,10 @@ class MultiRobotGridEnv(ParallelEnv):
             names[i]: {
                 "cell": tuple(positions[i]),
                 "goal": tuple(goals[i]),
-                "heading": DIRECTION_NAMES[headings[i]],
+                "heading": headings[i],
                 "steps": steps[i],
                 "optimal_length": optimal[i],
-                "collided": COLLISION_KINDS[kinds[i]],
+                "collided": kinds[i],
                 "reached": reached[i],
             }
             for i in robots.tolist()

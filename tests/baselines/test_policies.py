@@ -12,13 +12,13 @@ from mrpp_bench.experiments.runner import run_episode
 @pytest.mark.parametrize(
     ("target", "heading", "absolute", "relative"),
     [
-        ((4, 5), "up", 0, 4),
-        ((3, 5), "up", 1, 0),
-        ((4, 4), "up", 3, 1),
-        ((4, 6), "up", 4, 2),
-        ((5, 5), "up", 2, 3),
-        ((4, 6), "down", 4, 1),
-        ((3, 5), "right", 1, 1),
+        ((4, 5), 0, 0, 4),
+        ((3, 5), 0, 1, 0),
+        ((4, 4), 0, 3, 1),
+        ((4, 6), 0, 4, 2),
+        ((5, 5), 0, 2, 3),
+        ((4, 6), 1, 4, 1),
+        ((3, 5), 3, 1, 1),
     ],
 )
 def test_move_to_action(target, heading, absolute, relative):

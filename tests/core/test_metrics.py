@@ -7,9 +7,10 @@ import math
 import numpy as np
 
 from mrpp_bench.core.metrics import EpisodeTrace, episode_metrics, robot_metrics
+from mrpp_bench.core.world import ROBOT, WALL
 
 
-def info(cell, goal=(0, 3), steps=0, collided=None, reached=False, optimal=3):
+def info(cell, goal=(0, 3), steps=0, collided=0, reached=False, optimal=3):
     return {
         "cell": cell,
         "goal": goal,
@@ -17,7 +18,7 @@ def info(cell, goal=(0, 3), steps=0, collided=None, reached=False, optimal=3):
         "collided": collided,
         "reached": reached,
         "optimal_length": optimal,
-        "heading": "up",
+        "heading": 0,
     }
 
 
@@ -26,12 +27,12 @@ def two_robot_trace():
     # Step 1: robot_0 moves right, robot_1 is blocked by a wall.
     trace.record_decision({"robot_0": [(0, 0), (0, 1), (0, 2)], "robot_1": [(1, 3), (0, 3)]})
     trace.record(
-        {"robot_0": info((0, 1), steps=1), "robot_1": info((1, 3), steps=1, collided="wall")}
+        {"robot_0": info((0, 1), steps=1), "robot_1": info((1, 3), steps=1, collided=WALL)}
     )
     # Step 2: robot_0 waits (robot collision), robot_1 arrives.
     trace.record(
         {
-            "robot_0": info((0, 1), steps=2, collided="robot"),
+            "robot_0": info((0, 1), steps=2, collided=ROBOT),
             "robot_1": info((0, 3), steps=2, reached=True, optimal=1),
         }
     )

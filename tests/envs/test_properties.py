@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 
 from mrpp_bench.core.config import EnvConfig
 from mrpp_bench.envs import MultiRobotGridEnv
+from mrpp_bench.envs.mrpp_env import HEADING_NAMES
 
 OPPOSITE = {"up": "down", "down": "up", "left": "right", "right": "left"}
 LEFT_OF = {"up": "left", "left": "down", "down": "right", "right": "up"}
@@ -21,7 +22,7 @@ def expected_reward(config, action, before, after):
     """SPEC section 3, written again from the logged infos only."""
     if config.reward == "sparse":
         return 1.0 if after["reached"] else 0.0
-    if after["collided"] is not None:
+    if after["collided"]:
         return -10.0
     if after["reached"]:
         if config.reward == "paper":
@@ -35,7 +36,7 @@ def expected_reward(config, action, before, after):
     elif action == 0:
         relative = 4
     else:
-        heading, move = before["heading"], ABSOLUTE[action]
+        heading, move = HEADING_NAMES[before["heading"]], ABSOLUTE[action]
         if move == heading:
             relative = 0
         elif move == LEFT_OF[heading]:
@@ -117,7 +118,7 @@ def test_world_invariants_and_rewards(config, seed, actions):
             want = expected_reward(config, chosen[agent], infos[agent], new_infos[agent])
             assert math.isclose(rewards[agent], want, abs_tol=1e-9), (agent, rewards[agent], want)
             if (
-                new_infos[agent]["collided"] is None
+                new_infos[agent]["collided"] == 0
                 and new_infos[agent]["cell"] != infos[agent]["cell"]
             ):
                 (r0, c0), (r1, c1) = infos[agent]["cell"], new_infos[agent]["cell"]

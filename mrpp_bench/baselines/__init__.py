@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
+from mrpp_bench.baselines.base import PlannerStats, Policy
 from mrpp_bench.baselines.dstar_lite import DStarLite
 from mrpp_bench.baselines.policies import (
     POLICIES,
     AStarPolicy,
     DStarLitePolicy,
-    PlannerStats,
-    Policy,
     PrioritizedPolicy,
     RandomPolicy,
     make_policy,

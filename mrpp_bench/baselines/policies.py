@@ -12,11 +12,11 @@ set.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
+from mrpp_bench.baselines.base import NO_CELLS, Policy
 from mrpp_bench.baselines.dstar_lite import DStarLite
 from mrpp_bench.baselines.prioritized import prioritized_plan
 from mrpp_bench.baselines.search import astar
@@ -24,30 +24,7 @@ from mrpp_bench.baselines.search import astar
 _OFFSETS = {(-1, 0): 0, (1, 0): 1, (0, -1): 2, (0, 1): 3}
 _TURN_LEFT = (2, 3, 1, 0)
 _TURN_RIGHT = (3, 2, 0, 1)
-_EMPTY = np.zeros((0, 2), dtype=np.int64)
-
-
-@dataclass
-class PlannerStats:
-    """Cumulative planner work of one robot over an episode."""
-
-    expansions: int = 0
-    replans: int = 0
-    bypasses: int = 0
-
-
-class Policy(Protocol):
-    """What every method implements (planners here, learned agents in ``mrpp_bench.agents``)."""
-
-    name: str
-    searched: dict[str, np.ndarray]
-    stats: dict[str, PlannerStats]
-
-    def reset(
-        self, env: Any, observations: dict[str, Any], infos: dict[str, dict], seed: int | None
-    ) -> None: ...
-
-    def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]: ...
+_EMPTY = NO_CELLS
 
 
 def move_to_action(
@@ -73,19 +50,13 @@ def move_to_action(
     return 3
 
 
-class _PlannerBase:
+class _PlannerBase(Policy):
     name = "planner"
 
-    def __init__(self) -> None:
-        self.searched: dict[str, np.ndarray] = {}
-        self.stats: dict[str, PlannerStats] = {}
-        self._env: Any = None
-
     def _begin(self, env: Any, infos: dict[str, dict]) -> np.ndarray:
+        Policy.reset(self, env, {}, infos)
         self._env = env
         self._action_set = env.unwrapped.config.action_set
-        self.stats = {agent: PlannerStats() for agent in infos}
-        self.searched = {agent: _EMPTY for agent in infos}
         # Cells searched by plans made outside act (at reset or on a replan) and not yet
         # reported in ``searched``.
         self._pending: dict[str, np.ndarray] = {}

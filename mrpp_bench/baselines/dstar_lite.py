@@ -255,6 +255,52 @@ def _set_cell(
 
 
 @numba.njit(cache=True, nogil=True)
+def _apply_changes(
+    blocked,
+    width,
+    height,
+    diagonal,
+    cells,
+    values,
+    goal,
+    start,
+    km,
+    g,
+    rhs,
+    key1,
+    key2,
+    in_open,
+    heap,
+    size,
+):
+    """Apply every ``(cells[i], values[i])`` change in one call, one cell at a time."""
+    applied = 0
+    for i in range(cells.shape[0]):
+        if blocked[cells[i]] == values[i]:
+            continue
+        size, heap = _set_cell(
+            blocked,
+            width,
+            height,
+            diagonal,
+            cells[i],
+            values[i],
+            goal,
+            start,
+            km,
+            g,
+            rhs,
+            key1,
+            key2,
+            in_open,
+            heap,
+            size,
+        )
+        applied += 1
+    return applied, size, heap
+
+
+@numba.njit(cache=True, nogil=True)
 def _extract_path(blocked, width, height, diagonal, start, goal, g, out):
     moves = 8 if diagonal else 4
     cur = start
@@ -294,7 +340,8 @@ class DStarLite:
         goal: The goal ``(row, col)``.
         connectivity: 4 (cost 1 per move) or 8 (10 orthogonal, 14 diagonal, no corner cutting).
 
-    Use ``plan()`` once, then per step ``move_to(cell)``, ``update_cells(changes)`` and ``plan()``.
+    Use ``plan()`` once, then per step ``move_to(cell)``, ``update_cells(changes)`` (or
+    ``sync(obstacles)`` with the whole map) and ``plan()``.
     """
 
     def __init__(
@@ -363,46 +410,67 @@ class DStarLite:
         return int(self._counters[1])
 
     def move_to(self, cell: tuple[int, int]) -> None:
-        """The robot is now at ``cell`` (km is updated lazily, when a change comes)."""
+        """The robot is now at ``cell`` (``km`` grows by the move at the next update or plan)."""
         self.start = self._flat(cell, "start")
 
+    def _advance_km(self) -> None:
+        # The start moved since km last grew: add the distance so that every key in OPEN stays a
+        # lower bound of its key from the new start (Koenig and Likhachev, line 36 of Fig. 4).
+        if self.start != self.last:
+            self.km += int(_h(self.width, self.last, self.start, self.diagonal))
+            self.last = self.start
+
     def update_cells(self, changes: list[tuple[tuple[int, int], bool]]) -> int:
-        """Apply ``(cell, blocked)`` changes one at a time; returns how many changed anything."""
-        applied = 0
-        for cell, value in changes:
-            flat, value = self._flat(cell, "cell"), bool(value)
-            if self.blocked[flat] == value:
-                continue
-            if applied == 0:
-                # The start moved since the last change: keys stay lower bounds with km.
-                self.km += int(_h(self.width, self.last, self.start, self.diagonal))
-                self.last = self.start
-            self.size, self._heap = _set_cell(
-                self.blocked,
-                self.width,
-                self.height,
-                self.diagonal,
-                flat,
-                value,
-                self.goal,
-                self.start,
-                self.km,
-                self.g,
-                self.rhs,
-                self.key1,
-                self.key2,
-                self.in_open,
-                self._heap,
-                self.size,
+        """Apply ``(cell, blocked)`` changes; returns how many changed anything."""
+        if not changes:
+            return 0
+        cells = np.array([self._flat(cell, "cell") for cell, _ in changes], dtype=np.int64)
+        values = np.array([bool(value) for _, value in changes], dtype=np.bool_)
+        return self._apply(cells, values)
+
+    def sync(self, obstacles: np.ndarray) -> int:
+        """Make the planner's map equal to ``obstacles`` (Boolean ``(H, W)``) in one compiled
+        call; returns how many cells changed."""
+        grid = np.asarray(obstacles, dtype=np.bool_)
+        if grid.shape != (self.height, self.width):
+            raise ValueError(
+                f"obstacles has shape {grid.shape}, the planner's map is "
+                f"{(self.height, self.width)}"
             )
-            applied += 1
-        return applied
+        flat = grid.ravel()
+        cells = np.flatnonzero(flat != self.blocked)
+        if len(cells) == 0:
+            return 0
+        return self._apply(cells, flat[cells])
+
+    def _apply(self, cells: np.ndarray, values: np.ndarray) -> int:
+        self._advance_km()
+        applied, self.size, self._heap = _apply_changes(
+            self.blocked,
+            self.width,
+            self.height,
+            self.diagonal,
+            cells,
+            values,
+            self.goal,
+            self.start,
+            self.km,
+            self.g,
+            self.rhs,
+            self.key1,
+            self.key2,
+            self.in_open,
+            self._heap,
+            self.size,
+        )
+        return int(applied)
 
     def plan(self) -> float:
         """Bring the search up to date; returns the path cost from the start (``inf`` if none).
 
         The cells expanded by this call are in ``last_searched``.
         """
+        self._advance_km()
         self._call += 1
         self.size, self._heap = _compute(
             self.blocked,

@@ -75,38 +75,193 @@ def coordinate(
     cells: dict[str, tuple[int, int]],
     wanted: dict[str, tuple[int, int]],
     state: np.ndarray,
-) -> dict[str, tuple[int, int]]:
+) -> tuple[dict[str, tuple[int, int]], dict[str, str | None]]:
     """Turn each robot's wanted next cell into a safe one, deciding in agent order.
 
     A robot waits instead if its cell is held by a moving obstacle, already taken by an earlier
     robot's move, a swap with an earlier robot, or held by a robot that is not known to leave
     (an earlier robot that moves away may be followed). This keeps independent single-robot
     planners from meeting head-on in the same free cell forever.
+
+    Returns:
+        ``(targets, blockers)``: the cell each robot goes to, and for each robot made to wait
+        the robot that held or claimed its wanted cell (``None`` for a moving obstacle or when it
+        did not have to wait).
     """
     holder = {cell: agent for agent, cell in cells.items()}
     moving = state[1] > 0
     final: dict[str, tuple[int, int]] = {}
-    taken: set[tuple[int, int]] = set()
+    claimed: dict[tuple[int, int], str] = {}
+    blockers: dict[str, str | None] = {}
     for agent, target in wanted.items():
         cell = cells[agent]
+        blocker = None
         if target != cell:
             other = holder.get(target)
-            blocked = (
-                moving[target]
-                or target in taken
-                or (other is not None and (other not in final or final[other] == target))
-                or (other is not None and final.get(other) == cell)
-            )
-            if blocked:
+            if moving[target]:
                 target = cell
+            elif target in claimed:
+                blocker, target = claimed[target], cell
+            elif other is not None and (
+                other not in final or final[other] == target or final[other] == cell
+            ):
+                # Not known to leave, stays, or would swap with this robot.
+                blocker, target = other, cell
         final[agent] = target
-        taken.add(target)
-    return final
+        blockers[agent] = blocker
+        claimed[target] = agent
+    return final, blockers
 
 
-class AStarPolicy(_PlannerBase):
+def _occupied_or_threatened(cell: tuple[int, int], state: np.ndarray) -> bool:
+    """The cell holds a robot or moving obstacle, or a moving obstacle may step into it."""
+    r, c = cell
+    if state[1, r, c] > 0 or state[2, r, c] > 0:
+        return True
+    height, width = state.shape[1:]
+    return any(
+        0 <= r + dr < height and 0 <= c + dc < width and state[1, r + dr, c + dc] > 0
+        for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1))
+    )
+
+
+class _SingleRobotPlanner(_PlannerBase):
+    """Robots plan alone and take turns through ``coordinate``; a robot that has made no
+    progress for ``PATIENCE`` steps replans around what blocks it (deadlock and livelock
+    recovery). No progress: the robot has not entered a cell new to it (since its last recovery)
+    for that many steps, either waiting with its next cell held or threatened, or shuttling
+    between cells it has been in.
+
+    Recovery plan: the cells within Manhattan distance ``AVOID_RADIUS`` of the robot that hold
+    another robot or a moving obstacle, and the free neighbours of those moving obstacles (where
+    they may go next), are treated as blocked for that plan; the robot's own goal never is. When
+    two robots wait on each other, only the one with the larger index replans at first (the other
+    keeps its path and passes once the way is clear), so two robots never swerve into the same
+    detour; if its plan finds no way round, the other replans next. A robot whose recovery finds
+    no way round steps aside for one step, to a free neighbour that nothing holds or threatens
+    (a moving obstacle trapped between robots and a wall, on the shared goal say, can then get
+    out), and plans again from there. A recovery counts as a replan (and as a bypass when the
+    path changed).
+    """
+
+    #: Steps without moving after which a robot replans around what blocks it.
+    PATIENCE = 3
+    #: Radius (Manhattan) around the robot within which robots and moving obstacles are avoided.
+    AVOID_RADIUS = 2
+
+    def _begin_single(self, env: Any, infos: dict[str, dict]) -> np.ndarray:
+        state = self._begin(env, infos)
+        self._static = state[0] > 0
+        self._index = {agent: i for i, agent in enumerate(infos)}
+        self._paths: dict[str, list[tuple[int, int]]] = {}
+        self._previous: dict[str, tuple[int, int]] = {a: infos[a]["cell"] for a in infos}
+        self._still = dict.fromkeys(infos, 0)  # steps since the robot last entered a new cell
+        self._visited: dict[str, set[tuple[int, int]]] = {a: {infos[a]["cell"]} for a in infos}
+        self._moved = dict.fromkeys(infos, False)
+        self._blockers: dict[str, str | None] = dict.fromkeys(infos)
+        self._failed = dict.fromkeys(infos, False)  # last recovery found no way round
+        return state
+
+    def _next_cell(self, agent: str, cell: tuple[int, int]) -> tuple[int, int]:
+        path = self._paths[agent]
+        if cell in path:
+            k = path.index(cell)
+            if k + 1 < len(path):
+                return path[k + 1]
+        return cell
+
+    def _update_still(self, agents: list[str], infos: dict[str, dict]) -> None:
+        """Count the steps since each robot last entered a cell new to it: waiting and
+        shuttling between cells it has been in both count as no progress."""
+        for agent in agents:
+            cell = infos[agent]["cell"]
+            self._moved[agent] = cell != self._previous[agent]
+            if cell in self._visited[agent]:
+                self._still[agent] += 1
+            else:
+                self._visited[agent].add(cell)
+                self._still[agent] = 0
+                self._failed[agent] = False
+            self._previous[agent] = cell
+
+    def _should_recover(self, agent: str, cell: tuple[int, int], state: np.ndarray) -> bool:
+        if self._still[agent] < self.PATIENCE:
+            return False
+        ahead = self._next_cell(agent, cell)
+        if not self._moved[agent] and ahead != cell and not _occupied_or_threatened(ahead, state):
+            return False  # it waited, but the way is clear now: go on
+        other = self._blockers.get(agent)
+        return not (
+            other is not None
+            and self._still.get(other, 0) >= self.PATIENCE
+            and self._blockers.get(other) == agent
+            and self._index[other] > self._index[agent]
+            and not self._failed[other]
+        )
+
+    def _recovered(self, agent: str, cell: tuple[int, int]) -> None:
+        # Cells on the way out count as progress again.
+        self._still[agent] = 0
+        self._visited[agent] = {cell}
+
+    def _avoid_cells(self, cell: tuple[int, int], goal: tuple[int, int], state: np.ndarray):
+        """Cells a recovery plan treats as blocked (see the class docstring)."""
+        height, width = state.shape[1:]
+        radius = self.AVOID_RADIUS
+        r0, r1 = max(cell[0] - radius, 0), min(cell[0] + radius + 1, height)
+        c0, c1 = max(cell[1] - radius, 0), min(cell[1] + radius + 1, width)
+        rows, cols = np.mgrid[r0:r1, c0:c1]
+        near = np.abs(rows - cell[0]) + np.abs(cols - cell[1]) <= radius
+        robots = (state[2, r0:r1, c0:c1] > 0) & near
+        moving = (state[1, r0:r1, c0:c1] > 0) & near
+        avoid = robots | moving
+        # Where the moving obstacles may step next.
+        for r, c in np.argwhere(moving).tolist():
+            for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+                rr, cc = r + dr, c + dc
+                if 0 <= rr < r1 - r0 and 0 <= cc < c1 - c0:
+                    avoid[rr, cc] = True
+        avoid &= ~(state[0, r0:r1, c0:c1] > 0)
+        out = np.argwhere(avoid) + np.array([r0, c0])
+        keep = [(r, c) for r, c in out.tolist() if (r, c) != tuple(cell) and (r, c) != tuple(goal)]
+        return np.array(keep, dtype=np.int64).reshape(-1, 2)
+
+    def _give_way(self, cell: tuple[int, int], state: np.ndarray) -> tuple[int, int]:
+        """A free neighbour no robot or moving obstacle holds or threatens, farthest from the
+        nearest moving obstacle (first in up, down, left, right order on ties); else ``cell``."""
+        height, width = state.shape[1:]
+        obstacles = np.argwhere(state[1] > 0)
+        best, best_gap = cell, -1
+        for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+            r, c = cell[0] + dr, cell[1] + dc
+            if not (0 <= r < height and 0 <= c < width) or state[0, r, c] > 0:
+                continue
+            if _occupied_or_threatened((r, c), state):
+                continue
+            gap = int(np.abs(obstacles - (r, c)).sum(axis=1).min()) if len(obstacles) else 0
+            if gap > best_gap:
+                best, best_gap = (r, c), gap
+        return best
+
+    def _set_path(self, agent: str, cell: tuple[int, int], path: list[tuple[int, int]]) -> None:
+        """Adopt a new path, counting a bypass when it differs from the rest of the old one."""
+        old = self._paths.get(agent, [])
+        remainder = old[old.index(cell) :] if cell in old else []
+        if path and path != remainder:
+            self.stats[agent].bypasses += 1
+        self._paths[agent] = path
+
+    def _coordinate(self, agents: list[str], infos: dict[str, dict], wanted, state):
+        cells = {agent: infos[agent]["cell"] for agent in agents}
+        targets, self._blockers = coordinate(cells, wanted, state)
+        return {agent: self._action(infos[agent], targets[agent]) for agent in agents}
+
+
+class AStarPolicy(_SingleRobotPlanner):
     """Each robot plans once with A* on the static map and follows its path, waiting while the
-    next cell is held by a moving obstacle or another robot."""
+    next cell is held by a moving obstacle or another robot. A robot pushed off its path plans
+    again on the static map; one that has made no progress for ``PATIENCE`` steps plans around what
+    blocks it (see ``_SingleRobotPlanner``)."""
 
     name = "astar"
 
@@ -121,57 +276,88 @@ class AStarPolicy(_PlannerBase):
         infos: dict[str, dict],
         seed: int | None = None,
     ) -> None:
-        state = self._begin(env, infos)
-        self._static = state[0] > 0
-        self._paths: dict[str, list[tuple[int, int]]] = {}
+        self._begin_single(env, infos)
         for agent, info in infos.items():
-            self._plan(agent, info)
+            self._plan(agent, info["cell"], info["goal"], self._static)
 
-    def _plan(self, agent: str, info: dict) -> None:
-        result = astar(self._static, info["cell"], info["goal"], self.connectivity)
-        self._paths[agent] = [tuple(p) for p in result.path.tolist()]
-        self._pending[agent] = result.expanded
+    def _plan(
+        self, agent: str, cell: tuple[int, int], goal: tuple[int, int], grid: np.ndarray
+    ) -> bool:
+        result = astar(grid, cell, goal, self.connectivity)
+        self._pending[agent] = np.concatenate([self._pending.get(agent, _EMPTY), result.expanded])
         self.stats[agent].expansions += result.expansions
+        if not result.found:
+            return False
+        self._set_path(agent, cell, [tuple(p) for p in result.path.tolist()])
+        return True
 
     def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
-        agents = self._env.agents
+        agents = list(self._env.agents)
+        state = self._env.state()
+        self._update_still(agents, infos)
         wanted = {}
         for agent in agents:
             info = infos[agent]
-            path = self._paths[agent]
-            cell = info["cell"]
+            cell, goal = info["cell"], info["goal"]
+            path = self._paths.get(agent, [])
             if path and cell not in path:  # pushed off its path: plan again from here
                 self.stats[agent].replans += 1
-                self._plan(agent, info)
-                path = self._paths[agent]
+                self._plan(agent, cell, goal, self._static)
+            elif self._should_recover(agent, cell, state):
+                self.stats[agent].replans += 1
+                avoid = self._avoid_cells(cell, goal, state)
+                grid = self._static.copy()
+                grid[avoid[:, 0], avoid[:, 1]] = True
+                self._failed[agent] = not self._plan(agent, cell, goal, grid)
+                self._recovered(agent, cell)
             self._report(agent)
-            wanted[agent] = path[min(path.index(cell) + 1, len(path) - 1)] if path else cell
-        # The world blocks a robot (obstacle or robot in the way): it waits.
-        cells = {agent: infos[agent]["cell"] for agent in agents}
-        targets = coordinate(cells, wanted, self._env.state())
-        return {agent: self._action(infos[agent], targets[agent]) for agent in agents}
+            if self._failed[agent]:
+                wanted[agent] = self._give_way(cell, state)
+            else:
+                wanted[agent] = self._next_cell(agent, cell)
+        return self._coordinate(agents, infos, wanted, state)
 
 
-class DStarLitePolicy(_PlannerBase):
-    """Each robot keeps a map of what it sees (static obstacles, moving obstacles, other
-    robots) and repairs its D* Lite search whenever that map changes."""
+class DStarLitePolicy(_SingleRobotPlanner):
+    """Each robot keeps a D* Lite search over the map it senses (static and moving obstacles)
+    and repairs it whenever that map changes. Other robots are handled like ``astar``'s: wait
+    in turn, and a robot that has made no progress for ``PATIENCE`` steps adds the robots and moving
+    obstacles around it to its map for ``HOLD`` steps (a recovery replan).
+
+    Args:
+        connectivity: 4 or 8.
+        sense_robots: Also treat every other robot as an obstacle in the map (the behaviour of
+            mrpp-bench 0.1). Robots then replan whenever any robot moves, and two robots that
+            meet head-on can swerve into each other's detour for ever; off by default.
+    """
 
     name = "dstar_lite"
 
-    def __init__(self, connectivity: int = 4) -> None:
+    #: Steps a recovery keeps the cells it avoids blocked in the robot's map.
+    HOLD = 8
+
+    def __init__(self, connectivity: int = 4, sense_robots: bool = False) -> None:
         super().__init__()
         self.connectivity = connectivity
+        self.sense_robots = sense_robots
 
-    @staticmethod
-    def _occupied(state: np.ndarray) -> np.ndarray:
-        """Static obstacles, moving obstacles and robots: what every robot sees this step."""
-        return (state[0] > 0) | (state[1] > 0) | (state[2] > 0)
+    def _sensed(self, state: np.ndarray) -> np.ndarray:
+        """What every robot senses this step: static and moving obstacles (and robots)."""
+        sensed = (state[0] > 0) | (state[1] > 0)
+        if self.sense_robots:
+            sensed |= state[2] > 0
+        return sensed
 
-    @staticmethod
-    def _seen(occupied: np.ndarray, cell: tuple[int, int]) -> np.ndarray:
-        seen = occupied.copy()
-        seen[cell] = False  # a robot is not an obstacle to itself
-        return seen
+    def _map_of(self, agent: str, sensed: np.ndarray, cell: tuple[int, int], goal) -> np.ndarray:
+        grid = sensed.copy()
+        holds = self._holds[agent]
+        if holds:
+            cells = np.array(list(holds), dtype=np.int64)
+            grid[cells[:, 0], cells[:, 1]] = True
+        grid[cell] = False  # a robot is not an obstacle to itself
+        if self.sense_robots:
+            grid[goal] = grid[goal] and self._static[goal]  # a robot on the goal will leave
+        return grid
 
     def reset(
         self,
@@ -180,66 +366,84 @@ class DStarLitePolicy(_PlannerBase):
         infos: dict[str, dict],
         seed: int | None = None,
     ) -> None:
-        state = self._begin(env, infos)
+        state = self._begin_single(env, infos)
         self._planners: dict[str, DStarLite] = {}
-        self._known: dict[str, np.ndarray] = {}
-        self._paths: dict[str, list[tuple[int, int]]] = {}
-        occupied = self._occupied(state)
+        self._holds: dict[str, dict[tuple[int, int], int]] = {agent: {} for agent in infos}
+        self._t = 0
+        sensed = self._sensed(state)
         for agent, info in infos.items():
-            known = self._seen(occupied, info["cell"])
-            planner = DStarLite(known, info["cell"], info["goal"], self.connectivity)
+            cell, goal = info["cell"], info["goal"]
+            planner = DStarLite(
+                self._map_of(agent, sensed, cell, goal), cell, goal, self.connectivity
+            )
             planner.plan()
             self._planners[agent] = planner
-            self._known[agent] = known
             self._paths[agent] = [tuple(p) for p in planner.path().tolist()]
             self._pending[agent] = planner.last_searched
             self.stats[agent].expansions = planner.expansions
 
     def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
+        agents = list(self._env.agents)
         state = self._env.state()
-        occupied = self._occupied(state)
+        sensed = self._sensed(state)
+        self._update_still(agents, infos)
+        self._t += 1
         wanted: dict[str, tuple[int, int]] = {}
-        for agent in self._env.agents:
+        for agent in agents:
             info = infos[agent]
-            cell = info["cell"]
+            cell, goal = info["cell"], info["goal"]
             planner = self._planners[agent]
+            holds = self._holds[agent]
+            for held in [c for c, until in holds.items() if until < self._t]:
+                del holds[held]
+            stats = self.stats[agent]
+            recover = self._should_recover(agent, cell, state)
+            if recover:
+                stats.replans += 1
+                self._recovered(agent, cell)
+                for r, c in self._avoid_cells(cell, goal, state).tolist():
+                    holds[(r, c)] = self._t + self.HOLD
             planner.move_to(cell)
-            seen = self._seen(occupied, cell)
-            changed = np.argwhere(seen != self._known[agent])
+            changed = planner.sync(self._map_of(agent, sensed, cell, goal))
             searched_now = _EMPTY
-            if len(changed):
-                self._known[agent] = seen
-                planner.update_cells([((r, c), bool(seen[r, c])) for r, c in changed.tolist()])
+            if changed or recover:
                 before = planner.expansions
                 planner.plan()
-                stats = self.stats[agent]
-                stats.replans += 1
+                if not recover:
+                    stats.replans += 1
                 stats.expansions += planner.expansions - before
                 searched_now = planner.last_searched
                 path = [tuple(p) for p in planner.path().tolist()]
-                old = self._paths[agent]
-                remainder = old[old.index(cell) :] if cell in old else []
-                if path and path != remainder:
-                    stats.bypasses += 1
-                self._paths[agent] = path
+                if recover:
+                    self._failed[agent] = not path
+                self._set_path(agent, cell, path)
             elif cell not in self._paths[agent]:
                 self._paths[agent] = [tuple(p) for p in planner.path().tolist()]
             self._report(agent, searched_now)
-            path = self._paths[agent]
-            wanted[agent] = cell
-            if cell in path and path.index(cell) + 1 < len(path):
-                wanted[agent] = path[path.index(cell) + 1]
-        cells = {agent: infos[agent]["cell"] for agent in wanted}
-        targets = coordinate(cells, wanted, state)
-        return {agent: self._action(infos[agent], targets[agent]) for agent in wanted}
+            if self._failed[agent]:
+                wanted[agent] = self._give_way(cell, state)
+            else:
+                wanted[agent] = self._next_cell(agent, cell)
+        return self._coordinate(agents, infos, wanted, state)
 
 
 class PrioritizedPolicy(_PlannerBase):
     """Executes a prioritized-planning joint plan (space-time A*, reservation table); when the
     world knocks a robot off its schedule (a moving obstacle), every live robot replans from where
-    it is."""
+    it is.
+
+    Args:
+        heuristic: ``"manhattan"`` (default: no table, searched cells = space-time expansions)
+            or ``"distance"`` (BFS distance tables; their cells count as searched).
+    """
 
     name = "prioritized"
+
+    def __init__(self, heuristic: str = "manhattan") -> None:
+        super().__init__()
+        if heuristic not in ("manhattan", "distance"):
+            raise ValueError(f"heuristic must be 'manhattan' or 'distance', got {heuristic!r}")
+        self.heuristic = heuristic
 
     def reset(
         self,
@@ -276,6 +480,7 @@ class PrioritizedPolicy(_PlannerBase):
             remove_on_goal=self._remove,
             horizon=self._horizon,
             transient=avoid,
+            heuristic=self.heuristic,
         )
         self._t = 0
         self._paths = {}

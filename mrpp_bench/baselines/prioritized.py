@@ -6,6 +6,12 @@ the environments' (4-connected, or wait). With ``remove_on_goal`` a robot leaves
 arrives, so its goal is reserved only at its arrival time; otherwise the goal stays reserved from
 then on, and a robot may only finish where nobody passes later. Searches are bounded by a time
 horizon and an expansion budget, so an unsolvable instance ends with a failure, not a hang.
+
+Heuristic: ``"manhattan"`` (the default) needs no table, so the cells a robot's planning touched
+are exactly its space-time expansions; ``"distance"`` (true BFS distances to the goal) expands
+fewer states but computes a table over every cell reachable from the goal, and those cells are
+reported as touched too (``RobotPlan.expanded`` holds them after the expansions), so that search
+ranges stay comparable between methods.
 """
 
 from __future__ import annotations
@@ -49,7 +55,7 @@ class RobotPlan:
 
     path: np.ndarray
     expansions: int
-    expanded: np.ndarray
+    expanded: np.ndarray  # the cells its planning touched (heuristic table cells included)
 
     @property
     def found(self) -> bool:
@@ -76,6 +82,7 @@ def space_time_astar(
     horizon: int,
     max_expansions: int,
     distance: np.ndarray | None = None,
+    heuristic: str = "manhattan",
 ) -> RobotPlan:
     """Earliest conflict-free path of one robot, or an empty plan within the bounds.
 
@@ -87,13 +94,20 @@ def space_time_astar(
         stays_at_goal: The robot remains on its goal after arriving (``on_goal="stay"``).
         horizon: Latest arrival time considered.
         max_expansions: Expansion budget.
-        distance: BFS distances to ``goal`` (the heuristic), computed if not given.
+        distance: BFS distances to ``goal`` for ``heuristic="distance"``, computed if not given.
+        heuristic: ``"manhattan"`` or ``"distance"`` (see the module docstring).
     """
     height, width = obstacles.shape
-    if distance is None:
-        distance = bfs_distances(obstacles, goal)
-    if distance[start] < 0:
-        return RobotPlan(np.zeros((0, 2), dtype=np.int64), 0, np.zeros((0, 2), dtype=np.int64))
+    if heuristic == "distance":
+        if distance is None:
+            distance = bfs_distances(obstacles, goal)
+        if distance[start] < 0:
+            return RobotPlan(np.zeros((0, 2), dtype=np.int64), 0, np.zeros((0, 2), dtype=np.int64))
+    elif heuristic == "manhattan":
+        rows, cols = np.indices((height, width))
+        distance = np.abs(rows - goal[0]) + np.abs(cols - goal[1])
+    else:
+        raise ValueError(f"heuristic must be 'manhattan' or 'distance', got {heuristic!r}")
     # OPEN entries: (f, -t, r, c, t); larger t (= g) first on equal f.
     open_list = [(int(distance[start]), 0, start[0], start[1], 0)]
     parent: dict[tuple[int, int, int], tuple[int, int, int] | None] = {(0, *start): None}
@@ -146,6 +160,7 @@ def prioritized_plan(
     horizon: int = 256,
     max_expansions: int = 200_000,
     transient: dict[tuple[int, int], int] | None = None,
+    heuristic: str = "manhattan",
 ) -> PrioritizedResult:
     """Plan all robots in index order.
 
@@ -158,6 +173,8 @@ def prioritized_plan(
         max_expansions: Budget per robot.
         transient: Cells to keep clear up to a time (``cell -> last blocked t``), e.g. around
             moving obstacles seen now.
+        heuristic: ``"manhattan"`` or ``"distance"`` (BFS tables, one per goal, whose cells are
+            added to the ``expanded`` cells of the first robot that used each).
 
     Returns:
         One plan per robot; a robot without a plan has an empty path (``success`` is False).
@@ -175,8 +192,10 @@ def prioritized_plan(
     for start, goal in zip(np.asarray(starts).tolist(), np.asarray(goals).tolist(), strict=True):
         start_cell, goal_cell = (start[0], start[1]), (goal[0], goal[1])
         reservations.vertex.discard((0, *start_cell))
-        if goal_cell not in distances:
+        table_cells = None
+        if heuristic == "distance" and goal_cell not in distances:
             distances[goal_cell] = bfs_distances(obstacles, goal_cell)
+            table_cells = np.argwhere(distances[goal_cell] >= 0)
         plan = space_time_astar(
             obstacles,
             start_cell,
@@ -185,8 +204,13 @@ def prioritized_plan(
             stays_at_goal=not remove_on_goal,
             horizon=horizon,
             max_expansions=max_expansions,
-            distance=distances[goal_cell],
+            distance=distances.get(goal_cell),
+            heuristic=heuristic,
         )
+        if table_cells is not None:
+            # The table touched every cell reachable from the goal: part of the search range.
+            touched = np.concatenate([plan.expanded.reshape(-1, 2), table_cells])
+            plan = RobotPlan(plan.path, plan.expansions, touched)
         if plan.found:
             reservations.add_path([tuple(p) for p in plan.path.tolist()], not remove_on_goal)
         else:

@@ -55,6 +55,71 @@ def test_cost_equals_dijkstra_after_every_change(seed, connectivity, height, wid
             planner.move_to(cell)
 
 
+@settings(max_examples=150, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    connectivity=st.sampled_from([4, 8]),
+    height=st.integers(2, 20),
+    width=st.integers(2, 20),
+    use_sync=st.booleans(),
+)
+def test_cost_equals_dijkstra_under_heavy_change_and_moves_off_the_path(
+    seed, connectivity, height, width, use_sync
+):
+    """Up to 5 changes a step and ~30 moves, some along the path, some to a random free
+    neighbour or cell off it, some with no change at all: the cost is Dijkstra's every time and
+    a finite cost always comes with a path (``km`` must grow with every move of the start)."""
+    rng = np.random.default_rng(seed)
+    world = rng.random((height, width)) < rng.uniform(0.0, 0.35)
+    free = np.argwhere(~world)
+    if len(free) < 2:
+        return
+    cell = tuple(free[rng.integers(len(free))].tolist())
+    goal = tuple(free[rng.integers(len(free))].tolist())
+    planner = DStarLite(world, cell, goal, connectivity)
+    assert planner.plan() == reference(world, cell, goal, connectivity)
+    for _ in range(30):
+        # Move: along the path, to a free neighbour, or jump to any free cell.
+        path = planner.path()
+        how = rng.integers(3)
+        if how == 0 and len(path) > 1:
+            cell = tuple(path[1].tolist())
+        else:
+            if how == 1:
+                r, c = cell
+                near = world[max(r - 1, 0) : r + 2, max(c - 1, 0) : c + 2]
+                options = np.argwhere(~near) + np.array([max(r - 1, 0), max(c - 1, 0)])
+            else:
+                options = np.argwhere(~world)
+            cell = tuple(options[rng.integers(len(options))].tolist())
+        planner.move_to(cell)
+        # Change 0-5 cells (never the robot's nor the goal's).
+        changes = []
+        for _ in range(int(rng.integers(0, 6))):
+            toggled = (int(rng.integers(height)), int(rng.integers(width)))
+            if toggled in (cell, goal):
+                continue
+            world[toggled] = not world[toggled]
+            changes.append((toggled, bool(world[toggled])))
+        if use_sync:
+            planner.sync(world)
+        else:
+            planner.update_cells(changes)
+        cost = planner.plan()
+        assert cost == reference(world, cell, goal, connectivity)
+        path = planner.path()
+        assert math.isfinite(cost) == (len(path) > 0)
+        if len(path):
+            assert tuple(path[0]) == cell and tuple(path[-1]) == goal
+            assert not world[path[:, 0], path[:, 1]].any()
+
+
+def test_sync_rejects_a_map_of_another_shape():
+    planner = DStarLite(np.zeros((3, 4), dtype=bool), (0, 0), (2, 3))
+    with pytest.raises(ValueError, match="shape"):
+        planner.sync(np.zeros((4, 3), dtype=bool))
+
+
 def test_repair_after_one_blocked_cell_is_cheap_when_the_length_holds():
     obstacles = np.zeros((32, 32), dtype=bool)
     planner = DStarLite(obstacles, (31, 0), (0, 31))

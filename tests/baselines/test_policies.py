@@ -67,14 +67,92 @@ def test_dstar_lite_replans_around_moving_obstacles():
     assert replans > 0 and 0 < bypasses <= replans
 
 
+def swap_env(tmp_path, rows=(".....", ".....")):
+    """Two robots that swap the ends of the top row of an open map."""
+    height, width = len(rows), len(rows[0])
+    (tmp_path / "m.map").write_text(
+        f"type octile\nheight {height}\nwidth {width}\nmap\n" + "\n".join(rows) + "\n"
+    )
+    last = width - 1
+    (tmp_path / "m.scen").write_text(
+        "version 1\n"
+        f"0\tm.map\t{width}\t{height}\t0\t0\t{last}\t0\t{last}\n"
+        f"0\tm.map\t{width}\t{height}\t{last}\t0\t0\t0\t{last}\n"
+    )
+    return mrpp_bench.make(
+        "mrpp/MovingAI-v0",
+        map_path=str(tmp_path / "m.map"),
+        scen_path=str(tmp_path / "m.scen"),
+        num_robots=2,
+        max_steps=256,
+    )
+
+
+@pytest.mark.parametrize("method", ["astar", "dstar_lite", "prioritized"])
+def test_head_on_swap_on_an_open_2x5_grid_is_solved(tmp_path, method):
+    """Each robot starts on the other's goal: single-robot planners used to wait for ever."""
+    result = run_episode(swap_env(tmp_path), make_policy(method), 0)
+    assert result.episode.success, method
+    assert result.episode.makespan <= 12
+    assert result.episode.collisions_robot == 0
+    if method != "prioritized":
+        # Only one robot needs to swerve; its recovery counts as a replan.
+        assert sorted(row.replans for row in result.robots) == [0, 1]
+
+
+def test_no_detour_means_no_recovery_success(tmp_path):
+    """In a one-row corridor there is no way round: robots wait, nobody passes through."""
+    result = run_episode(swap_env(tmp_path, rows=(".....",)), make_policy("astar"), 0)
+    assert not result.episode.success
+    assert result.episode.collisions_robot == 0
+
+
+@pytest.mark.parametrize("method", ["astar", "dstar_lite"])
+def test_single_robot_planners_bring_crowds_home(method):
+    """Random-32x32-16r-v0: 16 robots, distinct goals; head-on meetings used to deadlock."""
+    env = mrpp_bench.make("mrpp/Random-32x32-16r-v0")
+    rows = [row for seed in range(10) for row in run_episode(env, make_policy(method), seed).robots]
+    assert sum(row.reached for row in rows) >= 0.95 * len(rows)
+
+
+@pytest.mark.parametrize("method", ["astar", "dstar_lite"])
+def test_no_livelock_with_bouncing_obstacles(method):
+    """PaperDynamic: a robot waiting in front of a bouncing obstacle that shuttles off it used
+    to wait for ever although a detour existed (seeds 6 and 17 among these)."""
+    env = mrpp_bench.make("mrpp/PaperDynamic-v0")
+    for seed in range(40):
+        assert run_episode(env, make_policy(method), seed).episode.success, (method, seed)
+
+
+def test_dstar_lite_sense_robots_keeps_robots_in_the_map():
+    env = mrpp_bench.make("mrpp/Random-16x16-4r-v0")
+    plain = run_episode(env, make_policy("dstar_lite"), 1)
+    sensing = run_episode(env, make_policy("dstar_lite", sense_robots=True), 1)
+    # With no moving obstacles, a plain robot's map only changes on a recovery; a sensing
+    # robot's changes whenever another robot moves.
+    assert sensing.episode.replans > plain.episode.replans
+
+
+def test_prioritized_reports_its_heuristic_table_as_searched():
+    env = mrpp_bench.make("mrpp/PaperStatic-v0")
+    manhattan = run_episode(env, make_policy("prioritized"), 0)
+    table = run_episode(env, make_policy("prioritized", heuristic="distance"), 0)
+    free = int((~(env.state()[0] > 0)).sum())
+    # The BFS table touches every cell reachable from the shared goal.
+    assert table.episode.search_range_planner >= 0.9 * free
+    assert manhattan.episode.search_range_planner < table.episode.search_range_planner
+    with pytest.raises(ValueError, match="heuristic"):
+        make_policy("prioritized", heuristic="euclid")
+
+
 def test_planners_work_with_absolute_actions_and_local_views():
     env = mrpp_bench.make("mrpp/Random-16x16-4r-v0")
     for method in ("dstar_lite", "prioritized"):
         result = run_episode(env, make_policy(method), 3)
         assert result.episode.reached_fraction == 1.0, method
-    # A* never replans: robots meeting head-on wait for ever, but never collide.
     result = run_episode(env, make_policy("astar"), 3)
     assert result.episode.collisions_robot == 0 and result.env_id == "mrpp/Random-16x16-4r-v0"
+    assert result.episode.reached_fraction == 1.0
 
 
 def test_unknown_method():

@@ -40,8 +40,14 @@ def conflicts(paths, remove_on_goal=True):
     height=st.integers(4, 10),
     width=st.integers(4, 12),
     density=st.sampled_from([0.0, 0.1, 0.2]),
+    remove_on_goal=st.booleans(),
+    heuristic=st.sampled_from(["manhattan", "distance"]),
 )
-def test_plans_are_conflict_free_and_valid(seed, robots, height, width, density):
+def test_plans_are_conflict_free_and_valid(
+    seed, robots, height, width, density, remove_on_goal, heuristic
+):
+    """Removal or robots that stay on their goals (which then block it for good), with either
+    heuristic: no vertex or swap conflicts, valid moves."""
     rng = np.random.default_rng(seed)
     obstacles = rng.random((height, width)) < density
     free = np.argwhere(~obstacles)
@@ -49,9 +55,11 @@ def test_plans_are_conflict_free_and_valid(seed, robots, height, width, density)
         return
     picks = rng.choice(len(free), size=2 * robots, replace=False)
     starts, goals = free[picks[:robots]], free[picks[robots:]]
-    result = prioritized_plan(obstacles, starts, goals, remove_on_goal=True, horizon=100)
+    result = prioritized_plan(
+        obstacles, starts, goals, remove_on_goal=remove_on_goal, horizon=100, heuristic=heuristic
+    )
     paths = [[tuple(c) for c in plan.path.tolist()] for plan in result.plans if plan.found]
-    assert not conflicts(paths)
+    assert not conflicts(paths, remove_on_goal=remove_on_goal)
     for plan, start, goal in zip(result.plans, starts.tolist(), goals.tolist(), strict=True):
         if plan.found:
             assert list(plan.path[0]) == start and list(plan.path[-1]) == goal

@@ -11,7 +11,10 @@ $(STAMP): pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "mrpp-bench needs Python >= 3.11: run make PYTHON=python3.11")'
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[dev,record]"
+# torch first, pinned: a looser spec (what the `learn` extra alone asks for) makes pip fetch
+# the multi-GB CUDA build, while torch==2.13.0 takes the ~200 MB CPU build on local disk.
+	$(BIN)/python -m pip install --quiet torch==2.13.0
+	$(BIN)/python -m pip install --quiet -e ".[dev,record,learn]"
 	touch $(STAMP)
 
 run: $(STAMP)

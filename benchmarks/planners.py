@@ -7,12 +7,21 @@ must return the same optimal length on every map (the script stops if one does n
 plan is the median over maps of the best of 5 repeats; expansions per second use our A*'s own
 count. pyastar2d reports no expansions.
 
-D* Lite repair: on each map, block one cell of the current path whose removal leaves the shortest
-length unchanged, then compare the expansions of the D* Lite repair with A* from scratch.
+D* Lite repair, two cases, each against A* from scratch on the changed map:
+- best case: block one cell of the current path whose removal leaves the shortest length
+  unchanged (one repair per map);
+- random changes: the robot walks its path for 20 steps; before each step 1-4 cells change, half
+  of them a cell of the current path that becomes blocked, the rest a random cell that toggles.
+Reported: median and mean expansions of both, and the share of repairs that cost more than A*.
+
+D* Lite policy scaling: the ``dstar_lite`` policy on ``mrpp/Random-64x64-64r-v0`` with 16 to 128
+robots, decision time per robot-step (wall time of ``act`` over the robot-steps it decided), for
+the default (static and moving obstacles in each robot's map) and ``sense_robots=True`` (every
+other robot in the map too, so every robot repairs its search at every step).
 
 Usage:
     pip install pyastar2d   # the C++ reference (optional: skipped if missing)
-    python benchmarks/planners.py [--maps 30]
+    python benchmarks/planners.py [--maps 30] [--only astar|repair|scaling]
 """
 
 from __future__ import annotations
@@ -103,15 +112,123 @@ def dstar_repair(obstacles, start, goal, rng) -> tuple[int, int] | None:
     return None
 
 
+def random_change_repairs(obstacles, start, goal, rng, steps=20) -> list[tuple[int, int]]:
+    """(D* Lite repair, A* from scratch) expansions while 1-4 cells change a step."""
+    world = obstacles.copy()
+    planner = DStarLite(world, start, goal)
+    planner.plan()
+    cell = start
+    height, width = world.shape
+    pairs = []
+    for _ in range(steps):
+        path = [tuple(p) for p in planner.path().tolist()]
+        if len(path) < 2:
+            break
+        cell = path[1]
+        planner.move_to(cell)
+        if cell == goal:
+            break
+        changes = []
+        on_path = [c for c in path[2:-1]]
+        for k in range(int(rng.integers(1, 5))):
+            if k % 2 == 0 and on_path:
+                target = on_path[int(rng.integers(len(on_path)))]
+                value = True
+            else:
+                target = (int(rng.integers(height)), int(rng.integers(width)))
+                value = not world[target]
+            if target in (cell, goal):
+                continue
+            world[target] = value
+            changes.append((target, value))
+        before = planner.expansions
+        planner.update_cells(changes)
+        cost = planner.plan()
+        scratch = astar(world, cell, goal)
+        if scratch.cost != cost:
+            raise SystemExit(f"D* Lite cost {cost} != A* {scratch.cost} after random changes")
+        if np.isfinite(cost):
+            pairs.append((planner.expansions - before, scratch.expansions))
+    return pairs
+
+
+def repair_summary(pairs: list[tuple[int, int]]) -> str:
+    repair = np.array([r for r, _ in pairs], dtype=float)
+    scratch = np.array([s for _, s in pairs], dtype=float)
+    return (
+        f"{len(pairs):>7}{np.median(repair):>9.0f}{repair.mean():>9.1f}"
+        f"{np.median(scratch):>9.0f}{scratch.mean():>9.1f}{scratch.mean() / repair.mean():>8.1f}x"
+        f"{(repair > scratch).mean() * 100:>9.1f}%"
+    )
+
+
+def repair_benchmark(maps: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    print(
+        f"{'map':<14}{'case':<16}{'repairs':>7}{'D* med':>9}{'D* mean':>9}{'A* med':>9}"
+        f"{'A* mean':>9}{'ratio':>9}{'D* > A*':>10}"
+    )
+    for size, density in CASES[:2]:
+        best, random_changes = [], []
+        for _ in range(maps):
+            obstacles, start, goal, _ = draw_case(rng, size, density)
+            pair = dstar_repair(obstacles, start, goal, rng)
+            if pair is not None:
+                best.append(pair)
+            random_changes.extend(random_change_repairs(obstacles, start, goal, rng))
+        name = f"{size}x{size} d={density}"
+        print(f"{name:<14}{'one blocked':<16}{repair_summary(best)}")
+        print(f"{name:<14}{'1-4 changes':<16}{repair_summary(random_changes)}")
+
+
+SCALING_VARIANTS = (("default", {}), ("sense_robots", {"sense_robots": True}))
+
+
+def scaling_benchmark(
+    robot_counts: tuple[int, ...], episodes: int, variants=SCALING_VARIANTS
+) -> None:
+    import mrpp_bench
+    from mrpp_bench.baselines import make_policy
+    from mrpp_bench.experiments.runner import run_episode
+
+    run_episode(mrpp_bench.make("mrpp/Random-16x16-4r-v0"), make_policy("dstar_lite"), 0)
+    print(f"{'robots':>6}  {'variant':<22}{'ms per robot-step':>19}{'replans per robot':>19}")
+    for variant, kwargs in variants:
+        for robots in robot_counts:
+            env = mrpp_bench.make("mrpp/Random-64x64-64r-v0", num_robots=robots)
+            policy = make_policy("dstar_lite", **kwargs)
+            seconds = steps = replans = 0.0
+            for episode in range(episodes):
+                result = run_episode(env, policy, episode)
+                seconds += sum(row.decision_ms for row in result.robots) / 1e3
+                steps += sum(row.steps for row in result.robots)
+                replans += sum(row.replans for row in result.robots)
+            print(
+                f"{robots:>6}  {variant:<22}{seconds / steps * 1e3:>19.4f}"
+                f"{replans / (robots * episodes):>19.1f}"
+            )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--maps", type=int, default=30, help="maps per size (default 30)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--only", choices=("astar", "repair", "scaling"), default=None)
+    parser.add_argument("--episodes", type=int, default=3, help="episodes per scaling point")
     args = parser.parse_args()
-    rng = np.random.default_rng(args.seed)
     # Compile (or load from numba's cache) before timing.
     astar(np.zeros((4, 4), dtype=bool), (3, 0), (0, 3))
     DStarLite(np.zeros((4, 4), dtype=bool), (3, 0), (0, 3)).plan()
+    if args.only in (None, "astar"):
+        astar_benchmark(args.maps, args.seed)
+    if args.only in (None, "repair"):
+        repair_benchmark(args.maps, args.seed)
+    if args.only in (None, "scaling"):
+        scaling_benchmark((16, 32, 64, 128), args.episodes)
+
+
+def astar_benchmark(maps: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
 
     print(
         f"{'map':<14}{'ours ms':>9}{'pyastar2d ms':>14}{'python ms':>11}{'ours/pyastar2d':>16}"
@@ -119,7 +236,7 @@ def main() -> None:
     )
     for size, density in CASES:
         ours, theirs, plain, rates, repairs = [], [], [], [], []
-        for _ in range(args.maps):
+        for _ in range(maps):
             obstacles, start, goal, length = draw_case(rng, size, density)
             result = astar(obstacles, start, goal)
             if result.cost != length or python_astar(obstacles, start, goal) != length:

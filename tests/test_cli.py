@@ -1,9 +1,19 @@
 from __future__ import annotations
 
+import hashlib
 import re
+import subprocess
+import sys
+
+import pyarrow.parquet as pq
+import pytest
 
 import mrpp_bench
+from mrpp_bench import cli
 from mrpp_bench.cli import main
+from mrpp_bench.experiments.runner import read_metadata
+
+STATIC = "mrpp/PaperStatic-v0"
 
 
 def test_envs_lists_every_id_with_a_description(capsys):
@@ -36,7 +46,8 @@ def test_eval_prints_a_summary_and_writes_rows(tmp_path, capsys):
     assert main([*args, "--seed", "0", "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert re.search(r"^success\s+3\s+", text, re.M)
-    assert re.search(r"^path_length\s+12\s+", text, re.M)
+    assert re.search(r"^path_length \(arrived\)\s+12\s+", text, re.M)
+    assert not re.search(r"^path_length\s+\d", text, re.M)
     import pyarrow.parquet as pq
 
     assert pq.read_table(out).num_rows == 12
@@ -51,3 +62,206 @@ def test_eval_rejects_an_unwritable_path_before_running(tmp_path, capsys):
 def test_play_with_a_planner(capsys):
     assert main(["play", "mrpp/PaperDynamic-v0", "--seed", "1", "--method", "dstar_lite"]) == 0
     assert "success True" in capsys.readouterr().out
+
+
+def fails(capsys, argv, *needles):
+    """``main(argv)`` exits non-zero with one message on stderr naming ``needles``."""
+    try:
+        status = main(argv)
+    except SystemExit as exit_:  # argparse's own errors
+        status = exit_.code
+    err = capsys.readouterr().err
+    assert status not in (0, None), err
+    assert "Traceback" not in err
+    for needle in needles:
+        assert needle in err, err
+    return err
+
+
+def test_help_lists_every_command_and_version_prints_the_package_version(capsys):
+    with pytest.raises(SystemExit) as done:
+        main(["--help"])
+    assert done.value.code == 0
+    text = capsys.readouterr().out
+    section = text[text.index("commands:") :]
+    for command in ("envs", "play", "eval", "record", "figure"):
+        assert re.search(rf"^\s+{command}\s+\w", section, re.M), command
+    with pytest.raises(SystemExit):
+        main(["--version"])
+    assert capsys.readouterr().out.strip() == f"mrpp-bench {mrpp_bench.__version__}"
+
+
+def test_play_takes_env_and_defaults_to_seed_0(capsys):
+    assert main(["play", "--env", STATIC]) == 0
+    default = capsys.readouterr().out
+    assert main(["play", "--env", STATIC, "--seed", "0"]) == 0
+    assert capsys.readouterr().out == default
+    assert main(["play", STATIC, "--seed", "0"]) == 0  # the positional id still works
+    assert capsys.readouterr().out == default
+    assert main(["play", "--env", STATIC, "--seed", "1"]) == 0
+    assert capsys.readouterr().out != default
+    fails(capsys, ["play"], "no env id", "--env")
+    fails(capsys, ["play", STATIC, "--env", "mrpp/PaperOpen-v0"], "two env ids")
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["play", "--env", "mrpp/PaperStatc-v0"],
+        ["play", "mrpp/PaperStatc-v0"],
+        ["eval", "--env", "mrpp/PaperStatc-v0", "--method", "astar"],
+        ["record", "--env", "mrpp/PaperStatc-v0", "-o", "x.rrd"],
+        ["figure", "--env", "mrpp/PaperStatc-v0", "-o", "x.png"],
+    ],
+)
+def test_a_misspelt_env_id_gets_the_closest_ids_in_every_command(capsys, argv):
+    err = fails(capsys, argv, "unknown env id 'mrpp/PaperStatc-v0'", STATIC)
+    assert len(err.splitlines()) == 1 and "atari" not in err
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["play", "--env", STATIC, "--method", "astr"],
+        ["eval", "--env", STATIC, "--method", "astr"],
+        ["record", "--env", STATIC, "--methods", "random,astr", "-o", "x.rrd"],
+        ["figure", "--env", STATIC, "--methods", "astr", "-o", "x.png"],
+    ],
+)
+def test_a_misspelt_method_gets_the_closest_names(capsys, argv):
+    fails(capsys, argv, "unknown method 'astr'", "did you mean astar")
+
+
+def test_eval_out_is_the_results_file_and_records_the_settings(tmp_path, capsys):
+    out = tmp_path / "results.parquet"
+    argv = ["eval", "--env", STATIC, "--method", "astar", "--episodes", "2", "-o", str(out)]
+    assert main([*argv, "--set", "num_robots=6", "--set", "num_moving=(1,2)"]) == 0
+    capsys.readouterr()
+    table = pq.read_table(out)
+    assert table.num_rows == 2 * 6
+    meta = read_metadata(out)
+    assert meta["overrides"] == {"num_robots": 6, "num_moving": [1, 2]}
+    assert meta["config"]["num_robots"] == 6 and meta["config"]["num_moving"] == [1, 2]
+    assert set(table["config_hash"].to_pylist()) == {meta["config_hash"]}
+
+
+def test_set_reads_python_literals_and_falls_back_to_strings(tmp_path, capsys, movingai_files):
+    assert cli._parse_override("num_moving=(1,4)") == ("num_moving", (1, 4))
+    assert cli._parse_override("view=local") == ("view", "local")
+    assert cli._parse_override("density=0.1") == ("density", 0.1)
+    assert cli._parse_override("map_path=maps/foo.map") == ("map_path", "maps/foo.map")
+    argv = ["play", "--env", "mrpp/PaperDynamic-v0", "--set", "num_moving=(1,4)"]
+    assert main(argv) == 0
+    map_path, _ = movingai_files
+    assert main(["play", "--env", "mrpp/MovingAI-v0", "--set", f"map_path={map_path}"]) == 0
+    capsys.readouterr()
+
+
+@pytest.mark.parametrize(
+    ("argv", "needles"),
+    [
+        (["eval", "--env", STATIC, "--method", "astar", "--episodes", "0"], ["--episodes", ">= 1"]),
+        (["eval", "--env", STATIC, "--method", "astar", "--seed", "-1"], ["--seed", ">= 0"]),
+        (["play", "--env", STATIC, "--seed", "-1"], ["--seed", ">= 0"]),
+        (["eval", "--env", STATIC, "--method", "astar", "--record-first", "1"], ["--record-dir"]),
+        (["eval", "--env", STATIC, "--method", "astar", "--record-dir", "d"], ["--record-first"]),
+        (["play", "--env", STATIC, "--set", "view_radius=3"], ["view_radius=3", "view='local'"]),
+        (["play", "--env", STATIC, "--set", "map_path=a.map"], ["map_path", "map_kind='blocks'"]),
+        (["play", "--env", STATIC, "--set", "map_text=..."], ["map_text", "map_kind='ascii'"]),
+        (["play", "--env", STATIC, "--set", "num_robots=100000"], ["num_robots", "1023"]),
+        (["play", "--env", STATIC, "--set", "no_such_field=1"], ["unknown config field"]),
+        (["play", "--env", STATIC, "--method", "no_such_module_x:P"], ["no module named"]),
+        (
+            ["eval", "--env", STATIC, "--method", "tests.experiments.user_policy:Missing"],
+            ["has no attribute 'Missing'"],
+        ),
+        (
+            ["play", "--env", STATIC, "--method", "tests.experiments.user_policy:NoAct"],
+            ["not a policy"],
+        ),
+        (
+            ["play", "--env", STATIC, "--method", "tests.experiments.user_policy:ListPolicy"],
+            ["act returned a list"],
+        ),
+    ],
+)
+def test_cli_mistakes_get_a_message_and_a_nonzero_exit(capsys, argv, needles):
+    fails(capsys, argv, *needles)
+
+
+def test_a_binary_map_file_is_named(tmp_path, capsys):
+    path = tmp_path / "room.map"
+    path.write_bytes(b"\x1f\x8b\x08\x00\xff binary")
+    fails(capsys, ["play", "--env", "mrpp/MovingAI-v0", "--set", f"map_path={path}"], "room.map")
+
+
+@pytest.mark.parametrize("cls", ["WaitingPolicy", "PlainPolicy"])
+def test_eval_and_play_take_a_users_policy_class(tmp_path, capsys, cls):
+    spec = f"tests.experiments.user_policy:{cls}"
+    out = tmp_path / "mine.parquet"
+    argv = ["eval", "--env", STATIC, "--method", spec, "--episodes", "2", "--set", "max_steps=3"]
+    assert main([*argv, "-o", str(out)]) == 0
+    assert "path_length (arrived)" in capsys.readouterr().out
+    assert read_metadata(out)["method"] == spec
+    assert main(["play", "--env", STATIC, "--method", spec, "--set", "max_steps=3"]) == 0
+    assert f"method {spec}" in capsys.readouterr().out
+
+
+def test_figure_takes_out_and_a_users_policy(tmp_path, capsys):
+    out = tmp_path / "fig.png"
+    methods = "astar,tests.experiments.user_policy:WaitingPolicy"
+    argv = ["figure", "--env", "mrpp/PaperOpen-v0", "--methods", methods, "--set", "max_steps=8"]
+    assert main([*argv, "--out", str(out)]) == 0
+    assert out.read_bytes()[:4] == b"\x89PNG"
+    capsys.readouterr()
+
+
+def test_a_closed_pipe_ends_quietly():
+    # The reader goes away before anything is written, as `mrpp-bench envs | head -1` can.
+    for argv in (["envs"], ["play", "--env", STATIC]):
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "mrpp_bench.cli", *argv],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+        )
+        proc.stdout.close()
+        err = proc.stderr.read().decode()
+        proc.wait(timeout=120)
+        proc.stderr.close()
+        # Nothing but, on a fresh checkout, the first-run notice.
+        assert [line for line in err.splitlines() if line != cli.COLD_CACHE_NOTICE] == [], err
+        assert proc.returncode == 1
+
+
+def test_a_cold_numba_cache_is_announced_once(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    assert cli.cold_cache()
+    monkeypatch.setattr(cli, "_notice_shown", False)
+    assert main(["play", "--env", STATIC, "--set", "max_steps=2"]) == 0
+    assert capsys.readouterr().err.strip() == cli.COLD_CACHE_NOTICE
+    assert main(["play", "--env", STATIC, "--set", "max_steps=2"]) == 0
+    assert capsys.readouterr().err == ""
+    # numba's own layout under NUMBA_CACHE_DIR: the folder name and the SHA-1 of its path.
+    core = str(cli.Path(cli.__file__).parent / "core")
+    index = tmp_path / f"core_{hashlib.sha1(core.encode()).hexdigest()}" / "search.f-1.py311.nbi"
+    index.parent.mkdir()
+    index.write_bytes(b"")
+    assert not cli.cold_cache()
+
+
+def test_a_policy_module_in_the_current_folder_is_found(tmp_path, monkeypatch, capsys):
+    (tmp_path / "my_cwd_policy.py").write_text(
+        "from mrpp_bench.baselines.base import Policy\n\n\n"
+        "class MyPolicy(Policy):\n"
+        '    name = "mine"\n\n'
+        "    def act(self, observations, infos):\n"
+        "        return {agent: 4 for agent in self.env.agents}\n"
+    )
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", str(tmp_path))])
+    monkeypatch.delitem(sys.modules, "my_cwd_policy", raising=False)
+    argv = ["eval", "--env", STATIC, "--method", "my_cwd_policy:MyPolicy", "--episodes", "1"]
+    assert main([*argv, "--set", "max_steps=2", "-o", "mine.parquet"]) == 0
+    assert set(pq.read_table(tmp_path / "mine.parquet")["method"].to_pylist()) == {"mine"}
+    capsys.readouterr()
+    sys.modules.pop("my_cwd_policy", None)

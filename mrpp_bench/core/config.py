@@ -7,6 +7,8 @@ when the config is built, so a bad value fails at ``make`` and not in the middle
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -33,6 +35,26 @@ _CHOICES: dict[str, tuple[str, ...]] = {
 
 class ConfigError(ValueError):
     """A configuration value is invalid or the configuration cannot be satisfied."""
+
+
+def _not_applicable(config: EnvConfig, name: str) -> str | None:
+    """Why an explicitly set field ``name`` has no effect on ``config``, or None if it has."""
+    if name == "map_path" and config.map_kind != "movingai":
+        return (
+            f"map_path is only read with map_kind='movingai', but map_kind={config.map_kind!r}: "
+            "use mrpp/MovingAI-v0 (or map_kind='movingai'), or drop map_path"
+        )
+    if name == "map_text" and config.map_kind != "ascii":
+        return (
+            f"map_text is only read with map_kind='ascii', but map_kind={config.map_kind!r}: "
+            "add map_kind='ascii', or drop map_text"
+        )
+    if name == "view_radius" and config.view != "local":
+        return (
+            f"view_radius={config.view_radius} only applies to view='local', but "
+            f"view={config.view!r}: add view='local', or drop view_radius"
+        )
+    return None
 
 
 @dataclass(frozen=True)
@@ -146,12 +168,79 @@ class EnvConfig:
         raise ConfigError(f"num_moving must be an int or a (low, high) pair, got {value!r}")
 
     @property
+    def cells_needed(self) -> int:
+        """The fewest free cells a scenario of this config needs.
+
+        Distinct starts, the goals as the goal mode places them (one shared cell for
+        ``upper_right``, else each robot's goal apart from its own start; a ``.scen`` brings
+        its own), and the largest number of moving obstacles, which start apart from both.
+        """
+        n = self.num_robots
+        if self.scen_path is not None:
+            robots = n
+        elif self.goal_mode == "upper_right":
+            robots = n + 1
+        else:
+            robots = max(n, 2)
+        return robots + self.moving_range[1]
+
+    def check_capacity(self, free_cells: int, where: str) -> None:
+        """Raise ``ConfigError`` if the scenario cannot fit into ``free_cells`` cells.
+
+        Args:
+            free_cells: Free cells of the map (for a generated map, at most ``height * width``).
+            where: The map, for the message (e.g. ``"a 32x32 map"``).
+
+        Raises:
+            ConfigError: naming ``num_robots`` (and ``num_moving``) and the limit.
+        """
+        needed = self.cells_needed
+        if needed <= free_cells:
+            return
+        moving = self.moving_range[1]
+        if self.scen_path is not None:
+            parts = f"{self.num_robots} starts"
+        elif self.goal_mode == "upper_right":
+            parts = f"{self.num_robots} starts and the shared goal"
+        else:
+            parts = f"{self.num_robots} starts and their goals"
+        if moving:
+            parts += f" and {moving} moving obstacles"
+        limit = max(free_cells - (needed - self.num_robots), 0)
+        fields = "num_robots or num_moving" if moving else "num_robots"
+        raise ConfigError(
+            f"num_robots={self.num_robots}"
+            + (f" with num_moving={self.num_moving!r}" if moving else "")
+            + f" needs {needed} free cells ({parts}), but {where} has only {free_cells} free "
+            f"cells: lower {fields} (at most {limit} here) or use a larger map"
+        )
+
+    def to_json(self) -> str:
+        """The resolved config as JSON (``dataclasses.asdict``, sorted keys, compact)."""
+        fields = dataclasses.asdict(self)
+        fields["density"] = float(self.density)
+        if not isinstance(self.num_moving, int):
+            fields["num_moving"] = list(self.moving_range)
+        return json.dumps(fields, sort_keys=True, separators=(",", ":"))
+
+    def config_hash(self) -> str:
+        """A short stable hash of ``to_json()``: equal configs, equal hashes."""
+        return hashlib.sha256(self.to_json().encode()).hexdigest()[:12]
+
+    @property
     def num_channels(self) -> int:
         """Observation channels: 5, plus the cell ahead with relative actions."""
         return 6 if self.action_set == "relative" else 5
 
     def replace(self, **overrides: Any) -> EnvConfig:
-        """A copy with some fields changed; unknown names raise ``ConfigError``."""
+        """A copy with some fields changed.
+
+        Raises:
+            ConfigError: for an unknown field name, and for a field set to a value other than
+                its default that the resulting config does not read (``map_path`` without
+                ``map_kind='movingai'``, ``map_text`` without ``map_kind='ascii'``,
+                ``view_radius`` with ``view='global'``).
+        """
         names = {f.name for f in dataclasses.fields(self)}
         unknown = sorted(set(overrides) - names)
         if unknown:
@@ -160,4 +249,12 @@ class EnvConfig:
             )
         if isinstance(overrides.get("num_moving"), list):
             overrides["num_moving"] = tuple(overrides["num_moving"])
-        return dataclasses.replace(self, **overrides)
+        config = dataclasses.replace(self, **overrides)
+        # A field given explicitly, with a value other than its default, must take effect.
+        defaults = {f.name: f.default for f in dataclasses.fields(self)}
+        for name in sorted(overrides):
+            if overrides[name] != defaults[name]:
+                why = _not_applicable(config, name)
+                if why is not None:
+                    raise ConfigError(why)
+        return config

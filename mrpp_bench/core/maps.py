@@ -102,16 +102,19 @@ def load_ascii_map(text: str, name: str = "ascii") -> GridMap:
     return GridMap(grid, name=name)
 
 
-def load_movingai_map(path: str | Path) -> GridMap:
-    """Read a MovingAI ``.map`` file (header ``type``, ``height``, ``width``, ``map``).
+def _read_text(path: Path, what: str) -> str:
+    """The file's text; a file that is not text raises ``MapFormatError`` naming it."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as err:
+        raise MapFormatError(
+            f"{path}: not a text MovingAI {what} file (byte {err.start} is not UTF-8 text); "
+            f"give the plain-text {what} file"
+        ) from err
 
-    Raises:
-        MapFormatError: on a malformed header, wrong row count or width, or an unknown terrain
-            character; the message gives the file and line number.
-        FileNotFoundError: if the file does not exist.
-    """
-    path = Path(path)
-    lines = path.read_text().splitlines()
+
+def _split_header(path: Path, lines: list[str]) -> tuple[int, int, int]:
+    """``(height, width, index of the first map row)`` from a MovingAI map's header."""
     header: dict[str, str] = {}
     line_no = 0
     for line_no, raw in enumerate(lines, start=1):
@@ -132,7 +135,49 @@ def load_movingai_map(path: str | Path) -> GridMap:
     for key in ("height", "width"):
         if key not in header or not header[key].isdigit() or int(header[key]) < 1:
             raise MapFormatError(f"{path}: header needs a positive integer '{key}' before 'map'")
-    height, width = int(header["height"]), int(header["width"])
+    return int(header["height"]), int(header["width"]), line_no
+
+
+def read_movingai_size(path: str | Path) -> tuple[int, int]:
+    """``(height, width)`` from a MovingAI ``.map`` file's header (the rows are not read).
+
+    Raises:
+        MapFormatError: as ``load_movingai_map`` does for the header.
+        FileNotFoundError: if the file does not exist.
+    """
+    path = Path(path)
+    header: list[str] = []
+    with path.open("rb") as file:
+        # The header is a few short lines: never read far into a file that is not a map.
+        for _ in range(16):
+            raw = file.readline(4096)
+            if not raw:
+                break
+            try:
+                line = raw.decode("utf-8")
+            except UnicodeDecodeError as err:
+                raise MapFormatError(
+                    f"{path}: not a text MovingAI map file (line {len(header) + 1} is not "
+                    "UTF-8 text); give the plain-text .map file"
+                ) from err
+            header.append(line)
+            if line.strip() == "map":
+                break
+    height, width, _ = _split_header(path, header)
+    return height, width
+
+
+def load_movingai_map(path: str | Path) -> GridMap:
+    """Read a MovingAI ``.map`` file (header ``type``, ``height``, ``width``, ``map``).
+
+    Raises:
+        MapFormatError: on a file that is not text, a malformed header, wrong row count or
+            width, or an unknown terrain character; the message gives the file and line number.
+        FileNotFoundError: if the file does not exist.
+    """
+    path = Path(path)
+    lines = _read_text(path, "map").splitlines()
+    height, width, line_no = _split_header(path, lines)
     rows = lines[line_no : line_no + height]
     if len(rows) < height:
         raise MapFormatError(
@@ -179,11 +224,12 @@ def load_movingai_scen(path: str | Path) -> list[ScenarioEntry]:
     """Read a MovingAI ``.scen`` file (``version 1`` then tab-separated entries).
 
     Raises:
-        MapFormatError: on a line that does not have 9 fields of the right types (names the line).
+        MapFormatError: on a file that is not text, or a line that does not have 9 fields of the
+            right types (names the file and line).
     """
     path = Path(path)
     entries: list[ScenarioEntry] = []
-    for line_no, raw in enumerate(path.read_text().splitlines(), start=1):
+    for line_no, raw in enumerate(_read_text(path, "scenario (.scen)").splitlines(), start=1):
         line = raw.strip()
         if not line or (line_no == 1 and line.startswith("version")):
             continue

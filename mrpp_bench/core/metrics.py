@@ -129,7 +129,8 @@ class EpisodeMetrics:
 
     ``search_range`` is the number of distinct cells in the union over robots of what the method
     searched and where the robots went; ``search_range_planner`` and ``search_range_visited`` are
-    the two parts (a planner's expanded cells, the robots' visited cells).
+    the two parts (a planner's expanded cells, the robots' visited cells). ``mean_path_length``
+    is over the robots that reached their goal (NaN if none did).
     """
 
     success: bool
@@ -194,8 +195,17 @@ def robot_metrics(trace: EpisodeTrace) -> list[RobotMetrics]:
     return rows
 
 
+def _mean_arrived_path(rows: list[RobotMetrics]) -> float:
+    lengths = [m.path_length for m in rows if m.reached]
+    return float(np.mean(lengths)) if lengths else math.nan
+
+
 def episode_metrics(trace: EpisodeTrace) -> EpisodeMetrics:
-    """Episode row: success, makespan and sum of costs (MAPF), and the search range."""
+    """Episode row: success, makespan and sum of costs (MAPF), and the search range.
+
+    ``mean_path_length`` is the mean ``path_length`` of the robots that reached their goal
+    (NaN if none did), as in the study's Table 2.
+    """
     robots = list(trace.robots.values())
     rows = robot_metrics(trace)
     planner: set[Cell] = set().union(*(r.searched for r in robots))
@@ -208,7 +218,7 @@ def episode_metrics(trace: EpisodeTrace) -> EpisodeMetrics:
         search_range=len(planner | visited),
         search_range_planner=len(planner),
         search_range_visited=len(visited),
-        mean_path_length=float(np.mean([m.path_length for m in rows])),
+        mean_path_length=_mean_arrived_path(rows),
         collisions_wall=sum(m.collisions_wall for m in rows),
         collisions_obstacle=sum(m.collisions_obstacle for m in rows),
         collisions_robot=sum(m.collisions_robot for m in rows),
@@ -263,8 +273,8 @@ def format_robot_metrics(rows: list[RobotMetrics]) -> str:
 def situation_class(map_has_obstacles: bool, learned: EpisodeMetrics, astar: EpisodeMetrics) -> int:
     """The study's situation class (its Table 3) of a paired learned-vs-A* episode.
 
-    3 if the map has no obstacles; else 4 if the mean path lengths are equal; else 1 if the
-    learned search range is below 90% of A*'s; else 2.
+    3 if the map has no obstacles; else 4 if the mean path lengths (over arrived robots) are
+    equal; else 1 if the learned search range is below 90% of A*'s; else 2.
     """
     if not map_has_obstacles:
         return 3

@@ -20,6 +20,7 @@ from mrpp_bench.core.maps import (
     open_map,
     random_blocks_map,
     random_density_map,
+    read_movingai_size,
 )
 from mrpp_bench.core.search import bfs_distances, connected_components, pair_distances
 
@@ -51,12 +52,40 @@ class _Unsatisfiable(Exception):
 
 
 def load_fixed_map(config: EnvConfig) -> GridMap | None:
-    """The map of an ``ascii`` or ``movingai`` config (read once), else None."""
+    """The map of an ``ascii`` or ``movingai`` config (read once), else None.
+
+    The env calls it first, so it also checks, before anything is allocated, that the robots
+    and moving obstacles fit (``check_capacity``).
+
+    Raises:
+        ConfigError: if they cannot fit into the map's free cells.
+    """
+    grid = None
     if config.map_kind == "ascii":
-        return load_ascii_map(config.map_text or "")
-    if config.map_kind == "movingai":
-        return load_movingai_map(config.map_path or "")
-    return None
+        grid = load_ascii_map(config.map_text or "")
+    elif config.map_kind == "movingai":
+        grid = load_movingai_map(config.map_path or "")
+    check_capacity(config, grid)
+    return grid
+
+
+def check_capacity(config: EnvConfig, grid: GridMap | None = None) -> None:
+    """Fail at once if the scenario cannot fit: starts, goals and moving obstacles need cells.
+
+    Args:
+        config: The environment config.
+        grid: The fixed map (its free cells count); None for a generated map, which has at most
+            ``height * width`` free cells.
+
+    Raises:
+        ConfigError: naming ``num_robots`` (and ``num_moving``) and the limit.
+    """
+    if grid is None:
+        where = f"a {config.height}x{config.width} map"
+        config.check_capacity(config.height * config.width, where)
+    else:
+        free = int(grid.obstacles.size - np.count_nonzero(grid.obstacles))
+        config.check_capacity(free, f"the {grid.height}x{grid.width} map {grid.name!r}")
 
 
 def generate_map(config: EnvConfig, rng: np.random.Generator) -> GridMap:
@@ -233,10 +262,25 @@ def _sample_moving(
 
 
 def load_scen_cells(config: EnvConfig) -> tuple[np.ndarray, np.ndarray] | None:
-    """Starts and goals from the config's ``.scen`` file (its first ``num_robots`` entries)."""
+    """Starts and goals from the config's ``.scen`` file (its first ``num_robots`` entries).
+
+    Raises:
+        ConfigError: if the file's map size differs from ``map_path``'s, it has fewer than
+            ``num_robots`` entries, or two of the chosen starts coincide.
+    """
     if config.scen_path is None:
         return None
     entries = load_movingai_scen(config.scen_path)
+    if config.map_path is not None:
+        height, width = read_movingai_size(config.map_path)
+        for k, entry in enumerate(entries):
+            if (entry.width, entry.height) != (width, height):
+                raise ConfigError(
+                    f"scen_path {config.scen_path}: entry {k + 1} is for a map of width "
+                    f"{entry.width} and height {entry.height} ({entry.map_name}), but map_path "
+                    f"{config.map_path} has width {width} and height {height}: give the .scen "
+                    "file that belongs to this map"
+                )
     if len(entries) < config.num_robots:
         raise ConfigError(
             f"{config.scen_path} has {len(entries)} entries but num_robots={config.num_robots}: "

@@ -39,7 +39,26 @@ __all__ = [
 ]
 
 NUM_ACTIONS = 5
-ROBOT_SYMBOLS = "0123456789abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ"
+#: Symbols of the text frame for what is not a robot (``render_mode="ansi"`` or ``"human"``).
+MAP_SYMBOLS: dict[str, str] = {
+    ".": "free",
+    "#": "wall",
+    "o": "moving obstacle",
+    "G": "goal",
+}
+_SYMBOL_ALPHABET = "0123456789abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ"
+#: Robot ``i`` is drawn ``ROBOT_SYMBOLS[i]``: digits, then letters, map symbols skipped (60).
+ROBOT_SYMBOLS = "".join(ch for ch in _SYMBOL_ALPHABET if ch not in MAP_SYMBOLS)
+#: Robots past the last of ``ROBOT_SYMBOLS`` (``robot_60`` on) are all drawn with this.
+OVERFLOW_ROBOT_SYMBOL = "*"
+#: The last line of every text frame.
+LEGEND = (
+    "legend: "
+    + "  ".join(f"{symbol} {name}" for symbol, name in MAP_SYMBOLS.items())
+    + "  0-9a-zA-Z robot_i is the i-th symbol ("
+    + " ".join(ch for ch in _SYMBOL_ALPHABET if ch in MAP_SYMBOLS)
+    + f" skipped), {OVERFLOW_ROBOT_SYMBOL} from robot_{len(ROBOT_SYMBOLS)}"
+)
 #: Robot colours (RGB), cycled by robot index; recordings and figures use the same.
 ROBOT_PALETTE = np.array(
     [
@@ -53,6 +72,12 @@ ROBOT_PALETTE = np.array(
         [127, 127, 127],
     ],
     dtype=np.uint8,
+)
+#: Goals are drawn in their robot's colour moved this far towards white (robot and goal apart).
+GOAL_TINT = 0.5
+#: ``GOAL_PALETTE[k]`` is the goal colour of robots with ``ROBOT_PALETTE[k]``.
+GOAL_PALETTE = np.round(255 - (255 - ROBOT_PALETTE.astype(np.float64)) * (1 - GOAL_TINT)).astype(
+    np.uint8
 )
 
 
@@ -89,11 +114,45 @@ class MultiRobotGridEnv(ParallelEnv):
     Episode end:
         A robot is terminated when it reaches its goal (``on_goal="remove"`` takes it off the
         grid, ``"stay"`` leaves it as an obstacle) or, with ``collision="terminate"``, when it
-        collides. All live robots are truncated after ``max_steps`` steps.
+        collides. All live robots are truncated after ``max_steps`` steps. Robots finish at
+        different times. Once ``agents`` is empty, ``step()`` returns five empty dicts (as
+        PettingZoo's own wrappers do) until the next ``reset()``; ``step()`` before any
+        ``reset()`` raises ``RuntimeError``. A robot whose start is its goal (only a ``.scen``
+        file can give one; generated scenarios never do) is live after ``reset()`` like any other
+        and is done at the end of its first step if it stays (arrival 0 in the metrics, the MAPF
+        cost); if it moves off, it has to come back.
+
+    Rendering:
+        ``"ansi"`` returns the text frame: a header line, one line per map row (``.`` free,
+        ``#`` wall, ``o`` moving obstacle, ``G`` goal of a robot still on its way, robot ``i`` as
+        ``ROBOT_SYMBOLS[i]``: ``0-9a-zA-Z`` without ``o`` and ``G``, ``*`` for ``robot_60`` on)
+        and a legend line. ``"human"`` prints that frame and returns ``None``. ``"rgb_array"``
+        draws 8 px per cell: walls dark grey, moving obstacles orange, robot ``i`` in
+        ``ROBOT_PALETTE[i % 8]`` and its goal in the same colour halfway to white
+        (``GOAL_PALETTE``; a shared goal in the colour of the lowest-indexed robot on its way).
+
+    Vectorise with SuperSuit (3.11)::
+
+        env = supersuit.black_death_v3(mrpp_bench.make("mrpp/Random-16x16-4r-v0"))
+        vec = supersuit.pettingzoo_env_to_vec_env_v1(env)
+        vec = supersuit.concat_vec_envs_v1(vec, 2, num_cpus=0, base_class="gymnasium")
+
+    TorchRL (0.15): robots finish at different times, so the episode must not end when the first
+    robot does (``done_on_any=False``, which needs ``use_mask=True``); one group for all robots,
+    integer actions::
+
+        env = torchrl.envs.PettingZooWrapper(
+            mrpp_bench.make("mrpp/PaperStatic-v0"),
+            use_mask=True,
+            categorical_actions=True,
+            done_on_any=False,
+            group_map=MarlGroupMapType.ALL_IN_ONE_GROUP,
+        )
 
     Arguments:
         config: An ``EnvConfig`` (defaults to ``EnvConfig()``), see its docstring for fields.
-        render_mode: ``None``, ``"ansi"`` (text) or ``"rgb_array"`` (8 px per cell).
+        render_mode: ``None``, ``"ansi"`` (text), ``"human"`` (prints the text) or
+            ``"rgb_array"`` (8 px per cell).
         **overrides: Config fields to change, e.g. ``num_robots=8``.
 
     ``info[agent]`` holds numbers only (so TorchRL's ``PettingZooWrapper`` can make tensors of
@@ -108,7 +167,7 @@ class MultiRobotGridEnv(ParallelEnv):
 
     metadata: ClassVar[dict[str, Any]] = {
         "name": "mrpp_v0",
-        "render_modes": ["ansi", "rgb_array"],
+        "render_modes": ["ansi", "human", "rgb_array"],
         "is_parallelizable": True,
         "render_fps": 4,
     }
@@ -204,7 +263,11 @@ class MultiRobotGridEnv(ParallelEnv):
         if world is None:
             raise RuntimeError("step() called before reset(): call env.reset(seed=...) first")
         if not self.agents:
-            raise RuntimeError("the episode is over (no live robots): call env.reset() first")
+            # The episode is over. Like PettingZoo's own wrappers, answer with empty dicts:
+            # SuperSuit's vector envs step once more after the last robot is done.
+            for agent in actions:
+                self._check_agent(agent)
+            return {}, {}, {}, {}, {}
         n = self.config.num_robots
         chosen = np.full(n, -1, dtype=np.int64)
         for agent, action in actions.items():
@@ -318,6 +381,9 @@ class MultiRobotGridEnv(ParallelEnv):
             raise RuntimeError("render() called before reset(): call env.reset(seed=...) first")
         if self.render_mode == "ansi":
             return self._render_ansi()
+        if self.render_mode == "human":
+            print(self._render_ansi(), end="")
+            return None
         return self._render_rgb()
 
     def _render_ansi(self) -> str:
@@ -329,20 +395,23 @@ class MultiRobotGridEnv(ParallelEnv):
         if len(world.moving_positions):
             chars[world.moving_positions[:, 0], world.moving_positions[:, 1]] = "o"
         for i in np.flatnonzero(world.on_grid):
-            symbol = ROBOT_SYMBOLS[i] if i < len(ROBOT_SYMBOLS) else "R"
+            symbol = ROBOT_SYMBOLS[i] if i < len(ROBOT_SYMBOLS) else OVERFLOW_ROBOT_SYMBOL
             chars[world.positions[i, 0], world.positions[i, 1]] = symbol
         header = (
             f"step {world.t}/{self.config.max_steps}  live {int(live.sum())}/{world.num_robots}"
             f"  reached {int(world.reached.sum())}"
         )
-        return header + "\n" + "\n".join("".join(row) for row in chars) + "\n"
+        rows = "\n".join("".join(row) for row in chars)
+        return f"{header}\n{rows}\n{LEGEND}\n"
 
     def _render_rgb(self, cell_px: int = 8) -> np.ndarray:
         world = self.world
         image = np.full((world.height, world.width, 3), 255, dtype=np.uint8)
         image[world.obstacles] = (60, 60, 60)
-        waiting = ~world.reached
-        image[world.goals[waiting, 0], world.goals[waiting, 1]] = (44, 160, 44)
+        # Each waiting robot's goal in its (lighter) colour; a shared goal takes the colour of
+        # the lowest-indexed robot still heading there (drawn last).
+        for i in np.flatnonzero(~world.reached)[::-1].tolist():
+            image[world.goals[i, 0], world.goals[i, 1]] = GOAL_PALETTE[i % len(GOAL_PALETTE)]
         if len(world.moving_positions):
             image[world.moving_positions[:, 0], world.moving_positions[:, 1]] = (255, 127, 14)
         on = np.flatnonzero(world.on_grid)

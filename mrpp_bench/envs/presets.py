@@ -27,14 +27,22 @@ class Preset:
         """The preset's config with ``overrides`` applied.
 
         Raises:
-            ConfigError: if a field the preset requires (``requires``) is missing.
+            ConfigError: if a field the preset requires (``requires``) is missing, or an
+                override changes a field the preset fixes (``fixed``).
         """
         missing = [name for name in self.requires if overrides.get(name) is None]
         if missing:
             raise ConfigError(
                 f"{self.env_id} needs {', '.join(f'{m}=...' for m in missing)}: {self.description}"
             )
-        return self.config.replace(**dict(self.fixed), **overrides)
+        fixed = dict(self.fixed)
+        for name, value in overrides.items():
+            if name in fixed and value != fixed[name]:
+                raise ConfigError(
+                    f"{self.env_id} fixes {name}={fixed[name]!r}; it cannot be overridden "
+                    f"(got {name}={value!r}): drop it, or use an id whose {name} fits"
+                )
+        return self.config.replace(**{**fixed, **overrides})
 
 
 #: The study's setting: 32x32, four robots, shared upper-right goal, relative actions, global view.

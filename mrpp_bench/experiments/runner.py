@@ -2,14 +2,19 @@
 
 ``run_episode`` plays one seeded episode with a policy and returns typed rows; ``run_episodes``
 plays many (seed, seed+1, ...) and returns a pyarrow table of per-robot rows with the episode
-columns alongside; ``write_parquet`` writes it atomically.
+columns alongside, the resolved config in its schema metadata; ``write_parquet`` writes it
+atomically. ``load_method`` turns a method name or ``package.module:Class`` into a policy.
 """
 
 from __future__ import annotations
 
+import difflib
+import importlib
+import json
 import math
+import subprocess
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -18,7 +23,10 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from mrpp_bench.baselines.policies import Policy, make_policy
+import mrpp_bench
+from mrpp_bench.baselines.base import Policy
+from mrpp_bench.baselines.policies import POLICIES, make_policy
+from mrpp_bench.core.config import EnvConfig
 from mrpp_bench.core.files import atomic_output
 from mrpp_bench.core.metrics import (
     EpisodeMetrics,
@@ -29,10 +37,109 @@ from mrpp_bench.core.metrics import (
 )
 from mrpp_bench.envs.registration import make
 
+#: Suffix of a summary row taken over the robots that reached their goal only.
+ARRIVED = " (arrived)"
+#: Schema metadata keys of a results file; each value is JSON.
+METADATA_KEYS = ("env_id", "method", "config", "config_hash", "overrides", "version", "git_commit")
+
+
+class PolicyError(TypeError):
+    """A policy object cannot be used: no ``act``, or ``act`` returned no ``{agent: action}``."""
+
+
+def _policy_name(policy: Any) -> str:
+    name = getattr(policy, "name", None)
+    # Policy.name is a placeholder: a subclass that keeps it is named by its class.
+    if (
+        not isinstance(name, str)
+        or not name
+        or (name == Policy.name and type(policy) is not Policy)
+    ):
+        return type(policy).__name__
+    return name
+
+
+def check_policy(policy: Any) -> None:
+    """Raise ``PolicyError`` unless ``policy`` has a callable ``act``."""
+    if not callable(getattr(policy, "act", None)):
+        raise PolicyError(
+            f"{type(policy).__name__} is not a policy: it has no act(observations, infos) "
+            "method; subclass mrpp_bench.baselines.base.Policy and implement act"
+        )
+
+
+def load_method(spec: str) -> Any:
+    """A new policy for ``spec``: a method name (``astar`` ...) or ``package.module:Class``.
+
+    ``package.module:Class`` imports the module and calls ``Class()`` with no arguments; the
+    class should subclass ``mrpp_bench.baselines.base.Policy`` (any class with ``act`` works).
+
+    Raises:
+        ValueError: for an unknown name (naming the closest ones), a module that is not found,
+            or a missing attribute.
+        PolicyError: if the object is not a class, cannot be made with no arguments, or has no
+            ``act``.
+    """
+    if spec == "dqn" or spec.startswith("dqn:"):
+        raise ValueError(
+            f"method {spec!r}: learned DQN policies come with mrpp_bench.agents, which this "
+            f"version does not have yet; use {', '.join(POLICIES)}"
+        )
+    if ":" not in spec:
+        if spec not in POLICIES:
+            close = difflib.get_close_matches(spec, list(POLICIES), n=2, cutoff=0.5)
+            hint = f"did you mean {' or '.join(close)}? " if close else ""
+            raise ValueError(
+                f"unknown method {spec!r}; {hint}the methods are {', '.join(POLICIES)}, or give "
+                "your own policy class as package.module:Class"
+            )
+        return make_policy(spec)
+    module_name, _, attr = spec.partition(":")
+    if not module_name or not attr:
+        raise ValueError(f"method {spec!r}: give a policy class as package.module:Class")
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as err:
+        if err.name is not None and not (
+            module_name == err.name or module_name.startswith(err.name + ".")
+        ):
+            raise ValueError(f"method {spec!r}: importing {module_name} failed: {err}") from err
+        raise ValueError(
+            f"method {spec!r}: no module named {module_name!r}; it must be importable (installed, "
+            "or in the current folder or on PYTHONPATH)"
+        ) from err
+    obj: Any = module
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise ValueError(f"method {spec!r}: module {module_name} has no attribute {attr!r}")
+        obj = getattr(obj, part)
+    if not isinstance(obj, type):
+        raise PolicyError(
+            f"method {spec!r}: {attr} is a {type(obj).__name__}, not a class; give a policy "
+            "class (a subclass of mrpp_bench.baselines.base.Policy)"
+        )
+    try:
+        policy = obj()
+    except TypeError as err:
+        raise PolicyError(
+            f"method {spec!r}: {attr}() cannot be made with no arguments ({err}); give its "
+            "parameters defaults"
+        ) from err
+    if not callable(getattr(policy, "act", None)):
+        raise PolicyError(
+            f"method {spec!r}: {attr} is not a policy: it has no act(observations, infos) "
+            "method; subclass mrpp_bench.baselines.base.Policy and implement act"
+        )
+    return policy
+
 
 @dataclass(frozen=True)
 class EpisodeResult:
-    """One episode of one method."""
+    """One episode of one method.
+
+    Attributes:
+        config_hash: ``EnvConfig.config_hash()`` of the env played (None for other envs).
+    """
 
     env_id: str
     method: str
@@ -40,19 +147,30 @@ class EpisodeResult:
     robots: list[RobotMetrics]
     episode: EpisodeMetrics
     trace: EpisodeTrace
+    config_hash: str | None = None
 
     def rows(self) -> list[dict[str, Any]]:
         """Per-robot rows with the episode columns (prefixed ``episode_`` where names clash)."""
         episode = self.episode.as_dict()
         robot_names = set(RobotMetrics.__dataclass_fields__)
         shared = {(f"episode_{k}" if k in robot_names else k): v for k, v in episode.items()}
-        base = {"env_id": self.env_id, "method": self.method, "seed": self.seed}
+        base = {
+            "env_id": self.env_id,
+            "method": self.method,
+            "seed": self.seed,
+            "config_hash": self.config_hash,
+        }
         return [base | robot.as_dict() | shared for robot in self.robots]
+
+
+def _mapping(policy: Any, name: str) -> Mapping[str, Any]:
+    value = getattr(policy, name, None)
+    return value if isinstance(value, Mapping) else {}
 
 
 def run_episode(
     env: Any,
-    policy: Policy,
+    policy: Any,
     seed: int,
     env_id: str | None = None,
     on_step: Callable[[EpisodeTrace], None] | None = None,
@@ -60,19 +178,33 @@ def run_episode(
 ) -> EpisodeResult:
     """Play one episode of ``env`` (an env or a registered id) with ``policy`` from ``seed``.
 
+    ``policy`` is best a ``mrpp_bench.baselines.base.Policy``; any object with ``act`` works:
+    a missing ``reset`` is skipped, a missing ``searched`` or ``stats`` counts as nothing
+    searched and no planner work.
+
     Decision time is the wall time of ``policy.act``, shared equally among the robots it acted
     for (planners do their work inside ``act``, and the first ``act`` reports the plans made at
     ``reset``, whose time is counted too).
+
+    Raises:
+        PolicyError: if ``policy`` has no ``act`` or ``act`` returns something other than a
+            mapping ``{agent: action}``.
     """
+    check_policy(policy)
     if isinstance(env, str):
         env_id, env = env, make(env)
     env_id = env_id or getattr(env.unwrapped, "env_id", None) or type(env).__name__
+    config = getattr(env.unwrapped, "config", None)
+    config_hash = config.config_hash() if isinstance(config, EnvConfig) else None
+    name = _policy_name(policy)
     observations, infos = env.reset(seed=seed)
     trace = EpisodeTrace(infos)
     if keep_world:
         trace.moving.append(np.argwhere(env.state()[1] > 0))
     start = time.perf_counter()
-    policy.reset(env, observations, infos, seed)
+    reset = getattr(policy, "reset", None)
+    if callable(reset):
+        reset(env, observations, infos, seed)
     reset_s = time.perf_counter() - start
     all_infos = dict(infos)
     first = True
@@ -81,28 +213,107 @@ def run_episode(
         start = time.perf_counter()
         actions = policy.act(observations, all_infos)
         elapsed = time.perf_counter() - start + (reset_s if first else 0.0)
+        if not isinstance(actions, Mapping):
+            raise PolicyError(
+                f"{name}.act returned a {type(actions).__name__}; it must return a dict "
+                "{agent: action} with an action for every live robot (env.agents)"
+            )
         first = False
         share = elapsed / len(agents)
+        searched = _mapping(policy, "searched")
         trace.record_decision(
-            {a: policy.searched.get(a, ()) for a in agents}, dict.fromkeys(agents, share)
+            {a: searched.get(a, ()) for a in agents}, dict.fromkeys(agents, share)
         )
-        observations, rewards, _, _, infos = env.step(actions)
+        observations, rewards, _, _, infos = env.step(dict(actions))
         all_infos.update(infos)
         trace.record(infos, rewards)
         if keep_world:
             trace.moving.append(np.argwhere(env.state()[1] > 0))
         if on_step is not None:
             on_step(trace)
-    for agent, stats in policy.stats.items():
-        trace.set_planner_stats(agent, stats.expansions, stats.replans, stats.bypasses)
+    for agent, stats in _mapping(policy, "stats").items():
+        if agent in trace.robots:
+            trace.set_planner_stats(
+                agent,
+                int(getattr(stats, "expansions", 0)),
+                int(getattr(stats, "replans", 0)),
+                int(getattr(stats, "bypasses", 0)),
+            )
     return EpisodeResult(
         env_id=env_id,
-        method=policy.name,
+        method=name,
         seed=seed,
         robots=robot_metrics(trace),
         episode=episode_metrics(trace),
         trace=trace,
+        config_hash=config_hash,
     )
+
+
+def check_episodes(episodes: int, seed: int, record_first: int = 0) -> None:
+    """Raise ``ValueError`` unless ``episodes >= 1``, ``seed >= 0`` and ``record_first >= 0``."""
+    for name, value, low in (
+        ("episodes", episodes, 1),
+        ("seed", seed, 0),
+        ("record_first", record_first, 0),
+    ):
+        if not isinstance(value, int) or isinstance(value, bool) or value < low:
+            raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+
+
+def git_commit() -> str | None:
+    """The git commit of the checkout this package runs from; None when it is not one.
+
+    None when git is not installed or the package does not lie in a git checkout of
+    mrpp-bench (an installed wheel, a checkout of another project around the environment).
+    """
+    package = Path(mrpp_bench.__file__).resolve().parent
+    try:
+        done = subprocess.run(
+            ["git", "rev-parse", "--show-toplevel", "HEAD"],
+            cwd=package,
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=30,
+        )
+    except FileNotFoundError:  # git is not installed
+        return None
+    except subprocess.CalledProcessError:  # not a git repository
+        return None
+    top, commit = done.stdout.splitlines()
+    if Path(top).resolve() / package.name != package:
+        return None  # a git repository around an installed copy, not this package's checkout
+    return commit
+
+
+def results_metadata(
+    env: Any, env_id: str, method: str, overrides: Mapping[str, Any] | None
+) -> dict[str, Any]:
+    """What a results file records about its settings (see ``METADATA_KEYS``)."""
+    config = env.unwrapped.config
+    return {
+        "env_id": env_id,
+        "method": method,
+        "config": json.loads(config.to_json()),
+        "config_hash": config.config_hash(),
+        "overrides": dict(overrides or {}),
+        "version": mrpp_bench.__version__,
+        "git_commit": git_commit(),
+    }
+
+
+def read_metadata(path_or_table: str | Path | pa.Table) -> dict[str, Any]:
+    """The settings a results file (or table) records, decoded (``METADATA_KEYS``)."""
+    if isinstance(path_or_table, pa.Table):
+        raw = path_or_table.schema.metadata or {}
+    else:
+        raw = pq.read_schema(path_or_table).metadata or {}
+    return {
+        key.decode()[len("mrpp_bench.") :]: json.loads(value)
+        for key, value in raw.items()
+        if key.startswith(b"mrpp_bench.")
+    }
 
 
 def run_episodes(
@@ -112,17 +323,26 @@ def run_episodes(
     seed: int = 0,
     overrides: dict[str, Any] | None = None,
     progress: Callable[[Iterable[int]], Iterable[int]] | None = None,
-    policy: Policy | None = None,
+    policy: Any | None = None,
     record_first: int = 0,
     on_recorded: Callable[[EpisodeResult, np.ndarray], None] | None = None,
 ) -> pa.Table:
     """Play ``episodes`` episodes with seeds ``seed .. seed+episodes-1``; per-robot rows.
 
-    The first ``record_first`` episodes keep their moving obstacles and are handed, with the
-    static map, to ``on_recorded`` (which writes recordings).
+    ``method`` is a method name or ``package.module:Class`` (``load_method``), unless
+    ``policy`` is given. The first ``record_first`` episodes keep their moving obstacles and
+    are handed, with the static map, to ``on_recorded`` (which writes recordings).
+
+    The table's schema metadata records the settings (``read_metadata``): env id, method, the
+    resolved config, its hash (also the ``config_hash`` column), the overrides, the package
+    version and git commit.
+
+    Raises:
+        ValueError: if ``episodes < 1``, ``seed < 0`` or ``record_first < 0``.
     """
+    check_episodes(episodes, seed, record_first)
     env = make(env_id, **(overrides or {}))
-    policy = policy if policy is not None else make_policy(method)
+    policy = policy if policy is not None else load_method(method)
     seeds: Iterable[int] = range(seed, seed + episodes)
     if progress is not None:
         seeds = progress(seeds)
@@ -133,28 +353,49 @@ def run_episodes(
         if keep:
             on_recorded(result, env.state()[0] > 0)
         rows.extend(result.rows())
-    return pa.Table.from_pylist(rows)
+    metadata = results_metadata(env, env_id, method, overrides)
+    table = pa.Table.from_pylist(rows)
+    encoded = {
+        f"mrpp_bench.{key}".encode(): json.dumps(value, sort_keys=True, default=repr).encode()
+        for key, value in metadata.items()
+    }
+    return table.replace_schema_metadata(encoded)
 
 
 def run_methods(
-    env_id: str, seed: int, methods: list[str], overrides: dict[str, Any] | None = None
+    env_id: str,
+    seed: int,
+    methods: Sequence[str] | Mapping[str, Any],
+    overrides: dict[str, Any] | None = None,
 ) -> tuple[np.ndarray, dict[str, EpisodeResult]]:
     """The same (env id, seed) episode played by each method, world kept for recordings.
+
+    Args:
+        env_id: A registered id.
+        seed: The reset seed.
+        methods: Method names or ``package.module:Class`` (``load_method``), or
+            ``{label: policy}``.
+        overrides: Config overrides.
 
     Returns:
         ``(static obstacles, {method: result})``.
     """
+    if not isinstance(methods, Mapping):
+        methods = {method: load_method(method) for method in methods}
     results = {}
     obstacles = None
-    for method in methods:
+    for method, policy in methods.items():
         env = make(env_id, **(overrides or {}))
-        results[method] = run_episode(env, make_policy(method), seed, env_id, keep_world=True)
+        results[method] = run_episode(env, policy, seed, env_id, keep_world=True)
         obstacles = env.state()[0] > 0
     return obstacles, results
 
 
 def write_parquet(table: pa.Table, path: str | Path) -> Path:
-    """Write ``table`` to ``path`` atomically (a temporary file in the same folder, renamed)."""
+    """Write ``table`` to ``path`` atomically (a temporary file in the same folder, renamed).
+
+    The schema metadata (the settings, see ``run_episodes``) is written with it.
+    """
     with atomic_output(path) as tmp:
         pq.write_table(table, tmp)
     return Path(path)
@@ -171,19 +412,27 @@ class Summary:
 
 
 def summarize(
-    table: pa.Table, robot_columns: list[str], episode_columns: list[str]
+    table: pa.Table, robot_columns: Sequence[str], episode_columns: Sequence[str]
 ) -> list[Summary]:
-    """Means with 95% intervals: robot columns over robots, episode columns over episodes."""
+    """Means with 95% intervals: robot columns over robots, episode columns over episodes.
+
+    A robot column named with the suffix ``ARRIVED`` (``"path_length (arrived)"``) is taken
+    over the robots that reached their goal only, and its summary keeps that name.
+    """
     out = []
     episodes = _episode_view(table)
+    arrived = table.filter(pa.array([bool(v) for v in table["reached"].to_pylist()]))
     for source, columns, prefix in (
         (table, robot_columns, ""),
         (episodes, episode_columns, "episode_"),
     ):
         for name in columns:
+            rows, column = source, name
+            if prefix == "" and name.endswith(ARRIVED):
+                rows, column = arrived, name[: -len(ARRIVED)]
             # Episode columns that share a robot column's name are stored prefixed.
-            column = prefix + name if prefix + name in source.column_names else name
-            values = np.array(source[column].to_pylist(), dtype=float)
+            column = prefix + column if prefix + column in rows.column_names else column
+            values = np.array(rows[column].to_pylist(), dtype=float)
             values = values[~np.isnan(values)]
             n = len(values)
             mean = float(values.mean()) if n else math.nan

@@ -5,6 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import mrpp_bench
 from mrpp_bench.core import (
     MapFormatError,
     load_ascii_map,
@@ -13,6 +14,8 @@ from mrpp_bench.core import (
     random_blocks_map,
     random_density_map,
 )
+from mrpp_bench.core.config import ConfigError
+from mrpp_bench.core.maps import read_movingai_size
 from mrpp_bench.core.search import UNREACHABLE, bfs_distances, connected_components, pair_distances
 
 
@@ -71,6 +74,50 @@ def test_malformed_movingai_map(tmp_path, text, match):
     path.write_text(text)
     with pytest.raises(MapFormatError, match=match):
         load_movingai_map(path)
+
+
+#: The first bytes of a gzip file: not UTF-8 text.
+BINARY = b"\x1f\x8b\x08\x00\xff\xfe binary \x00\x9c"
+
+
+@pytest.mark.parametrize(
+    ("name", "load", "match"),
+    [
+        ("room.map", load_movingai_map, r"room\.map: not a text MovingAI map file"),
+        ("room.map.scen", load_movingai_scen, r"room\.map\.scen: not a text MovingAI scenario"),
+        ("room.map", read_movingai_size, r"room\.map: not a text MovingAI map file"),
+    ],
+)
+def test_a_binary_file_is_named_and_said_not_to_be_text(tmp_path, name, load, match):
+    path = tmp_path / name
+    path.write_bytes(BINARY)
+    with pytest.raises(MapFormatError, match=match):
+        load(path)
+
+
+def test_binary_map_through_make_names_the_file(tmp_path):
+    path = tmp_path / "room.map"
+    path.write_bytes(BINARY)
+    with pytest.raises(MapFormatError, match=r"room\.map: not a text"):
+        mrpp_bench.make("mrpp/MovingAI-v0", map_path=str(path))
+
+
+def test_movingai_size_reads_the_header_only(tmp_path, movingai_files):
+    map_path, _ = movingai_files
+    assert read_movingai_size(map_path) == (6, 9)
+    truncated = tmp_path / "header.map"
+    truncated.write_text("type octile\nheight 4\nwidth 7\nmap\n")
+    assert read_movingai_size(truncated) == (4, 7)
+
+
+def test_a_scen_for_a_map_of_another_size_is_rejected(tmp_path, movingai_files):
+    map_path, scen_path = movingai_files
+    other = tmp_path / "other.map.scen"
+    other.write_text(scen_path.read_text().replace("\t9\t6\t", "\t9\t7\t"))
+    with pytest.raises(ConfigError, match=r"other\.map\.scen: entry 1 is for a map of width 9 "):
+        mrpp_bench.make("mrpp/MovingAI-v0", map_path=str(map_path), scen_path=str(other))
+    env = mrpp_bench.make("mrpp/MovingAI-v0", map_path=str(map_path), scen_path=str(scen_path))
+    env.reset(seed=0)
 
 
 def test_malformed_scen_names_the_line(tmp_path):

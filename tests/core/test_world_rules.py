@@ -204,3 +204,62 @@ def test_moving_obstacles_never_overlap(model):
         cells = {tuple(c) for c in world.moving_positions.tolist()}
         assert len(cells) == len(world.moving_positions)
         assert not world.obstacles[world.moving_positions[:, 0], world.moving_positions[:, 1]].any()
+
+
+def test_vertical_swap_is_forbidden():
+    world = world_from_picture(
+        """
+        #...
+        .0..
+        .1..
+        ....
+        """,
+        {0: FAR, 1: FAR},
+    )
+    _, kinds = step(world, [DOWN, UP])
+    assert picture_of(world) == dedent("#...\n.0..\n.1..\n....")
+    assert kinds == ["robot", "robot"]
+    # The same two robots moving the same way go through (so only the swap is stopped).
+    _, kinds = step(world, [DOWN, DOWN])
+    assert picture_of(world) == dedent("#...\n....\n.0..\n.1..")
+    assert kinds == [None, None]
+
+
+def test_vertical_vertex_conflict_both_stay():
+    world = world_from_picture("..0\n...\n..1", {0: FAR, 1: FAR})
+    _, kinds = step(world, [DOWN, UP])
+    assert picture_of(world) == dedent("..0\n...\n..1")
+    assert kinds == ["robot", "robot"]
+
+
+def test_heading_turns_to_a_move_blocked_by_a_wall_or_the_map_edge():
+    # robot_0 in the top-left corner with a wall to its right; its goal below makes it face down.
+    world = world_from_picture("0#...\n.....", {0: (1, 0)})
+    assert world.headings.tolist() == [DOWN]
+    for move in (RIGHT, UP, LEFT):  # wall, top edge, left edge
+        before = world.headings[0]
+        _, kinds = step(world, [move])
+        assert kinds == ["wall"]
+        assert world.positions[0].tolist() == [0, 0]
+        assert world.headings[0] == move != before
+    _, kinds = step(world, [STAY])
+    assert world.headings.tolist() == [LEFT], "staying keeps the heading"
+
+
+def test_heading_turns_to_a_move_blocked_by_a_robot_or_an_obstacle():
+    world = world_from_picture("1.o\n0..", {0: (1, 2), 1: (1, 0)}, moving_dirs=(LEFT,))
+    assert world.headings.tolist() == [RIGHT, DOWN]
+    _, kinds = step(world, [UP, RIGHT])  # robot_0 into robot_1; robot_1 into the obstacle's path
+    assert kinds == ["robot", "obstacle"]
+    assert world.headings.tolist() == [UP, RIGHT]
+
+
+def test_initial_heading_ties_go_vertical():
+    starts = np.full((4, 2), 5)
+    goals = np.array([[2, 8], [8, 2], [2, 2], [8, 8]])  # |d_row| == |d_col| for each
+    assert initial_headings(starts, goals).tolist() == [UP, DOWN, UP, DOWN]
+    # One step off the tie, the larger axis wins.
+    assert initial_headings(starts[:2], np.array([[2, 9], [8, 1]])).tolist() == [RIGHT, LEFT]
+    # The world starts with these headings.
+    world = world_from_picture(".....\n.....\n..0..\n.1...", {0: (0, 4), 1: (1, 0)})
+    assert world.headings.tolist() == [UP, UP]

@@ -63,11 +63,11 @@ def test_step_before_reset():
 
 
 def test_step_after_the_episode_ended():
+    # Empty dicts, as PettingZoo's wrappers give (tests/envs/test_supersuit.py has more).
     env = mrpp_bench.make("mrpp/PaperStatic-v0", max_steps=1)
     env.reset(seed=0)
     env.step(all_wait(env))
-    with pytest.raises(RuntimeError, match="reset"):
-        env.step({"robot_0": 4})
+    assert env.step({"robot_0": 4}) == ({}, {}, {}, {}, {})
 
 
 def test_actions_for_done_robots_are_ignored():
@@ -125,4 +125,14 @@ def test_movingai_without_a_map_path():
 
 def test_bad_render_mode():
     with pytest.raises(ValueError, match="render_mode"):
-        mrpp_bench.make("mrpp/PaperStatic-v0", render_mode="human")
+        mrpp_bench.make("mrpp/PaperStatic-v0", render_mode="rgb")
+
+
+def test_a_field_the_preset_fixes_cannot_be_overridden(tmp_path):
+    path = tmp_path / "m.map"
+    path.write_text("type octile\nheight 3\nwidth 4\nmap\n....\n....\n....\n")
+    with pytest.raises(ConfigError, match="fixes map_kind='movingai'"):
+        mrpp_bench.make("mrpp/MovingAI-v0", map_path=str(path), map_kind="blocks")
+    # Repeating the fixed value is harmless.
+    env = mrpp_bench.make("mrpp/MovingAI-v0", map_path=str(path), map_kind="movingai")
+    assert env.map_height == 3 and env.map_width == 4

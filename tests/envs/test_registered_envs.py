@@ -164,8 +164,9 @@ def test_render_modes(mode):
     frame = env.render()
     if mode == "ansi":
         lines = frame.splitlines()
-        assert len(lines) == 33 and all(len(line) == 32 for line in lines[1:])
-        assert sum(line.count("o") for line in lines[1:]) == len(env.world.moving_positions)
+        assert len(lines) == 34 and all(len(line) == 32 for line in lines[1:33])
+        assert lines[33].startswith("legend: ")
+        assert sum(line.count("o") for line in lines[1:33]) == len(env.world.moving_positions)
     else:
         assert frame.shape == (256, 256, 3) and frame.dtype == np.uint8
 

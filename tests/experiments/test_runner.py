@@ -1,9 +1,26 @@
 from __future__ import annotations
 
+import json
+import math
+import re
+import subprocess
+from types import SimpleNamespace
+
 import pyarrow.parquet as pq
 import pytest
 
-from mrpp_bench.experiments.runner import run_episodes, summarize, write_parquet
+import mrpp_bench
+from mrpp_bench.experiments import runner
+from mrpp_bench.experiments.runner import (
+    PolicyError,
+    load_method,
+    read_metadata,
+    run_episode,
+    run_episodes,
+    summarize,
+    write_parquet,
+)
+from tests.experiments.user_policy import PlainPolicy
 
 SPEC_COLUMNS = {
     "reached", "steps", "path_length", "optimal_length", "path_ratio", "collisions_wall",
@@ -30,3 +47,135 @@ def test_summary_uses_episode_values_for_episode_columns():
     summaries = summarize(table, ["collisions_robot"], ["collisions_robot"])
     assert summaries[0].n == 12 and summaries[0].mean == pytest.approx(robot_mean)
     assert summaries[1].n == 3 and summaries[1].mean == pytest.approx(sum(episode_values) / 3)
+
+
+def test_summary_of_arrived_columns_leaves_out_robots_that_never_arrived():
+    import pyarrow as pa
+
+    table = pa.table(
+        {
+            "method": ["m", "m", "m"],
+            "seed": [0, 0, 1],
+            "reached": [True, False, True],
+            "path_length": [10, 100, 20],
+            "success": [False, False, True],
+        }
+    )
+    path, success = summarize(table, ["path_length (arrived)"], ["success"])
+    assert (path.name, path.n, path.mean) == ("path_length (arrived)", 2, 15.0)
+    assert (success.n, success.mean) == (2, 0.5)
+
+
+def test_mean_path_length_is_over_arrived_robots():
+    from mrpp_bench.baselines import make_policy
+
+    # Nobody arrives in three random steps: there is no mean path, not the mean of partial ones.
+    env = mrpp_bench.make("mrpp/PaperStatic-v0", max_steps=3)
+    result = run_episode(env, make_policy("random"), 0)
+    assert not any(robot.reached for robot in result.robots)
+    assert math.isnan(result.episode.mean_path_length)
+    done = run_episode("mrpp/PaperStatic-v0", make_policy("astar"), 0)
+    lengths = [robot.path_length for robot in done.robots if robot.reached]
+    assert done.episode.mean_path_length == pytest.approx(sum(lengths) / len(lengths))
+
+
+@pytest.mark.parametrize("cls", ["WaitingPolicy", "PlainPolicy"])
+def test_a_users_policy_class_runs_by_its_import_path(cls):
+    table = run_episodes(
+        "mrpp/PaperStatic-v0", f"tests.experiments.user_policy:{cls}", episodes=2, seed=0,
+        overrides={"max_steps": 4},
+    )  # fmt: skip
+    assert table.num_rows == 2 * 4
+    assert set(table["method"].to_pylist()) == {"waiting" if cls == "WaitingPolicy" else cls}
+    assert set(table["path_length"].to_pylist()) == {0}
+    assert set(table["expansions"].to_pylist()) == {0}
+    assert set(table["search_range_planner"].to_pylist()) == {0}
+
+
+@pytest.mark.parametrize(
+    ("spec", "error", "match"),
+    [
+        ("astr", ValueError, "did you mean astar"),
+        ("no_such_module_here:Policy", ValueError, "no module named 'no_such_module_here'"),
+        ("tests.experiments.user_policy:Missing", ValueError, "has no attribute 'Missing'"),
+        ("tests.experiments.user_policy:NoAct", PolicyError, "not a policy"),
+        ("tests.experiments.user_policy:NOT_A_CLASS", PolicyError, "not a class"),
+        ("tests.experiments.user_policy:NeedsArguments", PolicyError, "no arguments"),
+        ("tests.experiments.user_policy", ValueError, "unknown method"),
+    ],
+)
+def test_bad_method_specs_say_what_is_wrong(spec, error, match):
+    with pytest.raises(error, match=match):
+        load_method(spec)
+
+
+def test_a_policy_whose_act_returns_no_dict_is_named():
+    policy = load_method("tests.experiments.user_policy:ListPolicy")
+    with pytest.raises(PolicyError, match=r"ListPolicy.act returned a list; it must return a dict"):
+        run_episode("mrpp/PaperStatic-v0", policy, 0)
+    with pytest.raises(PolicyError, match="no act"):
+        run_episode("mrpp/PaperStatic-v0", object(), 0)
+
+
+def test_decision_time_of_a_call_is_split_among_its_robots(monkeypatch):
+    now = [0.0]
+    monkeypatch.setattr(runner, "time", SimpleNamespace(perf_counter=lambda: now[0]))
+
+    class Timed(PlainPolicy):
+        def reset(self, env, observations, infos, seed=None):
+            super().reset(env, observations, infos, seed)
+            now[0] += 0.100  # plans at reset count towards the first step
+
+        def act(self, observations, infos):
+            now[0] += 0.004 * len(self.env.agents) + 0.001 * self.calls
+            self.calls += 1
+            return super().act(observations, infos)
+
+    policy = Timed()
+    policy.calls = 0
+    env = mrpp_bench.make("mrpp/PaperStatic-v0", max_steps=5)
+    result = run_episode(env, policy, 0)
+    acts = [0.004 * 4 + 0.001 * k for k in range(5)]
+    assert sum(r.decision_ms for r in result.robots) == pytest.approx(1e3 * (0.1 + sum(acts)))
+    # Every robot waits, so all four act on every step and get a quarter of each call.
+    for robot in result.robots:
+        assert robot.decision_ms == pytest.approx(1e3 * (0.1 + sum(acts)) / 4)
+    assert result.episode.decision_ms == pytest.approx(1e3 * (0.1 + sum(acts)))
+
+
+def test_results_file_records_the_settings(tmp_path):
+    table = run_episodes("mrpp/PaperStatic-v0", "astar", 2, 0, {"num_robots": 2})
+    path = write_parquet(table, tmp_path / "results.parquet")
+    meta = read_metadata(path)
+    assert meta["overrides"] == {"num_robots": 2}
+    assert meta["env_id"] == "mrpp/PaperStatic-v0" and meta["method"] == "astar"
+    config = mrpp_bench.make("mrpp/PaperStatic-v0", num_robots=2).unwrapped.config
+    assert meta["config"] == json.loads(config.to_json()) and meta["config"]["num_robots"] == 2
+    assert meta["version"] == mrpp_bench.__version__
+    assert meta["git_commit"] is None or re.fullmatch(r"[0-9a-f]{40}", meta["git_commit"])
+    hashes = set(pq.read_table(path)["config_hash"].to_pylist())
+    assert hashes == {meta["config_hash"]} == {config.config_hash()}
+    other = run_episodes("mrpp/PaperStatic-v0", "astar", 1, 0)
+    assert set(other["config_hash"].to_pylist()).isdisjoint(hashes)
+
+
+def test_git_commit_is_none_outside_a_checkout(monkeypatch, tmp_path):
+    def not_a_repo(*args, **kwargs):
+        raise subprocess.CalledProcessError(128, args[0], stderr="fatal: not a git repository")
+
+    monkeypatch.setattr(runner.subprocess, "run", not_a_repo)
+    assert runner.git_commit() is None
+
+    def no_git(*args, **kwargs):
+        raise FileNotFoundError(2, "No such file or directory: 'git'")
+
+    monkeypatch.setattr(runner.subprocess, "run", no_git)
+    assert runner.git_commit() is None
+
+
+@pytest.mark.parametrize(
+    ("episodes", "seed", "match"), [(0, 0, "episodes must be"), (2, -1, "seed must be")]
+)
+def test_episodes_and_seed_are_checked(episodes, seed, match):
+    with pytest.raises(ValueError, match=match):
+        run_episodes("mrpp/PaperStatic-v0", "astar", episodes, seed)

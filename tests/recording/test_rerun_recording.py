@@ -138,7 +138,7 @@ def test_disabled_recording_does_no_rerun_work(monkeypatch, tmp_path, capsys):
     assert counter.calls == 0
     assert not list(tmp_path.rglob("*.rrd"))
     # Switched on, the same command records (so the counter does see Rerun calls).
-    assert main([*args, "--record-first", "1", "-o", str(tmp_path / "recs")]) == 0
+    assert main([*args, "--record-first", "1", "--record-dir", str(tmp_path / "recs")]) == 0
     assert counter.calls > 0
     assert [p.name for p in (tmp_path / "recs").iterdir()] == [
         "mrpp_PaperDynamic-v0-seed0-astar.rrd"
@@ -159,7 +159,7 @@ def test_record_command_and_bad_paths(tmp_path, capsys):
     blocked = tmp_path / "file"
     blocked.write_text("")
     args = ["eval", "--env", ENV_ID, "--method", "astar", "--episodes", "300"]
-    assert main([*args, "--record-first", "1", "-o", str(blocked)]) == 2
+    assert main([*args, "--record-first", "1", "--record-dir", str(blocked)]) == 2
     assert "is a file" in capsys.readouterr().err
 
 

@@ -1,0 +1,81 @@
+from __future__ import annotations
+
+import pytest
+
+import mrpp_bench
+from mrpp_bench.core.config import ConfigError, EnvConfig
+
+ROOM = """
+....
+.##.
+....
+"""
+
+
+@pytest.mark.parametrize(
+    ("env_id", "overrides", "match"),
+    [
+        ("mrpp/PaperStatic-v0", {"view_radius": 3}, r"view_radius=3 only applies to view='local'"),
+        ("mrpp/Random-16x16-4r-v0", {"view": "global", "view_radius": 2}, "view_radius"),
+        ("mrpp/PaperStatic-v0", {"map_path": "room.map"}, r"map_path .*map_kind='blocks'"),
+        ("mrpp/Random-16x16-4r-v0", {"map_path": "room.map"}, r"map_kind='density'"),
+        ("mrpp/PaperStatic-v0", {"map_text": ROOM}, r"map_text .*map_kind='ascii'"),
+        ("mrpp/MovingAI-v0", {"map_path": "room.map", "map_text": ROOM}, "map_text"),
+    ],
+)
+def test_an_override_that_does_not_apply_is_an_error(env_id, overrides, match):
+    with pytest.raises(ConfigError, match=match):
+        mrpp_bench.make(env_id, **overrides)
+
+
+def test_view_radius_is_rejected_only_where_it_is_set_and_does_not_apply():
+    assert mrpp_bench.make("mrpp/PaperStatic-v0").unwrapped.config.view == "global"
+    assert mrpp_bench.make("mrpp/PaperStatic-v0", view_radius=5).unwrapped.config.view_radius == 5
+    local = mrpp_bench.make("mrpp/PaperStatic-v0", view="local", view_radius=3)
+    assert local.unwrapped.config.view_radius == 3
+    # The family presets set view_radius=5 themselves; switching them to global view is fine.
+    assert mrpp_bench.make("mrpp/Random-16x16-4r-v0", view="global").unwrapped.config.view == (
+        "global"
+    )
+    with pytest.raises(ConfigError, match="view_radius=4"):
+        mrpp_bench.make("mrpp/PaperStatic-v0", view="global", view_radius=4)
+
+
+@pytest.mark.parametrize(
+    ("env_id", "overrides", "match"),
+    [
+        # 10**5 robots took 14.5 s and 0.8 GB before failing at reset.
+        ("mrpp/PaperStatic-v0", {"num_robots": 10**5}, r"num_robots=100000 needs 100001 free"),
+        ("mrpp/PaperStatic-v0", {"num_robots": 10**9}, r"at most 1023 here"),
+        ("mrpp/PaperStatic-v0", {"num_robots": 1024}, r"32x32 map has only 1024 free cells"),
+        ("mrpp/Random-16x16-4r-v0", {"num_robots": 257}, r"needs 257 free cells"),
+        ("mrpp/Random-16x16-4r-v0", {"num_moving": 253}, r"num_moving=253 needs 257 free"),
+        ("mrpp/PaperDynamic-v0", {"num_moving": (1, 1020)}, r"lower num_robots or num_moving"),
+        (
+            "mrpp/PaperStatic-v0",
+            {"map_kind": "ascii", "map_text": ROOM, "num_robots": 10},
+            r"the 3x4 map 'ascii' has only 10 free cells",
+        ),
+    ],
+)
+def test_robots_and_obstacles_that_cannot_fit_fail_at_make(env_id, overrides, match):
+    with pytest.raises(ConfigError, match=match):
+        mrpp_bench.make(env_id, **overrides)
+
+
+def test_a_scenario_that_just_fits_is_made_and_one_more_robot_is_not():
+    env = mrpp_bench.make("mrpp/PaperOpen-v0", height=2, width=2, num_robots=3, max_steps=2)
+    env.reset(seed=0)
+    assert len(env.agents) == 3
+    with pytest.raises(ConfigError, match=r"num_robots=4 needs 5 free cells .*at most 3 here"):
+        mrpp_bench.make("mrpp/PaperOpen-v0", height=2, width=2, num_robots=4)
+
+
+def test_config_json_and_hash_are_stable_and_tell_configs_apart():
+    a = EnvConfig(num_moving=(1, 4))
+    assert a.to_json() == EnvConfig(num_moving=[1, 4]).to_json()  # type: ignore[arg-type]
+    assert a.config_hash() == EnvConfig().replace(num_moving=(1, 4)).config_hash()
+    assert a.config_hash() != EnvConfig(num_moving=(1, 5)).config_hash()
+    assert EnvConfig(density=0).config_hash() == EnvConfig(density=0.0).config_hash()
+    assert len(a.config_hash()) == 12
+    assert '"num_moving":[1,4]' in a.to_json()

@@ -1,0 +1,115 @@
+"""Every registered id through TorchRL's ``PettingZooWrapper`` (the ``learn`` extra).
+
+The wrapper arguments are the ones the env docstring and the README give: robots finish at
+different times, so the episode may only end when the last robot is done.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from torchrl.envs import PettingZooWrapper
+from torchrl.envs.libs.pettingzoo import MarlGroupMapType
+from torchrl.envs.utils import check_env_specs
+
+from mrpp_bench.core.search import bfs_distances
+from mrpp_bench.core.world import DIRECTIONS, direction_to_relative
+from mrpp_bench.envs.registration import PRESETS
+from tests.envs.test_registered_envs import IDS, make_any
+
+# TorchRL warns on every PettingZoo version but the one it was tested with; only that warning.
+pytestmark = pytest.mark.filterwarnings(
+    r"ignore:PettingZoo in TorchRL is tested using version == 1\.24\.3:UserWarning"
+)
+
+
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    # Two threads on a busy 2-core machine are far slower than one (docs: torchrl notes).
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def wrap(raw, seed=0):
+    return PettingZooWrapper(
+        raw,
+        use_mask=True,
+        categorical_actions=True,
+        done_on_any=False,
+        group_map=MarlGroupMapType.ALL_IN_ONE_GROUP,
+        seed=seed,
+    )
+
+
+def greedy_policy(raw, seed):
+    """Mostly a step down the robot's BFS distance to its goal, sometimes a random move, so that
+    robots arrive (at different times) and deadlocks break up."""
+    rng = np.random.default_rng(seed)
+    distances = {}
+
+    def policy(td):
+        world = raw.world
+        actions = np.zeros(world.num_robots, dtype=np.int64)
+        for i in np.flatnonzero(world.live).tolist():
+            goal = tuple(world.goals[i].tolist())
+            if (id(world), goal) not in distances:
+                distances[id(world), goal] = bfs_distances(world.obstacles, goal)
+            dist = distances[id(world), goal]
+            r, c = world.positions[i].tolist()
+            down = [
+                d
+                for d, (dr, dc) in enumerate(DIRECTIONS.tolist())
+                if 0 <= r + dr < world.height
+                and 0 <= c + dc < world.width
+                and 0 <= dist[r + dr, c + dc] < dist[r, c]
+            ]
+            move = int(rng.choice(down)) if down and rng.random() > 0.2 else int(rng.integers(4))
+            if raw.config.action_set == "relative":
+                actions[i] = direction_to_relative(np.array([move]), world.headings[i : i + 1])[0]
+            else:
+                actions[i] = move + 1
+        td.set(("agents", "action"), torch.as_tensor(actions))
+        return td
+
+    return policy
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_check_env_specs(env_id, movingai_files):
+    env = wrap(make_any(env_id, movingai_files))
+    check_env_specs(env, seed=0)
+    n = len(env.possible_agents)
+    assert env.full_action_spec["agents", "action"].shape == (n,)
+    assert env.full_done_spec["agents", "done"].shape == (n, 1)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_whole_episode_with_robots_finishing_at_different_times(env_id, movingai_files):
+    # Fewer steps keep the 64-robot ids fast; they still end by arrivals and truncation.
+    overrides = {"max_steps": 40} if PRESETS[env_id].config.num_robots > 16 else {}
+    raw = make_any(env_id, movingai_files, **overrides)
+    max_steps = raw.config.max_steps
+    env = wrap(raw)
+    td = env.rollout(max_steps + 10, policy=greedy_policy(raw, seed=0))
+
+    root_done = td["next", "done"].reshape(-1)
+    assert root_done[-1] and not root_done[:-1].any(), "the rollout ends at the root done"
+    assert len(td) <= max_steps
+    done = td["next", "agents", "done"][..., 0]  # [T, n]
+    assert done[-1].all(), "the root is done when every robot is"
+    assert not done[:-1].all(dim=1).any()
+    # Some robot is done at a step where another one is still going.
+    assert (done.any(dim=1) & ~done.all(dim=1)).any()
+    finish = done.int().argmax(dim=0)
+    assert finish.min() < finish.max()
+    # The env agrees: robots arrived, and the arrival steps are the wrapper's finish steps.
+    reached = raw.world.reached
+    assert reached.any()
+    steps = torch.as_tensor(raw.world.steps)
+    assert torch.equal(finish + 1, steps)
+    # Finished robots are masked out from the step after they finish.
+    mask = td["next", "agents", "mask"]
+    assert not (mask & done).any()

@@ -1,5 +1,5 @@
-"""Planner speed: our compiled A* against pyastar2d (C++) and a plain-Python heapq A*, and D* Lite
-repair against A* from scratch.
+"""Planner speed: our compiled A* against pyastar2d (C++) and a plain-Python heapq A*, D* Lite
+repair against A* from scratch, and the D* Lite policy's cost per robot-step as robots are added.
 
 Maps: random cell density (32x32 d=0.2, 64x64 d=0.3, 256x256 d=0.3), start a random free cell of
 the bottom-left quarter, goal the top-right corner; maps without a path are redrawn. Every solver
@@ -232,10 +232,10 @@ def astar_benchmark(maps: int, seed: int) -> None:
 
     print(
         f"{'map':<14}{'ours ms':>9}{'pyastar2d ms':>14}{'python ms':>11}{'ours/pyastar2d':>16}"
-        f"{'expansions/s':>14}{'D* repair':>11}{'A* scratch':>12}{'ratio':>8}"
+        f"{'expansions/s':>14}"
     )
     for size, density in CASES:
-        ours, theirs, plain, rates, repairs = [], [], [], [], []
+        ours, theirs, plain, rates = [], [], [], []
         for _ in range(maps):
             obstacles, start, goal, length = draw_case(rng, size, density)
             result = astar(obstacles, start, goal)
@@ -257,18 +257,12 @@ def astar_benchmark(maps: int, seed: int) -> None:
                         )
                     )
                 )
-            pair = dstar_repair(obstacles, start, goal, rng)
-            if pair is not None:
-                repairs.append(pair)
         ms = statistics.median(ours) * 1e3
         ref = statistics.median(theirs) * 1e3 if theirs else float("nan")
-        repair = statistics.median([r for r, _ in repairs]) if repairs else float("nan")
-        scratch = statistics.median([s for _, s in repairs]) if repairs else float("nan")
         print(
             f"{f'{size}x{size} d={density}':<14}{ms:>9.3f}{ref:>14.3f}"
             f"{statistics.median(plain) * 1e3:>11.3f}{ms / ref:>15.2f}x"
-            f"{statistics.median(rates):>14.3g}{repair:>11.0f}{scratch:>12.0f}"
-            f"{scratch / max(repair, 1):>7.0f}x"
+            f"{statistics.median(rates):>14.3g}"
         )
 
 

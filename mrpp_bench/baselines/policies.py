@@ -245,10 +245,11 @@ class _SingleRobotPlanner(_PlannerBase):
 
     def _set_path(self, agent: str, cell: tuple[int, int], path: list[tuple[int, int]]) -> None:
         """Adopt a new path, counting a bypass when it differs from the rest of the old one."""
-        old = self._paths.get(agent, [])
-        remainder = old[old.index(cell) :] if cell in old else []
-        if path and path != remainder:
-            self.stats[agent].bypasses += 1
+        old = self._paths.get(agent)
+        if old is not None:  # not the first plan
+            remainder = old[old.index(cell) :] if cell in old else []
+            if path and path != remainder:
+                self.stats[agent].bypasses += 1
         self._paths[agent] = path
 
     def _coordinate(self, agents: list[str], infos: dict[str, dict], wanted, state):

@@ -35,6 +35,7 @@ def test_planners_solve_static_episodes_without_collisions(method):
         for row in result.robots:
             assert row.expansions > 0
             assert row.path_length >= row.optimal_length
+            assert row.bypasses <= row.replans
         assert result.episode.search_range_planner > 0
 
 
@@ -44,6 +45,7 @@ def test_astar_paths_are_optimal_alone():
         result = run_episode(env, make_policy("astar"), seed)
         row = result.robots[0]
         assert row.reached and row.path_length == row.optimal_length == row.steps
+        assert row.replans == row.bypasses == 0  # the first plan is neither
 
 
 @pytest.mark.parametrize("method", ["astar", "dstar_lite", "prioritized", "random"])

@@ -147,7 +147,7 @@ class _SingleRobotPlanner(_PlannerBase):
     #: Steps without moving after which a robot replans around what blocks it.
     PATIENCE = 3
     #: Radius (Manhattan) around the robot within which robots and moving obstacles are avoided.
-    AVOID_RADIUS = 2
+    AVOID_RADIUS = 3
 
     def _begin_single(self, env: Any, infos: dict[str, dict]) -> np.ndarray:
         state = self._begin(env, infos)
@@ -320,8 +320,10 @@ class AStarPolicy(_SingleRobotPlanner):
 
 
 class DStarLitePolicy(_SingleRobotPlanner):
-    """Each robot keeps a D* Lite search over the map it senses (static and moving obstacles)
-    and repairs it whenever that map changes. Other robots are handled like ``astar``'s: wait
+    """Each robot keeps a D* Lite search over the map it senses (static and moving obstacles):
+    every change goes into the search at once, and the robot searches again (a replan) when a
+    cell of its path within ``LOOKAHEAD`` cells ahead becomes blocked, when it is off its path,
+    or in a recovery. Other robots are handled like ``astar``'s: wait
     in turn, and a robot that has made no progress for ``PATIENCE`` steps adds the robots and moving
     obstacles around it to its map for ``HOLD`` steps (a recovery replan).
 
@@ -341,6 +343,17 @@ class DStarLitePolicy(_SingleRobotPlanner):
         super().__init__()
         self.connectivity = connectivity
         self.sense_robots = sense_robots
+
+    #: Cells of its path ahead a robot checks: it searches again only when one of them is
+    #: blocked in its map (or it is off its path, or recovering), so obstacles moving far away
+    #: do not make it switch back and forth between routes.
+    LOOKAHEAD = 3
+
+    def _blocked_ahead(
+        self, path: list[tuple[int, int]], cell: tuple[int, int], grid: np.ndarray
+    ) -> bool:
+        k = path.index(cell)
+        return any(grid[c] for c in path[k + 1 : k + 1 + self.LOOKAHEAD])
 
     def _sensed(self, state: np.ndarray) -> np.ndarray:
         """What every robot senses this step: static and moving obstacles (and robots)."""
@@ -405,9 +418,11 @@ class DStarLitePolicy(_SingleRobotPlanner):
                 for r, c in self._avoid_cells(cell, goal, state).tolist():
                     holds[(r, c)] = self._t + self.HOLD
             planner.move_to(cell)
-            changed = planner.sync(self._map_of(agent, sensed, cell, goal))
+            grid = self._map_of(agent, sensed, cell, goal)
+            changed = planner.sync(grid)  # D* Lite takes every change; it searches on demand
+            path = self._paths[agent]
             searched_now = _EMPTY
-            if changed or recover:
+            if recover or cell not in path or (changed and self._blocked_ahead(path, cell, grid)):
                 before = planner.expansions
                 planner.plan()
                 if not recover:
@@ -418,8 +433,6 @@ class DStarLitePolicy(_SingleRobotPlanner):
                 if recover:
                     self._failed[agent] = not path
                 self._set_path(agent, cell, path)
-            elif cell not in self._paths[agent]:
-                self._paths[agent] = [tuple(p) for p in planner.path().tolist()]
             self._report(agent, searched_now)
             if self._failed[agent]:
                 wanted[agent] = self._give_way(cell, state)

@@ -11,7 +11,9 @@ import argparse
 import ast
 import hashlib
 import os
+import re
 import sys
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -54,8 +56,12 @@ COMMANDS = {
     "eval": "evaluate a method on many seeded episodes: summary and Parquet rows",
     "record": "record one seeded episode of several methods to a Rerun .rrd",
     "figure": "draw paths and search areas of several methods to a PNG",
+    "train": "train a DQN (TorchRL) from a TOML config: checkpoints, logs, learning curves",
 }
-METHOD_HELP = f"{', '.join(METHODS)}, or your own policy class as package.module:Class"
+METHOD_HELP = (
+    f"{', '.join(METHODS)}, dqn:CHECKPOINT (dqn:CHECKPOINT@eps=0.05 for seeded epsilon), or your "
+    "own policy class as package.module:Class"
+)
 COLD_CACHE_NOTICE = (
     "mrpp-bench: first run: compiling numba kernels (seconds to a minute, cached afterwards)"
 )
@@ -101,35 +107,59 @@ def _positive(text: str) -> int:
     return value
 
 
-def _numba_cache_dirs() -> list[Path] | None:
-    """Where numba caches the package's kernels; None where that cannot be told."""
-    package = os.path.dirname(os.path.abspath(__file__))
-    folders = [os.path.join(package, name) for name in ("core", "baselines")]
+#: The package folders whose modules hold numba kernels.
+_KERNEL_FOLDERS = ("core", "baselines")
+
+
+def _kernel_modules() -> list[Path]:
+    """The package's modules (under core/ and baselines/) whose source uses ``numba.njit``."""
+    package = Path(os.path.abspath(__file__)).parent  # as numba names it (no symlinks resolved)
+    modules = []
+    for folder in _KERNEL_FOLDERS:
+        for source in sorted((package / folder).glob("*.py")):
+            text = source.read_text(encoding="utf-8")
+            if "numba.njit" in text or re.search(r"from numba import[^\n]*\bnjit\b", text):
+                modules.append(source)
+    return modules
+
+
+def _numba_cache_dir(folder: Path) -> Path | None:
+    """Where numba caches the kernels of ``folder``'s modules; None where that cannot be told."""
     root = os.environ.get("NUMBA_CACHE_DIR")
     if root:
         # numba's UserProvidedCacheLocator: the folder's name and the SHA-1 of its path.
-        return [
-            Path(root) / f"{os.path.basename(f)}_{hashlib.sha1(f.encode()).hexdigest()}"
-            for f in folders
-        ]
-    caches = [Path(f) / "__pycache__" for f in folders]
-    if not all(os.access(c if c.exists() else c.parent, os.W_OK) for c in caches):
+        path = str(folder)
+        return Path(root) / f"{folder.name}_{hashlib.sha1(path.encode()).hexdigest()}"
+    cache = folder / "__pycache__"
+    if not os.access(cache if cache.exists() else folder, os.W_OK):
         return None  # numba caches elsewhere (a user-wide folder)
-    return caches
+    return cache
 
 
-def cold_cache() -> bool:
-    """True if numba has cached none of the package's kernels yet (no ``*.nbi`` index)."""
-    folders = _numba_cache_dirs()
-    if folders is None:
-        return False
-    return not any(any(folder.glob("*.nbi")) for folder in folders if folder.is_dir())
+def cold_cache(policies: Sequence[Any] = ()) -> bool:
+    """True if numba has not cached a kernel module this run will use.
+
+    Every module under ``core/`` that uses ``numba.njit`` (the env's kernels) and, for the
+    D* Lite policy, ``baselines/dstar_lite.py`` need a ``{module}.*.nbi`` index in their cache
+    folder (``__pycache__``, or under ``NUMBA_CACHE_DIR``); a module without one compiles on
+    its first use. (Kernels compile lazily: a module no method calls is never compiled.)
+    """
+    uses_dstar = any(type(policy).__name__ == "DStarLitePolicy" for policy in policies)
+    for module in _kernel_modules():
+        if module.parent.name == "baselines" and not (uses_dstar and module.stem == "dstar_lite"):
+            continue
+        cache = _numba_cache_dir(module.parent)
+        if cache is None:
+            continue
+        if not cache.is_dir() or not any(cache.glob(f"{module.stem}.*.nbi")):
+            return True
+    return False
 
 
-def _announce_compilation() -> None:
+def _announce_compilation(policies: Sequence[Any] = ()) -> None:
     """Say once, on stderr, that the first run compiles the kernels."""
     global _notice_shown
-    if not _notice_shown and cold_cache():
+    if not _notice_shown and cold_cache(policies):
         print(COLD_CACHE_NOTICE, file=sys.stderr, flush=True)
     _notice_shown = True
 
@@ -165,7 +195,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
         if args.render and args.every_step:
             print(env.render())
 
-    _announce_compilation()
+    _announce_compilation([policy])
     result = run_episode(env, policy, args.seed, env_id, on_step=show)
     if args.render:
         print(env.render())
@@ -187,21 +217,50 @@ def _parse_methods(text: str) -> list[str]:
     return methods
 
 
-def _require_writable(out: Path, what: str) -> None:
-    # The nearest folder that exists is where the missing ones would be created.
+def _require_writable(out: Path, what: str, given: str | Path | None = None) -> None:
+    """Fail unless files can be made in folder ``out`` (created with its parents if missing).
+
+    Every ancestor of ``out`` that exists must be a folder, and the nearest existing one must
+    accept a new file: a file is made there and deleted (``os.access`` says yes to root even on
+    ``/proc``). Messages name ``given``, the path as the user gave it (default: ``what`` and
+    ``out``, as in "the training run into runs/x").
+    """
+    given = f"{what} {out}" if given is None else given
     folder = out
-    while not folder.exists():
+    # The nearest folder that exists is where the missing ones would be created.
+    while not folder.exists() and not folder.is_symlink() and folder != folder.parent:
         folder = folder.parent
-    if not os.access(folder, os.W_OK):
-        raise ValueError(f"cannot write {what} {out}: {folder} is not writable")
+    if not folder.is_dir():
+        raise ValueError(
+            f"cannot write {given}: {folder} exists and is not a folder; give a path "
+            "whose folders are folders"
+        )
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".mrpp-bench-probe-")
+    except OSError as err:
+        raise ValueError(
+            f"cannot write {given}: the folder {folder} does not accept new files "
+            f"({err.strerror}); give a path in a folder you can write to"
+        ) from err
+    os.close(fd)
+    os.unlink(probe)
+
+
+#: The suffix each command's output file needs, and what it holds.
+OUTPUT_KINDS = {".parquet": "a Parquet file", ".rrd": "a Rerun recording", ".png": "a PNG image"}
 
 
 def _check_output_file(path: str, suffix: str) -> Path:
-    """Fail before any episode runs if ``path`` cannot be written."""
+    """Fail before any episode runs if ``path`` is not a ``suffix`` file that can be written."""
     out = Path(path)
     if out.is_dir():
-        raise ValueError(f"-o {out} is a folder: give a file name ending in {suffix}")
-    _require_writable(out.parent, "into")
+        raise ValueError(f"-o {path} is a folder: give a file name ending in {suffix}")
+    if out.suffix.lower() != suffix:
+        raise ValueError(
+            f"-o {path}: this command writes {OUTPUT_KINDS[suffix]}; give a file name ending in "
+            f"{suffix} (e.g. -o {out.with_suffix(suffix).name})"
+        )
+    _require_writable(out.parent, "into", given=f"-o {path}")
     return out
 
 
@@ -209,7 +268,7 @@ def _check_output_dir(path: str) -> Path:
     out = Path(path)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--record-dir {out} is a file: recordings go into a folder")
-    _require_writable(out, "recordings into")
+    _require_writable(out, "recordings into", given=f"--record-dir {path}")
     return out
 
 
@@ -237,7 +296,7 @@ def _play_methods(args: argparse.Namespace, suffix: str):
     _require_record_extra()
     from mrpp_bench.experiments.runner import run_methods
 
-    _announce_compilation()
+    _announce_compilation(list(policies.values()))
     obstacles, results = run_methods(env_id, args.seed, policies, dict(args.set or []))
     traces = {method: r.trace for method, r in results.items()}
     return env_id, out, obstacles, results, traces
@@ -295,7 +354,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     def progress(seeds):
         return tqdm(seeds, desc=f"{args.method} on {env_id}", unit="ep", disable=None)
 
-    _announce_compilation()
+    _announce_compilation([policy])
     table = run_episodes(
         env_id,
         args.method,
@@ -307,6 +366,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         record_first=args.record_first,
         on_recorded=on_recorded,
     )
+    # Files first: a reader that goes away (`| head -1`) must not cost the results.
+    path = write_parquet(table, args.out) if args.out is not None else None
     last = args.seed + args.episodes - 1
     config_hash = table["config_hash"][0].as_py()
     print(
@@ -316,8 +377,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     print(f"{'metric':<24}{'n':>6}{'mean':>12}{'95% ±':>10}")
     for row in summarize(table, ROBOT_COLUMNS, EPISODE_COLUMNS):
         print(f"{row.name:<24}{row.n:>6}{row.mean:>12.3f}{row.half_width:>10.3f}")
-    if args.out is not None:
-        path = write_parquet(table, args.out)
+    if path is not None:
         print(f"wrote {table.num_rows} robot rows to {path}")
     if args.record_first:
         count = min(args.record_first, args.episodes)
@@ -368,7 +428,14 @@ def build_parser() -> argparse.ArgumentParser:
     _add_env_and_seed(ev)
     ev.add_argument("--method", required=True, help=METHOD_HELP)
     ev.add_argument("--episodes", type=_positive, default=100, help="episodes, >= 1 (default 100)")
-    ev.add_argument("-o", "--out", default=None, help="write per-robot rows to this Parquet file")
+    ev.add_argument(
+        "-o",
+        "--out",
+        "--output",
+        dest="out",
+        default=None,
+        help="write per-robot rows to this Parquet file (.parquet)",
+    )
     _add_set(ev)
     ev.add_argument(
         "--record-first",
@@ -393,7 +460,70 @@ def build_parser() -> argparse.ArgumentParser:
         )
         _add_set(cmd)
         cmd.set_defaults(func=func)
+
+    tr = sub.add_parser("train", help=COMMANDS["train"], description=COMMANDS["train"])
+    tr.add_argument("config", metavar="CONFIG.toml", help="a training config (experiments/train/)")
+    tr.add_argument(
+        "--out", default=None, help="output folder (default runs/<config name>-seed<seed>)"
+    )
+    tr.add_argument("--resume", action="store_true", help="continue from OUT/resume.pt")
+    tr.add_argument("--seed", type=_seed, default=None, help="replace the config's seed")
+    tr.set_defaults(func=_cmd_train)
     return parser
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    try:
+        from mrpp_bench.agents.config import load_train_config
+        from mrpp_bench.agents.dqn import train
+    except ImportError as err:
+        raise ValueError(
+            f'train needs the learn extra ({err.name} is missing): pip install "mrpp-bench[learn]"'
+        ) from err
+    from tqdm import tqdm
+
+    config = load_train_config(args.config)
+    if args.seed is not None:
+        config = config.replace_train(seed=args.seed)
+    check_env_id(config.env_id)
+    out = Path(args.out or f"runs/{Path(args.config).stem}-seed{config.train.seed}")
+    _require_writable(out, "the training run into")
+    bar = tqdm(
+        total=config.train.total_frames,
+        unit="frame",
+        desc=Path(args.config).stem,
+        mininterval=2.0,
+        disable=None,  # no bar when the output is not a terminal (logs stay short)
+    )
+
+    def progress(status: dict[str, float]) -> None:
+        bar.set_postfix(
+            eps=f"{status['epsilon']:.3f}",
+            goal=f"{status['goal_rate']:.2f}",
+            fps=f"{status['fps']:.0f}",
+            refresh=False,
+        )
+        bar.update(int(status["frames"]) - bar.n)
+
+    result = train(config, out, resume=args.resume, on_progress=progress)
+    bar.close()
+    for row in result.evaluations[-3:]:
+        print(
+            f"frame {row['frame']}: greedy reached {row['reached']:.3f}, success "
+            f"{row['success']:.3f}, path ratio (arrived) {row['path_ratio_arrived']:.3f}"
+        )
+    try:
+        from mrpp_bench.recording.figures import draw_learning_curves
+    except ImportError:
+        print("(learning curves need the record extra: pip install 'mrpp-bench[record]')")
+    else:
+        draw_learning_curves(out / "curves.png", out, title=config.env_id)
+        print(f"wrote {out / 'curves.png'}")
+    print(
+        f"{result.frames} frames in {result.wall_s / 60:.1f} min; checkpoint "
+        f"{out / 'checkpoint.pt'} (use it as --method dqn:{out / 'checkpoint.pt'})"
+    )
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -410,8 +540,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.dup2(devnull, sys.stdout.fileno())
         return 1
     except (ValueError, KeyError, OSError, PolicyError) as err:
-        # Bad input (ids, configs, files, methods): one line that says what is wrong.
-        print(f"mrpp-bench: error: {err}", file=sys.stderr)
+        # Bad input (ids, configs, files, methods): one line that says what is wrong. A
+        # KeyError's str() is the repr of its message: print the message itself.
+        message = err.args[0] if isinstance(err, KeyError) and len(err.args) == 1 else err
+        print(f"mrpp-bench: error: {message}", file=sys.stderr)
         return 2
 
 

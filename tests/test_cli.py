@@ -1,17 +1,22 @@
 from __future__ import annotations
 
 import hashlib
+import os
 import re
 import subprocess
 import sys
+import tomllib
 
 import pyarrow.parquet as pq
 import pytest
 
 import mrpp_bench
 from mrpp_bench import cli
+from mrpp_bench.baselines import make_policy
 from mrpp_bench.cli import main
-from mrpp_bench.experiments.runner import read_metadata
+from mrpp_bench.envs.mrpp_env import MultiRobotGridEnv
+from mrpp_bench.experiments import runner
+from mrpp_bench.experiments.runner import PolicyCrash, read_metadata
 
 STATIC = "mrpp/PaperStatic-v0"
 
@@ -51,6 +56,86 @@ def test_eval_prints_a_summary_and_writes_rows(tmp_path, capsys):
     import pyarrow.parquet as pq
 
     assert pq.read_table(out).num_rows == 12
+
+
+class _ClosedPipe:
+    """A stdout whose reader went away: every write raises ``BrokenPipeError``."""
+
+    def __init__(self, fd: int) -> None:
+        self.fd = fd
+
+    def write(self, text: str) -> int:
+        raise BrokenPipeError(32, "Broken pipe")
+
+    def flush(self) -> None:
+        pass
+
+    def fileno(self) -> int:
+        return self.fd  # main() points it at devnull: our own descriptor, not the real stdout
+
+
+def test_eval_writes_the_results_before_printing(tmp_path, monkeypatch):
+    # `mrpp-bench eval ... -o ov.parquet | head -1` must keep the results file.
+    out = tmp_path / "ov.parquet"
+    fd = os.open(os.devnull, os.O_WRONLY)
+    try:
+        monkeypatch.setattr(sys, "stdout", _ClosedPipe(fd))
+        argv = ["eval", "--env", STATIC, "--method", "astar", "--episodes", "1", "-o", str(out)]
+        assert main([*argv, "--set", "max_steps=4"]) == 1
+    finally:
+        monkeypatch.undo()
+        os.close(fd)
+    assert pq.read_table(out).num_rows == 4
+
+
+def test_eval_takes_output_as_well_as_out(tmp_path, capsys):
+    out = tmp_path / "r.parquet"
+    argv = ["eval", "--env", STATIC, "--method", "astar", "--episodes", "1", "--output", str(out)]
+    assert main([*argv, "--set", "max_steps=2"]) == 0
+    assert pq.read_table(out).num_rows == 4
+    capsys.readouterr()
+
+
+@pytest.fixture
+def no_episodes(monkeypatch):
+    """Any episode played fails the test: output paths must be checked before."""
+
+    def played(*args, **kwargs):
+        raise AssertionError("an episode ran before the output path was checked")
+
+    monkeypatch.setattr(runner, "run_episode", played)
+
+
+def _output_cases(tmp_path):
+    afile = tmp_path / "results.parquet"
+    afile.write_text("")
+    eval_ = ["eval", "--env", STATIC, "--method", "astar", "--episodes", "1"]
+    record = ["record", "--env", STATIC, "--methods", "astar"]
+    figure = ["figure", "--env", STATIC, "--methods", "astar"]
+    cases = [
+        ([*eval_, "-o", f"{afile}/x.parquet"], [f"-o {afile}/x.parquet", f"{afile} exists"]),
+        ([*figure, "-o", f"{afile}/sub/f.png"], [f"-o {afile}/sub/f.png", "not a folder"]),
+        ([*record, "-o", f"{afile}/x.rrd"], [f"-o {afile}/x.rrd", "not a folder"]),
+        (
+            [*eval_, "--record-first", "1", "--record-dir", f"{afile}/recs"],
+            [f"--record-dir {afile}/recs", "not a folder"],
+        ),
+        ([*eval_, "-o", str(tmp_path / "out.csv")], ["out.csv", "ending in .parquet"]),
+        ([*figure, "-o", str(tmp_path / "fig.jpg")], ["fig.jpg", "ending in .png"]),
+        ([*record, "-o", str(tmp_path / "run.png")], ["run.png", "ending in .rrd"]),
+    ]
+    if os.path.isdir("/proc/self"):
+        # Root passes os.access on /proc; only making a file there tells.
+        cases.append(([*eval_, "-o", "/proc/x.parquet"], ["-o /proc/x.parquet", "new files"]))
+        cases.append(([*figure, "-o", "/proc/x/f.png"], ["-o /proc/x/f.png", "new files"]))
+    return cases
+
+
+def test_output_paths_are_checked_before_any_episode_runs(tmp_path, capsys, no_episodes):
+    for argv, needles in _output_cases(tmp_path):
+        err = fails(capsys, argv, *needles)
+        assert ".tmp" not in err and "Errno" not in err and len(err.splitlines()) == 1, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results.parquet"]  # no probe left
 
 
 def test_eval_rejects_an_unwritable_path_before_running(tmp_path, capsys):
@@ -241,12 +326,31 @@ def test_a_cold_numba_cache_is_announced_once(tmp_path, monkeypatch, capsys):
     assert capsys.readouterr().err.strip() == cli.COLD_CACHE_NOTICE
     assert main(["play", "--env", STATIC, "--set", "max_steps=2"]) == 0
     assert capsys.readouterr().err == ""
+
     # numba's own layout under NUMBA_CACHE_DIR: the folder name and the SHA-1 of its path.
-    core = str(cli.Path(cli.__file__).parent / "core")
-    index = tmp_path / f"core_{hashlib.sha1(core.encode()).hexdigest()}" / "search.f-1.py311.nbi"
-    index.parent.mkdir()
-    index.write_bytes(b"")
-    assert not cli.cold_cache()
+    def index(folder: str, module: str) -> None:
+        path = str(cli.Path(cli.__file__).parent / folder)
+        cache = tmp_path / f"{folder}_{hashlib.sha1(path.encode()).hexdigest()}"
+        cache.mkdir(exist_ok=True)
+        (cache / f"{module}.f-1.py311.nbi").write_bytes(b"")
+
+    # One module cached is not enough: every kernel module needs its index.
+    index("core", "search")
+    assert cli.cold_cache()
+    for module in ("observation", "world"):
+        index("core", module)
+    # The env's kernels are cached: methods other than D* Lite compile nothing more...
+    assert not cli.cold_cache([make_policy("astar")])
+    # ... while D* Lite's kernels compile on their first use.
+    assert cli.cold_cache([make_policy("dstar_lite")])
+    index("baselines", "dstar_lite")
+    assert not cli.cold_cache([make_policy("dstar_lite")])
+    assert {p.stem for p in cli._kernel_modules()} == {
+        "search",
+        "observation",
+        "world",
+        "dstar_lite",
+    }
 
 
 def test_a_policy_module_in_the_current_folder_is_found(tmp_path, monkeypatch, capsys):
@@ -265,3 +369,51 @@ def test_a_policy_module_in_the_current_folder_is_found(tmp_path, monkeypatch, c
     assert set(pq.read_table(tmp_path / "mine.parquet")["method"].to_pylist()) == {"mine"}
     capsys.readouterr()
     sys.modules.pop("my_cwd_policy", None)
+
+
+USER = "tests.experiments.user_policy"
+
+
+def test_a_bug_in_a_users_policy_shows_its_traceback(capsys):
+    # Not one line that hides where it happened: the CLI lets PolicyCrash through.
+    for cls, cause in (("CrashingPolicy", KeyError), ("CrashingResetPolicy", ValueError)):
+        with pytest.raises(PolicyCrash, match=cls) as crash:
+            main(["play", "--env", STATIC, "--method", f"{USER}:{cls}"])
+        assert isinstance(crash.value.__cause__, cause)
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize(
+    ("cls", "needles"),
+    [
+        ("FloatPolicy", ["FloatPolicy.act returned action 1.5", "robot_0", "integer in 0..4"]),
+        ("OutOfRangePolicy", ["OutOfRangePolicy.act returned action 99", "robot_0", "0..4"]),
+        ("UnknownAgentPolicy", ["UnknownAgentPolicy.act", "'robot_99', which is not an agent"]),
+        ("MissingRobotPolicy", ["MissingRobotPolicy.act", "no action for live robot(s) robot_0"]),
+    ],
+)
+def test_a_bad_action_from_a_users_policy_is_one_line(capsys, cls, needles):
+    err = fails(capsys, ["play", "--env", STATIC, "--method", f"{USER}:{cls}"], *needles)
+    assert len(err.splitlines()) == 1
+
+
+def test_a_key_error_prints_its_message_without_quotes(monkeypatch, capsys):
+    env = MultiRobotGridEnv()
+
+    def envs(_):
+        env.action_space("robot_9")  # the env's own KeyError for an unknown agent
+        return 0
+
+    monkeypatch.setattr(cli, "_cmd_envs", envs)
+    err = fails(capsys, ["envs"], "unknown agent 'robot_9'")
+    assert err.startswith("mrpp-bench: error: unknown agent") and err.rstrip().endswith("robot_3")
+
+
+def test_the_version_is_the_same_everywhere():
+    pyproject = cli.Path(mrpp_bench.__file__).parent.parent / "pyproject.toml"
+    version = tomllib.loads(pyproject.read_text())["project"]["version"]
+    assert mrpp_bench.__version__ == version
+    minor = ".".join(version.split(".")[:2])
+    # The env's version history says what this release changed for users.
+    history = MultiRobotGridEnv.__doc__.split("Version history:")[1]
+    assert f"mrpp-bench {minor}" in history

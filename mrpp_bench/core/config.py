@@ -54,7 +54,35 @@ def _not_applicable(config: EnvConfig, name: str) -> str | None:
             f"view_radius={config.view_radius} only applies to view='local', but "
             f"view={config.view!r}: add view='local', or drop view_radius"
         )
+    if name == "density" and config.map_kind != "density":
+        return (
+            f"density={config.density!r} is only read with map_kind='density', but "
+            f"map_kind={config.map_kind!r}: add map_kind='density' (the mrpp/Random and Moving "
+            "ids have it), or drop density"
+        )
+    if name in _BLOCK_FIELDS and config.map_kind != "blocks":
+        return (
+            f"{name}={getattr(config, name)!r} is only read with map_kind='blocks', but "
+            f"map_kind={config.map_kind!r}: add map_kind='blocks' (PaperStatic and PaperDynamic "
+            f"have it), or drop {name}"
+        )
+    if name == "moving_model" and config.moving_range[1] == 0:
+        return (
+            f"moving_model={config.moving_model!r} has no effect without moving obstacles "
+            f"(num_moving={config.num_moving!r}): add num_moving=N (the mrpp/Moving ids have it), "
+            "or drop moving_model"
+        )
+    if name in ("height", "width") and config.map_kind in ("ascii", "movingai"):
+        source = "map_text" if config.map_kind == "ascii" else "map_path's file"
+        return (
+            f"{name}={getattr(config, name)!r} is not read with map_kind={config.map_kind!r}: "
+            f"the map's size comes from {source}; drop {name}"
+        )
     return None
+
+
+#: The fields only ``map_kind="blocks"`` reads.
+_BLOCK_FIELDS = ("min_blocks", "max_blocks", "min_block_size", "max_block_size")
 
 
 @dataclass(frozen=True)
@@ -62,7 +90,8 @@ class EnvConfig:
     """Everything that defines an episode distribution and the rules.
 
     Attributes:
-        height: Map rows (ignored for ``ascii`` and ``movingai`` maps, which have their own size).
+        height: Map rows. ``ascii`` and ``movingai`` maps have their own size: setting it there
+            is an error, and the env's resolved config (``env.config``) carries the map's size.
         width: Map columns (same).
         map_kind: ``blocks`` (random rectangles), ``density`` (each cell blocked with probability
             ``density``), ``open``, ``ascii`` (``map_text``) or ``movingai`` (``map_path``).
@@ -239,7 +268,10 @@ class EnvConfig:
             ConfigError: for an unknown field name, and for a field set to a value other than
                 its default that the resulting config does not read (``map_path`` without
                 ``map_kind='movingai'``, ``map_text`` without ``map_kind='ascii'``,
-                ``view_radius`` with ``view='global'``).
+                ``view_radius`` with ``view='global'``, ``density`` without
+                ``map_kind='density'``, ``min_blocks``/``max_blocks``/``min_block_size``/
+                ``max_block_size`` without ``map_kind='blocks'``, ``moving_model`` without
+                moving obstacles, ``height``/``width`` on an ``ascii`` or ``movingai`` map).
         """
         names = {f.name for f in dataclasses.fields(self)}
         unknown = sorted(set(overrides) - names)

@@ -7,6 +7,7 @@ once with a ``ConfigError`` saying why.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,9 +65,21 @@ def load_fixed_map(config: EnvConfig) -> GridMap | None:
     if config.map_kind == "ascii":
         grid = load_ascii_map(config.map_text or "")
     elif config.map_kind == "movingai":
+        _check_file(config.map_path or "", "map_path", ".map")
         grid = load_movingai_map(config.map_path or "")
     check_capacity(config, grid)
     return grid
+
+
+def _check_file(path: str, field: str, kind: str) -> None:
+    """Raise ``ConfigError`` naming ``field`` unless ``path`` is an existing file."""
+    if os.path.isdir(path):
+        raise ConfigError(f"{field} {path} is a folder, give a {kind} file")
+    if not os.path.exists(path):
+        raise ConfigError(
+            f"{field} {path} does not exist: give the path of a MovingAI {kind} file "
+            f"(a relative path is taken from the current folder, {os.getcwd()})"
+        )
 
 
 def check_capacity(config: EnvConfig, grid: GridMap | None = None) -> None:
@@ -132,6 +145,9 @@ def sample_scenario(
         try:
             return _sample_on(config, grid, rng, generated=fixed_map is None, scen=scen_cells)
         except _Unsatisfiable as why:
+            if scen_cells is not None and fixed_map is not None:
+                # Name the .scen entry the map blocks (that fix is another .scen file).
+                _check_scen_cells(config, fixed_map, *scen_cells)
             last_reason = str(why)
     where = "the given map" if fixed_map is not None else f"{tries} generated maps"
     raise ConfigError(
@@ -221,6 +237,36 @@ def _sample_random_goals(
     return starts, goals
 
 
+def _check_scen_cells(
+    config: EnvConfig, grid: GridMap, starts: np.ndarray, goals: np.ndarray
+) -> None:
+    """Raise ``ConfigError`` naming the ``.scen`` entry whose start or goal the map blocks."""
+    obstacles = grid.obstacles
+    height, width = obstacles.shape
+    where = config.map_path or f"the {height}x{width} map"
+    fix = "give the .scen file made for this map, or lower num_robots to use fewer entries"
+    for i in range(len(starts)):
+        for name, (r, c) in (("start", starts[i].tolist()), ("goal", goals[i].tolist())):
+            if not (0 <= r < height and 0 <= c < width):
+                raise ConfigError(
+                    f"{config.scen_path}: entry {i + 1}'s {name} (x={c}, y={r}) is outside "
+                    f"{where} ({width} wide, {height} high): {fix}"
+                )
+            if obstacles[r, c]:
+                raise ConfigError(
+                    f"{config.scen_path}: entry {i + 1}'s {name} (x={c}, y={r}) is blocked on "
+                    f"{where}: {fix}"
+                )
+    optimal = pair_distances(obstacles, starts, goals)
+    walled = np.flatnonzero(optimal < 0)
+    if walled.size:
+        i = int(walled[0])
+        raise ConfigError(
+            f"{config.scen_path}: entry {i + 1}'s goal cannot be reached from its start on "
+            f"{where}: {fix}"
+        )
+
+
 def _check_reachable(obstacles: np.ndarray, starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
     height, width = obstacles.shape
     for name, cells in (("start", starts), ("goal", goals)):
@@ -270,8 +316,10 @@ def load_scen_cells(config: EnvConfig) -> tuple[np.ndarray, np.ndarray] | None:
     """
     if config.scen_path is None:
         return None
+    _check_file(config.scen_path, "scen_path", ".scen")
     entries = load_movingai_scen(config.scen_path)
     if config.map_path is not None:
+        _check_file(config.map_path, "map_path", ".map")
         height, width = read_movingai_size(config.map_path)
         for k, entry in enumerate(entries):
             if (entry.width, entry.height) != (width, height):

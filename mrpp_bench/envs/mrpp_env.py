@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, ClassVar
 
 import numpy as np
@@ -162,7 +163,18 @@ class MultiRobotGridEnv(ParallelEnv):
     constants ``NO_COLLISION``, ``WALL``, ``OBSTACLE``, ``ROBOT``) and ``reached`` (bool).
 
     Version history:
-        v0: first release.
+        v0: first release (mrpp-bench 0.1). The rules are unchanged since, so the ids stay
+        ``-v0``; what changed for users in mrpp-bench 0.2 is the interface around them:
+
+        - infos hold numbers only: ``heading`` and ``collided`` are int codes (were the strings
+          ``"up"``, ... and ``None``/``"wall"``/``"obstacle"``/``"robot"``; names in
+          ``HEADING_NAMES`` and ``COLLISION_KINDS``);
+        - ``step()`` once ``agents`` is empty returns five empty dicts (raised
+          ``RuntimeError`` before);
+        - ``render_mode="human"`` prints the text frame (was not supported);
+        - ``env.config`` of an ``ascii`` or ``movingai`` map carries the map's own
+          ``height`` and ``width`` (was the unused 32x32 default), and setting ``height`` or
+          ``width`` there is an error, as is any other field the config does not read.
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -191,6 +203,10 @@ class MultiRobotGridEnv(ParallelEnv):
         self._scen_cells = load_scen_cells(config)
         if self._fixed_map is not None:
             self.map_height, self.map_width = self._fixed_map.shape
+            # The resolved config carries the map's real size (results metadata, hashes).
+            # dataclasses.replace, not config.replace: height/width are not overridable here.
+            config = dataclasses.replace(config, height=self.map_height, width=self.map_width)
+            self.config = config
         else:
             self.map_height, self.map_width = config.height, config.width
         self.possible_agents = [f"robot_{i}" for i in range(config.num_robots)]

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+from gymnasium.spaces import Discrete
 
 import mrpp_bench
 from mrpp_bench.baselines.base import Policy
@@ -40,11 +41,124 @@ from mrpp_bench.envs.registration import make
 #: Suffix of a summary row taken over the robots that reached their goal only.
 ARRIVED = " (arrived)"
 #: Schema metadata keys of a results file; each value is JSON.
-METADATA_KEYS = ("env_id", "method", "config", "config_hash", "overrides", "version", "git_commit")
+METADATA_KEYS = (
+    "env_id",
+    "method",
+    "config",
+    "config_hash",
+    "overrides",
+    "version",
+    "git_commit",
+    "git_dirty",
+)
 
 
 class PolicyError(TypeError):
-    """A policy object cannot be used: no ``act``, or ``act`` returned no ``{agent: action}``."""
+    """A policy object cannot be used: no ``act``, or ``act`` returned no ``{agent: action}``
+    or a bad action (wrong type, out of range, a live robot missing, an unknown agent)."""
+
+
+class PolicyCrash(RuntimeError):
+    """A user's policy raised an exception in its own ``reset`` or ``act``.
+
+    Raised ``from`` the policy's exception, so the traceback shows the policy's own frames.
+    """
+
+
+def _is_ours(policy: Any) -> bool:
+    # The package's own methods (planners, DQN) raise errors meant for the user as they are
+    # (a CheckpointError is a one-line message); everyone else's are bugs to trace.
+    module = type(policy).__module__ or ""
+    return module == "mrpp_bench" or module.startswith("mrpp_bench.")
+
+
+def _call_policy(policy: Any, name: str, method: str, *args: Any) -> Any:
+    """``policy.<method>(*args)``; a user's policy's exception becomes a ``PolicyCrash``."""
+    function = getattr(policy, method)
+    if _is_ours(policy):
+        return function(*args)
+    try:
+        return function(*args)
+    except Exception as err:
+        raise PolicyCrash(
+            f"{name}.{method} raised {type(err).__name__}: {err} (in the policy's own code, "
+            "not mrpp-bench's; its traceback is above)"
+        ) from err
+
+
+def _action_ranges(env: Any) -> dict[str, tuple[int, int]]:
+    """``{agent: (low, high)}``: the integer actions ``low .. high - 1`` of ``Discrete`` spaces."""
+    ranges = {}
+    for agent in getattr(env, "possible_agents", env.agents):
+        space = env.action_space(agent)
+        if isinstance(space, Discrete):
+            ranges[agent] = (int(space.start), int(space.start + space.n))
+    return ranges
+
+
+def _check_actions(
+    env: Any,
+    name: str,
+    actions: Mapping[str, Any],
+    known: frozenset[str],
+    ranges: Mapping[str, tuple[int, int]],
+) -> None:
+    """Raise ``PolicyError`` naming the robot and the action unless ``actions`` are valid.
+
+    Valid: an action for every live robot, only agents of the env (``known``, empty when the
+    env does not tell its ``possible_agents``), and for ``Discrete``
+    spaces (``ranges``, from ``_action_ranges``) integers (Python or numpy, or a one-element
+    integer array) in the space's range.
+    """
+    if known and not known.issuperset(actions):
+        unknown = next(agent for agent in actions if agent not in known)
+        possible = env.possible_agents
+        raise PolicyError(
+            f"{name}.act returned an action for {unknown!r}, which is not an agent of this env "
+            f"(its agents are {possible[0]} .. {possible[-1]}): return actions for env.agents "
+            "only"
+        )
+    for agent in env.agents:
+        if agent not in actions:
+            missing = [a for a in env.agents if a not in actions]
+            raise PolicyError(
+                f"{name}.act returned no action for live robot(s) {', '.join(missing)}: "
+                "return an action for every robot in env.agents"
+            )
+        action = actions[agent]
+        low, high = ranges.get(agent, (None, None))
+        if low is None or (type(action) is int and low <= action < high):
+            continue  # not a Discrete space (the env checks), or the common case
+        if isinstance(action, np.ndarray) and action.size == 1 and action.dtype.kind in "iu":
+            value = int(action.reshape(()))
+        elif type(action) is int or isinstance(action, np.integer):
+            value = int(action)
+        else:
+            raise PolicyError(
+                f"{name}.act returned action {action!r} ({type(action).__name__}) for {agent}: "
+                f"an action is an integer in {_action_help(env, low, high)}"
+            )
+        if not low <= value < high:
+            raise PolicyError(
+                f"{name}.act returned action {value} for {agent}, outside "
+                f"{_action_help(env, low, high)}"
+            )
+
+
+#: What the actions of each action set mean, for messages.
+_ACTION_NAMES = {
+    "absolute": "0 stay, 1 up, 2 down, 3 left, 4 right",
+    "relative": "0 forward, 1 turn left and move, 2 turn right and move, 3 turn back and move, "
+    "4 wait",
+}
+
+
+def _action_help(env: Any, low: int, high: int) -> str:
+    """``"0..4 (relative: 0 forward, ...)"``: the valid actions, named where the env says."""
+    config = getattr(getattr(env, "unwrapped", env), "config", None)
+    action_set = getattr(config, "action_set", None)
+    names = _ACTION_NAMES.get(action_set) if isinstance(action_set, str) else None
+    return f"{low}..{high - 1}" + (f" ({action_set}: {names})" if names else "")
 
 
 def _policy_name(policy: Any) -> str:
@@ -69,7 +183,9 @@ def check_policy(policy: Any) -> None:
 
 
 def load_method(spec: str) -> Any:
-    """A new policy for ``spec``: a method name (``astar`` ...) or ``package.module:Class``.
+    """A new policy for ``spec``: a method name (``astar`` ...), ``dqn:PATH`` (a checkpoint of
+    ``mrpp-bench train``; ``dqn:PATH@eps=0.05`` acts with seeded epsilon 0.05) or
+    ``package.module:Class``.
 
     ``package.module:Class`` imports the module and calls ``Class()`` with no arguments; the
     class should subclass ``mrpp_bench.baselines.base.Policy`` (any class with ``act`` works).
@@ -81,10 +197,14 @@ def load_method(spec: str) -> Any:
             ``act``.
     """
     if spec == "dqn" or spec.startswith("dqn:"):
-        raise ValueError(
-            f"method {spec!r}: learned DQN policies come with mrpp_bench.agents, which this "
-            f"version does not have yet; use {', '.join(POLICIES)}"
-        )
+        try:
+            from mrpp_bench.agents.policy import parse_dqn_method
+        except ImportError as err:
+            raise ValueError(
+                f"method {spec!r} needs the learn extra ({err.name} is missing): "
+                'pip install "mrpp-bench[learn]"'
+            ) from err
+        return parse_dqn_method(spec)
     if ":" not in spec:
         if spec not in POLICIES:
             close = difflib.get_close_matches(spec, list(POLICIES), n=2, cutoff=0.5)
@@ -188,7 +308,9 @@ def run_episode(
 
     Raises:
         PolicyError: if ``policy`` has no ``act`` or ``act`` returns something other than a
-            mapping ``{agent: action}``.
+            mapping ``{agent: action}`` with a valid action for every live robot.
+        PolicyCrash: if a policy from outside mrpp-bench raises in its ``reset`` or ``act``
+            (chained to that exception).
     """
     check_policy(policy)
     if isinstance(env, str):
@@ -202,22 +324,24 @@ def run_episode(
     if keep_world:
         trace.moving.append(np.argwhere(env.state()[1] > 0))
     start = time.perf_counter()
-    reset = getattr(policy, "reset", None)
-    if callable(reset):
-        reset(env, observations, infos, seed)
+    if callable(getattr(policy, "reset", None)):
+        _call_policy(policy, name, "reset", env, observations, infos, seed)
     reset_s = time.perf_counter() - start
     all_infos = dict(infos)
+    known = frozenset(getattr(env, "possible_agents", ()))
+    ranges = _action_ranges(env)
     first = True
     while env.agents:
         agents = list(env.agents)
         start = time.perf_counter()
-        actions = policy.act(observations, all_infos)
+        actions = _call_policy(policy, name, "act", observations, all_infos)
         elapsed = time.perf_counter() - start + (reset_s if first else 0.0)
         if not isinstance(actions, Mapping):
             raise PolicyError(
                 f"{name}.act returned a {type(actions).__name__}; it must return a dict "
                 "{agent: action} with an action for every live robot (env.agents)"
             )
+        _check_actions(env, name, actions, known, ranges)
         first = False
         share = elapsed / len(agents)
         searched = _mapping(policy, "searched")
@@ -261,16 +385,13 @@ def check_episodes(episodes: int, seed: int, record_first: int = 0) -> None:
             raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
 
 
-def git_commit() -> str | None:
-    """The git commit of the checkout this package runs from; None when it is not one.
-
-    None when git is not installed or the package does not lie in a git checkout of
-    mrpp-bench (an installed wheel, a checkout of another project around the environment).
-    """
-    package = Path(mrpp_bench.__file__).resolve().parent
+def _git(package: Path, *args: str) -> str | None:
+    """``git args`` run in ``package``'s checkout; None when it is not one (or no git, or no
+    commit yet)."""
+    package = package.resolve()
     try:
         done = subprocess.run(
-            ["git", "rev-parse", "--show-toplevel", "HEAD"],
+            ["git", "rev-parse", "--show-toplevel"],
             cwd=package,
             capture_output=True,
             text=True,
@@ -281,10 +402,38 @@ def git_commit() -> str | None:
         return None
     except subprocess.CalledProcessError:  # not a git repository
         return None
-    top, commit = done.stdout.splitlines()
+    top = done.stdout.strip()
     if Path(top).resolve() / package.name != package:
         return None  # a git repository around an installed copy, not this package's checkout
-    return commit
+    try:
+        done = subprocess.run(
+            ["git", *args], cwd=top, capture_output=True, text=True, check=True, timeout=30
+        )
+    except subprocess.CalledProcessError:  # e.g. a repository without a commit yet
+        return None
+    return done.stdout
+
+
+def _package_folder() -> Path:
+    return Path(mrpp_bench.__file__).resolve().parent
+
+
+def git_commit(package: Path | None = None) -> str | None:
+    """The git commit of the checkout this package runs from; None when it is not one.
+
+    None when git is not installed or the package does not lie in a git checkout of
+    mrpp-bench (an installed wheel, a checkout of another project around the environment).
+    ``package`` is the package folder (default: this package's).
+    """
+    out = _git(package or _package_folder(), "rev-parse", "HEAD")
+    return None if out is None else out.strip()
+
+
+def git_dirty(package: Path | None = None) -> bool | None:
+    """True if that checkout has local changes to tracked files (``git status --porcelain
+    --untracked-files=no`` is not empty), False if not, None where ``git_commit`` is None."""
+    out = _git(package or _package_folder(), "status", "--porcelain", "--untracked-files=no")
+    return None if out is None else bool(out.strip())
 
 
 def results_metadata(
@@ -300,6 +449,7 @@ def results_metadata(
         "overrides": dict(overrides or {}),
         "version": mrpp_bench.__version__,
         "git_commit": git_commit(),
+        "git_dirty": git_dirty(),
     }
 
 

@@ -75,3 +75,145 @@ def draw_figure(
         fig.savefig(tmp, dpi=dpi, format="png")
     plt.close(fig)
     return Path(path)
+
+
+def _read_csv(path: Path) -> dict[str, np.ndarray]:
+    import csv
+
+    if not path.is_file():
+        return {}
+    with path.open() as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return {}
+    return {key: np.array([float(r[key]) for r in rows]) for key in rows[0]}
+
+
+def _rolling(values: np.ndarray, window: int) -> np.ndarray:
+    if len(values) < window:
+        window = max(len(values), 1)
+    kernel = np.ones(window) / window
+    return np.convolve(values, kernel, mode="valid")
+
+
+#: Episodes per epoch in the per-epoch goal-rate curve.
+EPOCH_EPISODES = 100
+
+
+def draw_learning_curves(path: str | Path, run_dir: str | Path, title: str, dpi: int = 110) -> Path:
+    """The study's three curves for one training run (``episodes.csv``, ``eval.csv``).
+
+    Panels: score per episode (mean robot return, training policy with exploration, rolling
+    mean over 100 episodes), goal-reach rate per episode (same), and per epoch (100 episodes)
+    with the greedy evaluations on held-out seeds as points.
+    """
+    run_dir = Path(run_dir)
+    episodes = _read_csv(run_dir / "episodes.csv")
+    evals = _read_csv(run_dir / "eval.csv")
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    if episodes:
+        x = np.arange(1, len(episodes["score"]) + 1)
+        for ax, key, label in ((axes[0], "score", "score"), (axes[1], "reached", "goal rate")):
+            ax.plot(x, episodes[key], color="0.8", lw=0.5)
+            smooth = _rolling(episodes[key], 100)
+            ax.plot(x[len(x) - len(smooth) :], smooth, color="C0")
+            ax.set_xlabel("episode")
+            ax.set_ylabel(f"{label} per episode (training)")
+        epochs = len(episodes["reached"]) // EPOCH_EPISODES
+        if epochs:
+            per_epoch = episodes["reached"][: epochs * EPOCH_EPISODES].reshape(epochs, -1)
+            axes[2].plot(np.arange(1, epochs + 1), per_epoch.mean(axis=1), "o-", label="training")
+    if evals:
+        frames_per_epoch = None
+        if episodes and len(episodes["frame"]) >= EPOCH_EPISODES:
+            frames_per_epoch = episodes["frame"][EPOCH_EPISODES - 1]
+        if frames_per_epoch:
+            axes[2].plot(
+                evals["frame"] / frames_per_epoch, evals["reached"], "s--", label="greedy, held out"
+            )
+    axes[2].set_xlabel(f"epoch ({EPOCH_EPISODES} episodes)")
+    axes[2].set_ylabel("goal rate per epoch")
+    axes[2].set_ylim(0, 1)
+    axes[2].legend(loc="lower right", fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
+    plt.close(fig)
+    return Path(path)
+
+
+def draw_curve_comparison(
+    path: str | Path,
+    groups: Mapping[str, list[Path]],
+    title: str,
+    bins: int = 40,
+    dpi: int = 110,
+) -> Path:
+    """Mean and spread (min to max over runs) of several runs per group against frames.
+
+    Panels: training score per episode, training goal rate per episode, greedy goal rate on
+    held-out seeds (``eval.csv``).
+    """
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    for color, (label, runs) in enumerate(groups.items()):
+        data = [_read_csv(Path(run) / "episodes.csv") for run in runs]
+        data = [d for d in data if d]
+        if data:
+            last = min(d["frame"][-1] for d in data)
+            edges = np.linspace(0, last, bins + 1)
+            centres = (edges[:-1] + edges[1:]) / 2
+            for ax, key in ((axes[0], "score"), (axes[1], "reached")):
+                curves = []
+                for d in data:
+                    which = np.digitize(d["frame"], edges) - 1
+                    curves.append(
+                        [
+                            d[key][which == b].mean() if (which == b).any() else np.nan
+                            for b in range(bins)
+                        ]
+                    )
+                curves = np.array(curves)
+                ax.plot(
+                    centres,
+                    np.nanmean(curves, axis=0),
+                    color=f"C{color}",
+                    label=f"{label} ({len(data)} runs)",
+                )
+                ax.fill_between(
+                    centres,
+                    np.nanmin(curves, axis=0),
+                    np.nanmax(curves, axis=0),
+                    color=f"C{color}",
+                    alpha=0.2,
+                )
+        evals = [_read_csv(Path(run) / "eval.csv") for run in runs]
+        evals = [e for e in evals if e]
+        if evals:
+            n = min(len(e["frame"]) for e in evals)
+            frames = evals[0]["frame"][:n]
+            values = np.array([e["reached"][:n] for e in evals])
+            axes[2].plot(frames, values.mean(axis=0), "o-", color=f"C{color}", label=label)
+            axes[2].fill_between(
+                frames, values.min(axis=0), values.max(axis=0), color=f"C{color}", alpha=0.2
+            )
+    for ax, name in zip(
+        axes,
+        (
+            "score per episode (training)",
+            "goal rate per episode (training)",
+            "greedy goal rate, held-out seeds",
+        ),
+        strict=True,
+    ):
+        ax.set_xlabel("frames (world steps)")
+        ax.set_ylabel(name)
+        ax.legend(fontsize=8)
+    axes[1].set_ylim(0, 1)
+    axes[2].set_ylim(0, 1)
+    fig.suptitle(title)
+    fig.tight_layout()
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
+    plt.close(fig)
+    return Path(path)

@@ -28,6 +28,48 @@ def test_an_override_that_does_not_apply_is_an_error(env_id, overrides, match):
         mrpp_bench.make(env_id, **overrides)
 
 
+@pytest.mark.parametrize(
+    ("field", "value", "applies", "does_not_apply", "match"),
+    [
+        ("density", 0.5, "mrpp/Random-16x16-4r-v0", "mrpp/PaperStatic-v0", "map_kind='blocks'"),
+        ("density", 0.1, "mrpp/Moving-16x16-4r-v0", "mrpp/PaperOpen-v0", "map_kind='open'"),
+        ("max_blocks", 10, "mrpp/PaperStatic-v0", "mrpp/Random-16x16-4r-v0", "map_kind='density'"),
+        ("min_blocks", 2, "mrpp/PaperDynamic-v0", "mrpp/PaperOpen-v0", "map_kind='open'"),
+        ("min_block_size", 2, "mrpp/PaperStatic-v0", "mrpp/Random-16x16-4r-v0", "'blocks'"),
+        ("max_block_size", 2, "mrpp/PaperStatic-v0", "mrpp/PaperOpen-v0", "'blocks'"),
+        (
+            "moving_model",
+            "random_walk",
+            "mrpp/PaperDynamic-v0",
+            "mrpp/PaperStatic-v0",
+            "num_moving",
+        ),
+        ("moving_model", "random_walk", "mrpp/Moving-16x16-4r-v0", "mrpp/Random-16x16-4r-v0", "0"),
+    ],
+)
+def test_a_field_is_accepted_where_it_applies_and_rejected_where_not(
+    field, value, applies, does_not_apply, match
+):
+    assert getattr(mrpp_bench.make(applies, **{field: value}).unwrapped.config, field) == value
+    with pytest.raises(ConfigError, match=rf"{field}=.*{match}.*drop {field}"):
+        mrpp_bench.make(does_not_apply, **{field: value})
+
+
+@pytest.mark.parametrize("field", ["height", "width"])
+def test_fixed_maps_reject_a_size_and_report_their_own(field, movingai_files):
+    map_path, _ = movingai_files
+    with pytest.raises(ConfigError, match=rf"{field}=16 is not read with map_kind='movingai'"):
+        mrpp_bench.make("mrpp/MovingAI-v0", map_path=str(map_path), **{field: 16})
+    ascii_map = {"map_kind": "ascii", "map_text": ROOM}
+    with pytest.raises(ConfigError, match=rf"{field}=16 is not read with map_kind='ascii'"):
+        mrpp_bench.make("mrpp/PaperStatic-v0", **ascii_map, **{field: 16})
+    # The resolved config carries the map's real size (results metadata, config hash).
+    config = mrpp_bench.make("mrpp/MovingAI-v0", map_path=str(map_path)).unwrapped.config
+    assert (config.height, config.width) == (6, 9)
+    config = mrpp_bench.make("mrpp/PaperStatic-v0", **ascii_map).unwrapped.config
+    assert (config.height, config.width) == (3, 4)
+
+
 def test_view_radius_is_rejected_only_where_it_is_set_and_does_not_apply():
     assert mrpp_bench.make("mrpp/PaperStatic-v0").unwrapped.config.view == "global"
     assert mrpp_bench.make("mrpp/PaperStatic-v0", view_radius=5).unwrapped.config.view_radius == 5

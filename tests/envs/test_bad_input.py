@@ -136,3 +136,44 @@ def test_a_field_the_preset_fixes_cannot_be_overridden(tmp_path):
     # Repeating the fixed value is harmless.
     env = mrpp_bench.make("mrpp/MovingAI-v0", map_path=str(path), map_kind="movingai")
     assert env.map_height == 3 and env.map_width == 4
+
+
+def test_a_missing_or_folder_map_path_is_named(tmp_path, movingai_files):
+    missing = tmp_path / "nope.map"
+    with pytest.raises(ConfigError, match=rf"map_path {missing} does not exist"):
+        mrpp_bench.make("mrpp/MovingAI-v0", map_path=str(missing))
+    with pytest.raises(ConfigError, match=rf"map_path {tmp_path} is a folder, give a .map file"):
+        mrpp_bench.make("mrpp/MovingAI-v0", map_path=str(tmp_path))
+    map_path, _ = movingai_files
+    with pytest.raises(ConfigError, match=rf"scen_path {missing} does not exist"):
+        mrpp_bench.make("mrpp/MovingAI-v0", map_path=str(map_path), scen_path=str(missing))
+
+
+@pytest.mark.parametrize(
+    ("entry", "match"),
+    [
+        # Row 1 of the map is "..@@@....": x=3, y=1 is a wall.
+        ("0\tsmall.map\t9\t6\t3\t1\t8\t5\t1", r"entry 2's start \(x=3, y=1\) is blocked on"),
+        ("0\tsmall.map\t9\t6\t8\t5\t3\t1\t1", r"entry 2's goal \(x=3, y=1\) is blocked on"),
+    ],
+)
+def test_a_scen_entry_on_a_wall_is_named(movingai_files, entry, match):
+    map_path, scen_path = movingai_files
+    lines = scen_path.read_text().splitlines()
+    scen_path.write_text("\n".join([lines[0], lines[1], entry, *lines[2:]]) + "\n")
+    env = mrpp_bench.make("mrpp/MovingAI-v0", map_path=str(map_path), scen_path=str(scen_path))
+    with pytest.raises(ConfigError, match=match) as error:
+        env.reset(seed=0)
+    assert "density" not in str(error.value) and "small.map.scen" in str(error.value)
+
+
+def test_a_scen_goal_walled_off_from_its_start_is_named(tmp_path):
+    map_path = tmp_path / "wall.map"
+    map_path.write_text("type octile\nheight 3\nwidth 5\nmap\n..@..\n..@..\n..@..\n")
+    scen_path = tmp_path / "wall.map.scen"
+    scen_path.write_text("version 1\n0\twall.map\t5\t3\t0\t0\t4\t0\t1\n")
+    env = mrpp_bench.make(
+        "mrpp/MovingAI-v0", map_path=str(map_path), scen_path=str(scen_path), num_robots=1
+    )
+    with pytest.raises(ConfigError, match=r"entry 1's goal cannot be reached from its start"):
+        env.reset(seed=0)

@@ -180,7 +180,7 @@ def test_overrides_through_make():
         view_radius=3,
         action_set="absolute",
         reward="sparse",
-        density=0.1,
+        max_blocks=10,
         num_moving=2,
         collision="terminate",
     )

@@ -3,7 +3,9 @@ from __future__ import annotations
 import json
 import math
 import re
+import shutil
 import subprocess
+import traceback
 from types import SimpleNamespace
 
 import pyarrow.parquet as pq
@@ -12,6 +14,7 @@ import pytest
 import mrpp_bench
 from mrpp_bench.experiments import runner
 from mrpp_bench.experiments.runner import (
+    PolicyCrash,
     PolicyError,
     load_method,
     read_metadata,
@@ -153,6 +156,8 @@ def test_results_file_records_the_settings(tmp_path):
     assert meta["config"] == json.loads(config.to_json()) and meta["config"]["num_robots"] == 2
     assert meta["version"] == mrpp_bench.__version__
     assert meta["git_commit"] is None or re.fullmatch(r"[0-9a-f]{40}", meta["git_commit"])
+    assert meta["git_dirty"] in (None, True, False)
+    assert (meta["git_dirty"] is None) == (meta["git_commit"] is None)
     hashes = set(pq.read_table(path)["config_hash"].to_pylist())
     assert hashes == {meta["config_hash"]} == {config.config_hash()}
     other = run_episodes("mrpp/PaperStatic-v0", "astar", 1, 0)
@@ -179,3 +184,104 @@ def test_git_commit_is_none_outside_a_checkout(monkeypatch, tmp_path):
 def test_episodes_and_seed_are_checked(episodes, seed, match):
     with pytest.raises(ValueError, match=match):
         run_episodes("mrpp/PaperStatic-v0", "astar", episodes, seed)
+
+
+def _git(cwd, *args):
+    subprocess.run(
+        ["git", "-c", "user.name=t", "-c", "user.email=t@example.com", *args],
+        cwd=cwd,
+        check=True,
+        capture_output=True,
+    )
+
+
+@pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
+def test_git_dirty_tells_local_changes_to_tracked_files(tmp_path):
+    package = tmp_path / "mrpp_bench"
+    package.mkdir()
+    (package / "__init__.py").write_text("x = 1\n")
+    assert runner.git_dirty(package) is None  # not a git checkout
+    _git(tmp_path, "init", "-q")
+    _git(tmp_path, "add", "mrpp_bench/__init__.py")
+    _git(tmp_path, "commit", "-q", "-m", "first")
+    assert re.fullmatch(r"[0-9a-f]{40}", runner.git_commit(package))
+    assert runner.git_dirty(package) is False
+    (package / "notes.txt").write_text("untracked files do not count\n")
+    assert runner.git_dirty(package) is False
+    (package / "__init__.py").write_text("x = 2\n")
+    assert runner.git_dirty(package) is True
+
+
+def test_git_dirty_is_none_without_git(monkeypatch):
+    def no_git(*args, **kwargs):
+        raise FileNotFoundError(2, "No such file or directory: 'git'")
+
+    monkeypatch.setattr(runner.subprocess, "run", no_git)
+    assert runner.git_dirty() is None
+    assert (
+        runner.results_metadata(
+            mrpp_bench.make("mrpp/PaperOpen-v0"), "mrpp/PaperOpen-v0", "astar", None
+        )["git_dirty"]
+        is None
+    )
+
+
+@pytest.mark.parametrize(
+    ("cls", "method", "cause"),
+    [("CrashingPolicy", "act", KeyError), ("CrashingResetPolicy", "reset", ValueError)],
+)
+def test_an_exception_in_a_users_policy_is_a_crash_with_its_traceback(cls, method, cause):
+    policy = load_method(f"tests.experiments.user_policy:{cls}")
+    with pytest.raises(PolicyCrash, match=rf"{cls}\.{method} raised {cause.__name__}") as crash:
+        run_episode("mrpp/PaperStatic-v0", policy, 0)
+    assert isinstance(crash.value, RuntimeError)
+    assert isinstance(crash.value.__cause__, cause)
+    # The user's own frame is in the chained traceback.
+    frames = [f.name for f in traceback.extract_tb(crash.value.__cause__.__traceback__)]
+    assert method in frames
+
+
+def test_our_own_policies_errors_are_not_wrapped(monkeypatch):
+    from mrpp_bench.baselines import make_policy
+
+    policy = make_policy("astar")
+
+    def refuse(*args, **kwargs):
+        raise ValueError("this env does not suit astar")
+
+    monkeypatch.setattr(policy, "reset", refuse)
+    with pytest.raises(ValueError, match="does not suit") as error:
+        run_episode("mrpp/PaperStatic-v0", policy, 0)
+    assert not isinstance(error.value, PolicyCrash)
+    # A user's policy raising the same is a crash of the user's code.
+    user = load_method("tests.experiments.user_policy:CrashingResetPolicy")
+    with pytest.raises(PolicyCrash):
+        run_episode("mrpp/PaperStatic-v0", user, 0)
+
+
+@pytest.mark.parametrize(
+    ("cls", "match"),
+    [
+        ("FloatPolicy", r"FloatPolicy\.act returned action 1\.5 \(float\) for robot_0: an action"),
+        (
+            "OutOfRangePolicy",
+            r"OutOfRangePolicy\.act returned action 99 for robot_0, outside 0\.\.4",
+        ),
+        ("UnknownAgentPolicy", r"action for 'robot_99', which is not an agent of this env"),
+        ("MissingRobotPolicy", r"no action for live robot\(s\) robot_0"),
+    ],
+)
+def test_a_bad_action_from_a_policy_is_a_policy_error_naming_robot_and_action(cls, match):
+    policy = load_method(f"tests.experiments.user_policy:{cls}")
+    with pytest.raises(PolicyError, match=match) as error:
+        run_episode("mrpp/PaperStatic-v0", policy, 0)
+    if cls in ("FloatPolicy", "OutOfRangePolicy"):
+        # The message names the env's action set.
+        assert "relative: 0 forward" in str(error.value)
+
+
+def test_results_of_a_fixed_map_record_its_own_size(movingai_files):
+    map_path, _ = movingai_files
+    table = run_episodes("mrpp/MovingAI-v0", "astar", 1, 0, {"map_path": str(map_path)})
+    meta = read_metadata(table)
+    assert (meta["config"]["height"], meta["config"]["width"]) == (6, 9)

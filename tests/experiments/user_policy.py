@@ -54,3 +54,47 @@ class NeedsArguments(Policy):
 
 
 NOT_A_CLASS = 3
+
+
+class CrashingPolicy(PlainPolicy):
+    """A bug in the user's ``act``: a ``KeyError`` of its own."""
+
+    def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
+        return {}["oops"]
+
+
+class CrashingResetPolicy(PlainPolicy):
+    """A bug in the user's ``reset``."""
+
+    def reset(self, env: Any, observations: dict, infos: dict, seed: int | None = None) -> None:
+        raise ValueError("reset went wrong")
+
+
+class FloatPolicy(PlainPolicy):
+    """``act`` returns a float action."""
+
+    def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, Any]:
+        return {agent: 1.5 for agent in self.env.agents}
+
+
+class OutOfRangePolicy(PlainPolicy):
+    """``act`` returns an action outside ``Discrete(5)``."""
+
+    def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
+        return {agent: 99 for agent in self.env.agents}
+
+
+class UnknownAgentPolicy(PlainPolicy):
+    """``act`` returns an action for an agent the env does not have."""
+
+    def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
+        return super().act(observations, infos) | {"robot_99": 0}
+
+
+class MissingRobotPolicy(PlainPolicy):
+    """``act`` leaves out the first live robot."""
+
+    def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
+        actions = super().act(observations, infos)
+        del actions[self.env.agents[0]]
+        return actions

@@ -155,7 +155,7 @@ def test_record_command_and_bad_paths(tmp_path, capsys):
     assert main(["record", "--env", ENV_ID, "--methods", "astar", "-o", str(tmp_path)]) == 2
     assert "is a folder" in capsys.readouterr().err
     assert main(["record", "--env", ENV_ID, "--methods", "astar,dqn:x.pt", "-o", str(out)]) == 2
-    assert "dqn" in capsys.readouterr().err
+    assert "checkpoint x.pt does not exist" in capsys.readouterr().err
     blocked = tmp_path / "file"
     blocked.write_text("")
     args = ["eval", "--env", ENV_ID, "--method", "astar", "--episodes", "300"]

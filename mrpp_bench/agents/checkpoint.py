@@ -1,0 +1,152 @@
+"""DQN checkpoints: a state dict plus a JSON config, read by ``torch.load(weights_only=True)``.
+
+A checkpoint file is a dict of plain data and tensors (no pickled code): ``format``,
+``config`` (the ``TrainConfig`` as JSON), ``env`` (the id, overrides and the signature of the env
+it was trained on: observation shape, action set, robot count) and ``state_dict`` (the Q
+network's). ``load_checkpoint`` checks the file before anything is built from it.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from mrpp_bench.agents.config import TrainConfig
+from mrpp_bench.core.files import atomic_output
+
+FORMAT = "mrpp-bench-dqn/1"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint is missing, damaged, of another format, or for another env."""
+
+
+@dataclass(frozen=True)
+class EnvSignature:
+    """What a Q network's inputs and outputs depend on."""
+
+    env_id: str
+    observation_shape: tuple[int, int, int]
+    action_set: str
+    num_actions: int
+    num_robots: int
+
+    @classmethod
+    def of(cls, env: Any, env_id: str | None = None) -> EnvSignature:
+        """The signature of a ``MultiRobotGridEnv`` (or a wrapper of one)."""
+        base = env.unwrapped
+        agent = base.possible_agents[0]
+        return cls(
+            env_id=env_id or getattr(base, "env_id", None) or "?",
+            observation_shape=tuple(int(v) for v in base.observation_space(agent).shape),
+            action_set=base.config.action_set,
+            num_actions=int(base.action_space(agent).n),
+            num_robots=len(base.possible_agents),
+        )
+
+    def describe(self) -> str:
+        shape = "x".join(map(str, self.observation_shape))
+        return (
+            f"{self.env_id} (observations {shape}, {self.action_set} actions x{self.num_actions}, "
+            f"{self.num_robots} robots)"
+        )
+
+    def check_matches(self, other: EnvSignature, path: str | Path) -> None:
+        """Raise ``CheckpointError`` naming both if the network cannot act in ``other``."""
+        mismatch = [
+            name
+            for name in ("observation_shape", "action_set", "num_actions", "num_robots")
+            if getattr(self, name) != getattr(other, name)
+        ]
+        if mismatch:
+            raise CheckpointError(
+                f"checkpoint {path} was trained on {self.describe()} but the env is "
+                f"{other.describe()}: {', '.join(mismatch)} differ; use a checkpoint trained on "
+                "this env (or make the env with the checkpoint's settings)"
+            )
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    """A loaded checkpoint."""
+
+    config: TrainConfig
+    signature: EnvSignature
+    env_overrides: dict[str, Any]
+    state_dict: dict[str, torch.Tensor]
+    meta: dict[str, Any]
+
+
+def save_checkpoint(
+    path: str | Path,
+    config: TrainConfig,
+    signature: EnvSignature,
+    state_dict: dict[str, torch.Tensor],
+    meta: dict[str, Any] | None = None,
+) -> Path:
+    """Write a checkpoint atomically (a temporary file renamed into place)."""
+    payload = {
+        "format": FORMAT,
+        "config": config.to_json(),
+        "env": json.dumps(
+            {
+                "env_id": signature.env_id,
+                "overrides": config.env,
+                "observation_shape": list(signature.observation_shape),
+                "action_set": signature.action_set,
+                "num_actions": signature.num_actions,
+                "num_robots": signature.num_robots,
+            }
+        ),
+        "meta": json.dumps(meta or {}),
+        "state_dict": {k: v.detach().cpu().clone() for k, v in state_dict.items()},
+    }
+    with atomic_output(path) as tmp:
+        torch.save(payload, tmp)
+    return Path(path)
+
+
+def load_checkpoint(path: str | Path) -> Checkpoint:
+    """Read a checkpoint with ``torch.load(weights_only=True)`` and check its contents.
+
+    Raises:
+        CheckpointError: for a missing, truncated or foreign file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path} does not exist (train one with mrpp-bench train)")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except (pickle.UnpicklingError, RuntimeError, EOFError, zipfile.BadZipFile, OSError) as err:
+        raise CheckpointError(
+            f"checkpoint {path} cannot be read (truncated, or not a checkpoint: "
+            f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}); "
+            "train it again or copy it whole"
+        ) from err
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
+        raise CheckpointError(
+            f"checkpoint {path} has format {found!r}, expected {FORMAT!r}: "
+            "it was not written by this version of mrpp-bench train"
+        )
+    try:
+        config = TrainConfig.from_json(payload["config"])
+        env = json.loads(payload["env"])
+        meta = json.loads(payload.get("meta", "{}"))
+        signature = EnvSignature(
+            env_id=env["env_id"],
+            observation_shape=tuple(env["observation_shape"]),
+            action_set=env["action_set"],
+            num_actions=int(env["num_actions"]),
+            num_robots=int(env["num_robots"]),
+        )
+        state_dict = payload["state_dict"]
+    except (KeyError, TypeError, ValueError) as err:
+        raise CheckpointError(f"checkpoint {path} is damaged: {err}") from err
+    return Checkpoint(config, signature, dict(env.get("overrides", {})), state_dict, meta)

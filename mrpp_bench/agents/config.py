@@ -1,0 +1,275 @@
+"""Training configurations: frozen dataclasses, read from TOML files with ``tomllib``.
+
+A file has a top-level ``env_id`` (and optional ``[env]`` overrides), a ``[network]`` table and a
+``[train]`` table; ``recipe`` in ``[train]`` picks the defaults of the other training fields
+(``paper`` or ``tuned``), and any field given in the file replaces the recipe's. Unknown fields
+and bad values fail before any work starts, naming the field and the file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+
+class TrainConfigError(ValueError):
+    """A training configuration (file or value) is invalid."""
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """The Q network (``mrpp_bench.agents.qnet.MultiRobotQNet``).
+
+    Attributes:
+        share_params: One network for every robot (the study's shared Q) or one per robot.
+        channels: Output channels of the 3x3 convolution blocks (each followed by 2x2 pooling).
+        hidden: Widths of the fully connected layers before the Q head.
+    """
+
+    share_params: bool = True
+    channels: tuple[int, ...] = (8, 16, 32)
+    hidden: tuple[int, ...] = (128,)
+
+
+@dataclass(frozen=True)
+class TrainSettings:
+    """How the DQN learns. Frames are world steps (each holds one transition per live robot).
+
+    Attributes:
+        recipe: ``paper`` (the study: squared loss, RMSprop lr 2.5e-4, 1-step targets, no
+            Double DQN) or ``tuned`` (Huber loss, Adam lr 1e-3, Double DQN).
+        seed: Seeds the networks, exploration, replay sampling and the training worlds.
+        total_frames: Frames to collect in all.
+        num_worlds: Worlds stepped together by ``BatchedGridEnv``.
+        frames_per_batch: Frames per collector batch (a multiple of ``num_worlds``).
+        updates_per_batch: Gradient updates after each batch.
+        batch_size: Frames per update (each contributes one sample per robot alive when acting).
+        buffer_frames: Replay capacity in frames (observations stored as uint8).
+        learning_starts: Frames collected before the first update.
+        gamma: Discount.
+        lr: Learning rate.
+        optimizer: ``rmsprop`` or ``adam``.
+        loss: ``l2`` (squared, the study) or ``smooth_l1`` (Huber).
+        double_dqn: Double DQN targets.
+        target_update_interval: Updates between hard copies of the online network to the target.
+        eps_start: Exploration at the start.
+        eps_end: Exploration after annealing.
+        eps_frames: Frames over which epsilon anneals linearly.
+        grad_clip: Gradient norm clip (0 for none).
+        eval_every: Frames between greedy evaluations (and checkpoints).
+        eval_episodes: Episodes per evaluation, on seeds ``eval_seed ..``, never used in training.
+        eval_seed: First evaluation seed.
+        eval_epsilon: Exploration during evaluation (0 greedy; 0.05 the Atari protocol).
+        threads: torch CPU threads (1 is fastest on a busy 2-core machine).
+        max_minutes: Wall-clock budget; training stops at the first evaluation past it (0: none).
+    """
+
+    recipe: str = "tuned"
+    seed: int = 0
+    total_frames: int = 200_000
+    num_worlds: int = 16
+    frames_per_batch: int = 64
+    updates_per_batch: int = 2
+    batch_size: int = 32
+    buffer_frames: int = 20_000
+    learning_starts: int = 2_000
+    gamma: float = 0.99
+    lr: float = 1e-3
+    optimizer: str = "adam"
+    loss: str = "smooth_l1"
+    double_dqn: bool = True
+    target_update_interval: int = 500
+    eps_start: float = 1.0
+    eps_end: float = 0.05
+    eps_frames: int = 100_000
+    grad_clip: float = 10.0
+    eval_every: int = 20_000
+    eval_episodes: int = 40
+    eval_seed: int = 1_000_000
+    eval_epsilon: float = 0.0
+    threads: int = 1
+    max_minutes: float = 0.0
+
+
+#: What each recipe changes from the ``TrainSettings`` defaults.
+RECIPES: dict[str, dict[str, Any]] = {
+    "paper": {
+        "optimizer": "rmsprop",
+        "lr": 2.5e-4,
+        "loss": "l2",
+        "double_dqn": False,
+        "grad_clip": 0.0,
+    },
+    "tuned": {},
+}
+
+_CHOICES = {"recipe": tuple(RECIPES), "optimizer": ("rmsprop", "adam"), "loss": ("l2", "smooth_l1")}
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """A whole training run: the env, the network and the learner."""
+
+    env_id: str = "mrpp/PaperStatic-v0"
+    env: dict[str, Any] = field(default_factory=dict)
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    train: TrainSettings = field(default_factory=TrainSettings)
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self), sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> TrainConfig:
+        data = json.loads(text)
+        return build_config(data, "checkpoint config")
+
+    def replace_train(self, **changes: Any) -> TrainConfig:
+        return dataclasses.replace(self, train=dataclasses.replace(self.train, **changes))
+
+
+def _check_fields(table: dict[str, Any], cls: type, where: str) -> None:
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(table) - names)
+    if unknown:
+        raise TrainConfigError(
+            f"{where}: unknown field(s) {unknown}; valid fields are {sorted(names)}"
+        )
+
+
+def _typed(value: Any, default: Any, name: str, where: str) -> Any:
+    """``value`` converted to the type of ``default``, or a TrainConfigError naming ``name``."""
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise TrainConfigError(f"{where}: {name} must be true or false, got {value!r}")
+        return value
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise TrainConfigError(f"{where}: {name} must be an integer, got {value!r}")
+        return value
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise TrainConfigError(f"{where}: {name} must be a number, got {value!r}")
+        return float(value)
+    if isinstance(default, tuple):
+        if not isinstance(value, list | tuple) or not all(
+            isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in value
+        ):
+            raise TrainConfigError(
+                f"{where}: {name} must be a list of positive integers, got {value!r}"
+            )
+        return tuple(value)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise TrainConfigError(f"{where}: {name} must be a string, got {value!r}")
+        return value
+    return value
+
+
+def build_config(data: dict[str, Any], where: str) -> TrainConfig:
+    """A ``TrainConfig`` from a parsed TOML/JSON mapping, validated."""
+    _check_fields(data, TrainConfig, where)
+    env_id = data.get("env_id", TrainConfig.env_id)
+    if not isinstance(env_id, str):
+        raise TrainConfigError(f"{where}: env_id must be a string, got {env_id!r}")
+    env = data.get("env", {})
+    if not isinstance(env, dict):
+        raise TrainConfigError(f"{where}: [env] must be a table of config overrides")
+    network_table = data.get("network", {})
+    train_table = data.get("train", {})
+    for name, table in (("network", network_table), ("train", train_table)):
+        if not isinstance(table, dict):
+            raise TrainConfigError(f"{where}: [{name}] must be a table")
+    _check_fields(network_table, NetworkConfig, f"{where} [network]")
+    _check_fields(train_table, TrainSettings, f"{where} [train]")
+    recipe = train_table.get("recipe", TrainSettings.recipe)
+    if recipe not in RECIPES:
+        raise TrainConfigError(
+            f"{where} [train]: recipe={recipe!r} is not valid; choose one of {sorted(RECIPES)}"
+        )
+    defaults = dataclasses.replace(TrainSettings(), recipe=recipe, **RECIPES[recipe])
+    network_defaults = NetworkConfig()
+    network = NetworkConfig(
+        **{
+            k: _typed(v, getattr(network_defaults, k), k, f"{where} [network]")
+            for k, v in network_table.items()
+        }
+    )
+    train = dataclasses.replace(
+        defaults,
+        **{
+            k: _typed(v, getattr(defaults, k), k, f"{where} [train]")
+            for k, v in train_table.items()
+        },
+    )
+    _validate(train, f"{where} [train]")
+    return TrainConfig(env_id=env_id, env=dict(env), network=network, train=train)
+
+
+def _validate(train: TrainSettings, where: str) -> None:
+    for name, choices in _CHOICES.items():
+        if getattr(train, name) not in choices:
+            raise TrainConfigError(
+                f"{where}: {name}={getattr(train, name)!r} is not valid; choose one of {choices}"
+            )
+    positive = (
+        "total_frames",
+        "num_worlds",
+        "frames_per_batch",
+        "batch_size",
+        "buffer_frames",
+        "target_update_interval",
+        "eps_frames",
+        "eval_every",
+        "eval_episodes",
+        "threads",
+    )
+    for name in positive:
+        if getattr(train, name) < 1:
+            raise TrainConfigError(f"{where}: {name} must be >= 1, got {getattr(train, name)}")
+    for name in ("updates_per_batch", "learning_starts", "seed", "eval_seed"):
+        if getattr(train, name) < 0:
+            raise TrainConfigError(f"{where}: {name} must be >= 0, got {getattr(train, name)}")
+    if train.frames_per_batch % train.num_worlds:
+        raise TrainConfigError(
+            f"{where}: frames_per_batch={train.frames_per_batch} must be a multiple of "
+            f"num_worlds={train.num_worlds}"
+        )
+    if train.eval_every % train.frames_per_batch:
+        raise TrainConfigError(
+            f"{where}: eval_every={train.eval_every} must be a multiple of "
+            f"frames_per_batch={train.frames_per_batch} (checkpoints fall on batch ends)"
+        )
+    if not 0.0 < train.gamma <= 1.0:
+        raise TrainConfigError(f"{where}: gamma must be in (0, 1], got {train.gamma}")
+    if train.lr <= 0:
+        raise TrainConfigError(f"{where}: lr must be > 0, got {train.lr}")
+    for name in ("eps_start", "eps_end", "eval_epsilon"):
+        if not 0.0 <= getattr(train, name) <= 1.0:
+            raise TrainConfigError(f"{where}: {name} must be in [0, 1], got {getattr(train, name)}")
+    if train.grad_clip < 0 or train.max_minutes < 0:
+        raise TrainConfigError(f"{where}: grad_clip and max_minutes must be >= 0")
+
+
+def load_train_config(path: str | Path) -> TrainConfig:
+    """Read and validate a training TOML file.
+
+    Raises:
+        TrainConfigError: for a missing or unreadable file, TOML syntax errors (with the line),
+            unknown fields and bad values (naming the field).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError as err:
+        raise TrainConfigError(f"training config {path} does not exist") from err
+    except (OSError, UnicodeDecodeError) as err:
+        raise TrainConfigError(f"cannot read training config {path}: {err}") from err
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise TrainConfigError(f"{path}: not valid TOML: {err}") from err
+    return build_config(data, str(path))

@@ -1,0 +1,382 @@
+"""DQN training from TorchRL's parts, one loop a reader can follow top to bottom.
+
+Data: a ``BatchedGridEnv`` (N worlds of one registered id, group ``robot``) feeds a
+``torchrl.collectors.Collector`` whose policy is the Q network (shared by the robots or one per
+robot) followed by an annealed ``EGreedyModule``. Frames (world steps) go to a
+``TensorDictReplayBuffer`` over a ``LazyTensorStorage`` (observations stay uint8). Learning:
+``DQNLoss`` (target network, optional Double DQN) with ``("robot", "terminated")`` as the
+terminal flag, so an arrival ends the target and a truncation bootstraps, and the robot mask of
+the acting step as loss mask, so a finished robot's padding rows never count; ``HardUpdate``
+copies the online network to the target every ``target_update_interval`` updates.
+
+Training runs in segments of ``eval_every`` frames. Each segment starts a fresh collector on
+freshly seeded worlds (world ``i`` of segment ``k`` of run seed ``s`` is reset first with seed
+``(s * 1000 + k) * num_worlds + i``), and ends with a greedy evaluation on the held-out seeds
+``eval_seed ..`` and a checkpoint. Because a segment depends only on what the checkpoint holds
+(weights, target, optimiser, replay buffer, exploration, RNG states), ``--resume`` continues
+bit for bit where the last checkpoint left off.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import random
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.modules import EGreedyModule, QValueModule
+from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
+
+from mrpp_bench.agents.checkpoint import CheckpointError, EnvSignature, save_checkpoint
+from mrpp_bench.agents.config import TrainConfig
+from mrpp_bench.agents.policy import DQNPolicy, build_qnet
+from mrpp_bench.core.files import atomic_output
+from mrpp_bench.envs.registration import make
+from mrpp_bench.envs.torchrl_env import BatchedGridEnv
+
+GROUP = "robot"
+OBS = (GROUP, "observation")
+ACTION = (GROUP, "action")
+MASK = (GROUP, "mask")
+ACTION_VALUE = (GROUP, "action_value")
+CHOSEN = (GROUP, "chosen_action_value")
+REWARD = (GROUP, "reward")
+DONE = (GROUP, "done")
+TERMINATED = (GROUP, "terminated")
+TRUNCATED = (GROUP, "truncated")
+#: What the replay buffer keeps of a frame.
+STORED_KEYS = (
+    OBS,
+    ACTION,
+    MASK,
+    ("next", *OBS),
+    ("next", *REWARD),
+    ("next", *DONE),
+    ("next", *TERMINATED),
+)
+RESUME_FILE = "resume.pt"
+CHECKPOINT_FILE = "checkpoint.pt"
+EPISODE_LOG = "episodes.csv"
+EVAL_LOG = "eval.csv"
+
+
+@dataclass
+class TrainResult:
+    """What a finished (or stopped) training run produced."""
+
+    out_dir: Path
+    frames: int
+    wall_s: float
+    evaluations: list[dict[str, float]]
+
+
+@dataclass
+class Learner:
+    """The TorchRL modules of one DQN."""
+
+    qnet: torch.nn.Module
+    actor: TensorDictSequential  # Q values -> greedy action
+    greedy: EGreedyModule  # annealed exploration on top of the actor
+    explore: TensorDictSequential  # actor + exploration: the collector's policy
+    loss: DQNLoss
+    target: HardUpdate
+    optimiser: torch.optim.Optimizer
+
+
+def make_learner(config: TrainConfig, env: BatchedGridEnv, signature: EnvSignature) -> Learner:
+    """The Q actor, the exploring policy, the loss, the target updater and the optimiser."""
+    train = config.train
+    qnet = build_qnet(config.network, signature)
+    action_spec = env.full_action_spec[ACTION]
+    actor = TensorDictSequential(
+        TensorDictModule(qnet, in_keys=[OBS], out_keys=[ACTION_VALUE]),
+        QValueModule(
+            action_value_key=ACTION_VALUE,
+            out_keys=[ACTION, ACTION_VALUE, CHOSEN],
+            spec=env.full_action_spec,
+            action_space="categorical",
+        ),
+    )
+    greedy = EGreedyModule(
+        spec=action_spec,
+        eps_init=train.eps_start,
+        eps_end=train.eps_end,
+        annealing_num_steps=train.eps_frames,
+        action_key=ACTION,
+    )
+    explore = TensorDictSequential(actor, greedy)
+    loss = DQNLoss(
+        actor,
+        loss_function=train.loss,
+        delay_value=True,
+        double_dqn=train.double_dqn,
+        action_space=action_spec,
+    )
+    loss.set_keys(
+        action_value=ACTION_VALUE,
+        action=ACTION,
+        value=CHOSEN,
+        reward=REWARD,
+        done=DONE,
+        terminated=TERMINATED,
+    )
+    # The mask of the acting step: the arrival transition counts, later padding does not.
+    loss.loss_mask_key = MASK
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=train.gamma)
+    target = HardUpdate(loss, value_network_update_interval=train.target_update_interval)
+    params = list(loss.parameters())
+    if train.optimizer == "rmsprop":
+        optimiser = torch.optim.RMSprop(params, lr=train.lr)
+    else:
+        optimiser = torch.optim.Adam(params, lr=train.lr)
+    return Learner(qnet, actor, greedy, explore, loss, target, optimiser)
+
+
+def world_seed_base(config: TrainConfig, segment: int) -> int:
+    """The reset seed of world 0 in ``segment`` (world ``i`` adds ``i``)."""
+    train = config.train
+    base = (train.seed * 1000 + segment) * train.num_worlds
+    if base + train.num_worlds > train.eval_seed:
+        raise ValueError(
+            f"training seeds of segment {segment} reach the evaluation seeds {train.eval_seed}..: "
+            "raise eval_seed or lower seed"
+        )
+    return base
+
+
+def evaluate(
+    config: TrainConfig, qnet: torch.nn.Module, signature: EnvSignature
+) -> dict[str, float]:
+    """Greedy (or ``eval_epsilon``) episodes on the held-out seeds, scored like ``eval``."""
+    from mrpp_bench.experiments.runner import run_episode
+
+    train = config.train
+    env = make(config.env_id, **config.env)
+    policy = DQNPolicy(qnet, signature, train.eval_epsilon)
+    reached = robots = 0
+    ratios: list[float] = []
+    successes = 0
+    for k in range(train.eval_episodes):
+        result = run_episode(env, policy, train.eval_seed + k, config.env_id)
+        successes += int(result.episode.success)
+        for row in result.robots:
+            robots += 1
+            if row.reached:
+                reached += 1
+                ratios.append(row.path_ratio)
+    return {
+        "reached": reached / max(robots, 1),
+        "success": successes / train.eval_episodes,
+        "path_ratio_arrived": float(np.mean(ratios)) if ratios else math.nan,
+    }
+
+
+class EpisodeTracker:
+    """Per-world running returns and arrivals, turned into one log row per finished episode."""
+
+    def __init__(self, num_worlds: int, num_robots: int) -> None:
+        self.returns = np.zeros((num_worlds, num_robots))
+        self.reached = np.zeros((num_worlds, num_robots), dtype=bool)
+
+    def update(self, batch: TensorDict, frames_before: int) -> list[dict[str, float]]:
+        """Rows ``(frame, score, reached)`` for episodes that ended in ``batch`` ([W, T])."""
+        mask = batch[MASK].numpy()
+        reward = batch["next", *REWARD].squeeze(-1).numpy()
+        terminated = batch["next", *TERMINATED].squeeze(-1).numpy()
+        done = batch["next", "done"].squeeze(-1).numpy()
+        worlds, steps = mask.shape[:2]
+        rows = []
+        for t in range(steps):
+            live = mask[:, t]
+            self.returns += np.where(live, reward[:, t], 0.0)
+            self.reached |= live & terminated[:, t] & (reward[:, t] > 0)
+            for w in np.flatnonzero(done[:, t]):
+                rows.append(
+                    {
+                        "frame": frames_before + (t + 1) * worlds,
+                        "score": float(self.returns[w].mean()),
+                        "reached": float(self.reached[w].mean()),
+                    }
+                )
+                self.returns[w] = 0.0
+                self.reached[w] = False
+        return rows
+
+
+def _resumable(config_json: str) -> str:
+    """A config without the fields a resumed run may change (how long it runs)."""
+    config = TrainConfig.from_json(config_json)
+    return config.replace_train(total_frames=1, max_minutes=0.0).to_json()
+
+
+def _rng_states() -> dict[str, Any]:
+    return {
+        "torch": torch.get_rng_state(),
+        "numpy": np.random.get_state(),
+        "python": random.getstate(),
+    }
+
+
+def _set_rng_states(states: dict[str, Any]) -> None:
+    torch.set_rng_state(states["torch"])
+    np.random.set_state(states["numpy"])
+    random.setstate(states["python"])
+
+
+def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    with atomic_output(path) as tmp:
+        buffer = io.StringIO()
+        if rows:
+            writer = csv.DictWriter(buffer, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+        tmp.write_text(buffer.getvalue())
+
+
+def train(
+    config: TrainConfig,
+    out_dir: str | Path,
+    resume: bool = False,
+    on_progress: Callable[[dict[str, float]], None] | None = None,
+) -> TrainResult:
+    """Train a DQN as ``config`` says, writing checkpoints and logs into ``out_dir``.
+
+    Args:
+        config: The run.
+        out_dir: Folder for ``checkpoint.pt`` (weights + config, what ``dqn:PATH`` loads),
+            ``resume.pt`` (everything ``--resume`` needs), ``episodes.csv``, ``eval.csv``.
+        resume: Continue from ``out_dir/resume.pt``.
+        on_progress: Called after every batch with frames, epsilon, recent goal rate, fps.
+    """
+    train_cfg = config.train
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(train_cfg.threads)
+    torch.manual_seed(train_cfg.seed)
+    np.random.seed(train_cfg.seed)
+    random.seed(train_cfg.seed)
+
+    env = BatchedGridEnv(config.env_id, num_worlds=train_cfg.num_worlds, seed=0, **config.env)
+    signature = EnvSignature.of(make(config.env_id, **config.env), config.env_id)
+    learner = make_learner(config, env, signature)
+    qnet, greedy, loss, optimiser = learner.qnet, learner.greedy, learner.loss, learner.optimiser
+    buffer = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(train_cfg.buffer_frames), batch_size=train_cfg.batch_size
+    )
+    frames, segment, updates, wall_s = 0, 0, 0, 0.0
+    episode_rows: list[dict[str, Any]] = []
+    eval_rows: list[dict[str, Any]] = []
+    if resume:
+        state_path = out / RESUME_FILE
+        if not state_path.is_file():
+            raise CheckpointError(f"--resume: {state_path} does not exist; start without --resume")
+        state = torch.load(state_path, map_location="cpu", weights_only=False)
+        if _resumable(state["config"]) != _resumable(config.to_json()):
+            raise CheckpointError(
+                f"--resume: {state_path} was written by another config; resume with the same "
+                "file and seed (only total_frames and max_minutes may change) or use another --out"
+            )
+        loss.load_state_dict(state["loss"])
+        optimiser.load_state_dict(state["optimiser"])
+        greedy.load_state_dict(state["greedy"])
+        learner.target.counter = state["target_counter"]
+        buffer.load_state_dict(state["buffer"])
+        frames, segment, updates = state["frames"], state["segment"], state["updates"]
+        wall_s = state["wall_s"]
+        episode_rows, eval_rows = state["episode_rows"], state["eval_rows"]
+        _set_rng_states(state["rng"])
+
+    tracker = EpisodeTracker(train_cfg.num_worlds, signature.num_robots)
+    while frames < train_cfg.total_frames:
+        if train_cfg.max_minutes and wall_s >= train_cfg.max_minutes * 60:
+            break
+        started = time.perf_counter()
+        # A fresh collector on freshly seeded worlds: the segment depends only on the state.
+        env.set_seed(world_seed_base(config, segment))
+        segment_frames = min(train_cfg.eval_every, train_cfg.total_frames - frames)
+        collector = Collector(
+            env,
+            learner.explore,
+            frames_per_batch=train_cfg.frames_per_batch,
+            total_frames=segment_frames,
+            auto_register_policy_transforms=False,
+        )
+        tracker = EpisodeTracker(train_cfg.num_worlds, signature.num_robots)
+        for batch in collector:
+            new_rows = tracker.update(batch, frames)
+            episode_rows.extend(new_rows)
+            flat = batch.reshape(-1).select(*STORED_KEYS)
+            buffer.extend(flat)
+            frames += flat.numel()
+            if frames >= train_cfg.learning_starts:
+                for _ in range(train_cfg.updates_per_batch):
+                    sample = buffer.sample()
+                    loss_value = loss(sample)["loss"]
+                    optimiser.zero_grad()
+                    loss_value.backward()
+                    if train_cfg.grad_clip:
+                        torch.nn.utils.clip_grad_norm_(qnet.parameters(), train_cfg.grad_clip)
+                    optimiser.step()
+                    learner.target.step()
+                    updates += 1
+                collector.update_policy_weights_()
+            greedy.step(flat.numel())
+            if on_progress is not None:
+                recent = episode_rows[-50:]
+                elapsed = wall_s + time.perf_counter() - started
+                on_progress(
+                    {
+                        "frames": frames,
+                        "epsilon": float(greedy.eps),
+                        "goal_rate": float(np.mean([r["reached"] for r in recent]))
+                        if recent
+                        else math.nan,
+                        "fps": frames / max(elapsed, 1e-9),
+                    }
+                )
+        collector.shutdown()
+        segment += 1
+        wall_s += time.perf_counter() - started
+        scores = evaluate(config, qnet, signature)
+        eval_rows.append(
+            {"frame": frames, "updates": updates, "wall_s": round(wall_s, 1), **scores}
+        )
+        save_checkpoint(
+            out / CHECKPOINT_FILE,
+            config,
+            signature,
+            qnet.state_dict(),
+            meta={"frames": frames, "updates": updates, "wall_s": wall_s, "eval": scores},
+        )
+        state = {
+            "config": config.to_json(),
+            "loss": loss.state_dict(),
+            "optimiser": optimiser.state_dict(),
+            "greedy": greedy.state_dict(),
+            "target_counter": learner.target.counter,  # updates since the last hard copy
+            "buffer": buffer.state_dict(),
+            "frames": frames,
+            "segment": segment,
+            "updates": updates,
+            "wall_s": wall_s,
+            "episode_rows": episode_rows,
+            "eval_rows": eval_rows,
+            "rng": _rng_states(),
+        }
+        with atomic_output(out / RESUME_FILE) as tmp:
+            torch.save(state, tmp)
+        _write_csv(out / EPISODE_LOG, episode_rows)
+        _write_csv(out / EVAL_LOG, eval_rows)
+    env.close()
+    return TrainResult(out, frames, wall_s, eval_rows)

@@ -1,0 +1,140 @@
+"""A trained DQN as a method: ``dqn:PATH`` in ``eval``, ``play``, ``record`` and ``figure``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from mrpp_bench.agents.checkpoint import CheckpointError, EnvSignature, load_checkpoint
+from mrpp_bench.agents.qnet import MultiRobotQNet
+from mrpp_bench.baselines.base import Policy
+
+
+def build_qnet(checkpoint_or_config: Any, signature: EnvSignature) -> MultiRobotQNet:
+    """The Q network a ``NetworkConfig`` describes, for an env of ``signature``."""
+    network = getattr(checkpoint_or_config, "network", checkpoint_or_config)
+    return MultiRobotQNet(
+        n_robots=signature.num_robots,
+        share_params=network.share_params,
+        in_shape=signature.observation_shape,
+        num_actions=signature.num_actions,
+        channels=network.channels,
+        hidden=network.hidden,
+    )
+
+
+class DQNPolicy(Policy):
+    """Acts with a Q network: all live robots of a step in one forward pass.
+
+    Build it from a checkpoint with ``DQNPolicy.load(path)``; training evaluates the network
+    it is training by passing it directly.
+
+    Args:
+        qnet: The Q network.
+        signature: The env it was trained for (checked at every ``reset``).
+        epsilon: Exploration while acting: 0 (greedy, the default) or e.g. 0.05 (the Atari
+            evaluation protocol), drawn from a generator seeded by ``reset``'s seed.
+        name: The method's name in results.
+        source: Where the network came from, for messages.
+
+    After each ``act``, ``q_values[agent]`` holds the robot's Q values (for recordings).
+    """
+
+    def __init__(
+        self,
+        qnet: MultiRobotQNet,
+        signature: EnvSignature,
+        epsilon: float = 0.0,
+        name: str = "dqn",
+        source: str | Path = "the network",
+    ) -> None:
+        super().__init__()
+        if not 0.0 <= float(epsilon) <= 1.0:
+            raise ValueError(f"epsilon must be in [0, 1], got {epsilon!r}")
+        self.qnet = qnet
+        self.signature = signature
+        self.epsilon = float(epsilon)
+        self.name = name
+        self.source = source
+        self.q_values: dict[str, np.ndarray] = {}
+
+    @classmethod
+    def load(cls, path: str | Path, epsilon: float = 0.0) -> DQNPolicy:
+        """The policy of a checkpoint written by ``mrpp-bench train``.
+
+        Raises:
+            CheckpointError: for a missing, damaged or foreign file.
+        """
+        checkpoint = load_checkpoint(path)
+        qnet = build_qnet(checkpoint.config, checkpoint.signature)
+        try:
+            qnet.load_state_dict(checkpoint.state_dict)
+        except RuntimeError as err:
+            raise CheckpointError(f"checkpoint {path} does not fit its network: {err}") from err
+        qnet.eval()
+        name = f"dqn:{Path(path).name}" + (f"@eps={epsilon:g}" if epsilon else "")
+        return cls(qnet, checkpoint.signature, epsilon, name, path)
+
+    def reset(
+        self,
+        env: Any,
+        observations: dict[str, Any],
+        infos: dict[str, dict],
+        seed: int | None = None,
+    ) -> None:
+        super().reset(env, observations, infos, seed)
+        self.signature.check_matches(EnvSignature.of(env), self.source)
+        self._agents = list(env.unwrapped.possible_agents)
+        self._index = {agent: k for k, agent in enumerate(self._agents)}
+        self._rng = np.random.default_rng(seed)
+        self.q_values = {}
+
+    @torch.no_grad()
+    def q_of(self, observations: dict[str, Any]) -> dict[str, np.ndarray]:
+        """Q values of the robots in ``observations`` (one forward pass)."""
+        batch = np.zeros((1, len(self._agents), *self.signature.observation_shape), np.float32)
+        for agent, obs in observations.items():
+            batch[0, self._index[agent]] = obs
+        q = self.qnet(torch.from_numpy(batch))[0].numpy()
+        return {agent: q[self._index[agent]] for agent in observations}
+
+    def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
+        live = list(self.env.agents)
+        self.q_values = self.q_of({agent: observations[agent] for agent in live})
+        actions = {agent: int(np.argmax(self.q_values[agent])) for agent in live}
+        if self.epsilon > 0.0:
+            explore = self._rng.random(len(live)) < self.epsilon
+            draws = self._rng.integers(0, self.signature.num_actions, len(live))
+            for k, agent in enumerate(live):
+                if explore[k]:
+                    actions[agent] = int(draws[k])
+        return actions
+
+
+def parse_dqn_method(spec: str) -> DQNPolicy:
+    """``dqn:PATH`` or ``dqn:PATH@eps=0.05`` as a policy.
+
+    Raises:
+        ValueError: for a spec without a path or with a bad epsilon.
+    """
+    body = spec.removeprefix("dqn:")
+    if not body or body == spec:
+        raise ValueError(
+            f"method {spec!r}: give the checkpoint as dqn:PATH (e.g. dqn:checkpoints/x.pt)"
+        )
+    path, _, option = body.partition("@")
+    epsilon = 0.0
+    if option:
+        key, _, value = option.partition("=")
+        if key != "eps":
+            raise ValueError(
+                f"method {spec!r}: the only option is @eps=E (e.g. dqn:{path}@eps=0.05)"
+            )
+        try:
+            epsilon = float(value)
+        except ValueError as err:
+            raise ValueError(f"method {spec!r}: eps must be a number, got {value!r}") from err
+    return DQNPolicy.load(path, epsilon=epsilon)

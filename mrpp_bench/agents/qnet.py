@@ -1,0 +1,111 @@
+"""The Q network: VGG-style blocks of 3x3 convolutions with max pooling, then fully connected
+layers, one Q value per action; shared by the robots or one per robot (TorchRL's
+``MultiAgentNetBase``)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+from torchrl.modules.models.multiagent import MultiAgentNetBase
+
+
+class GridQNet(nn.Module):
+    """Q values of one robot's observation.
+
+    Each block is ``conv 3x3 (padding 1) -> ReLU -> max pool 2x2`` (the pool is skipped once the
+    image is 1 cell wide), then ``hidden`` fully connected layers with ReLU and a linear head.
+    Inputs may be uint8 (stored compactly): they are cast to float here. Any leading dimensions
+    are folded into one batch dimension for the convolutions.
+
+    Args:
+        in_shape: ``(C, H, W)`` of an observation.
+        num_actions: Q values per observation.
+        channels: Output channels of each convolution block.
+        hidden: Widths of the fully connected layers before the head.
+    """
+
+    def __init__(
+        self,
+        in_shape: Sequence[int],
+        num_actions: int,
+        channels: Sequence[int] = (16, 32, 32),
+        hidden: Sequence[int] = (64,),
+        device: torch.device | str | None = None,
+    ) -> None:
+        super().__init__()
+        c, h, w = (int(v) for v in in_shape)
+        self.in_shape = (c, h, w)
+        layers: list[nn.Module] = []
+        for out in channels:
+            layers += [nn.Conv2d(c, out, 3, padding=1, device=device), nn.ReLU()]
+            if min(h, w) >= 2:
+                layers.append(nn.MaxPool2d(2))
+                h, w = h // 2, w // 2
+            c = out
+        self.features = nn.Sequential(*layers, nn.Flatten())
+        width = c * h * w
+        head: list[nn.Module] = []
+        for size in hidden:
+            head += [nn.Linear(width, size, device=device), nn.ReLU()]
+            width = size
+        head.append(nn.Linear(width, num_actions, device=device))
+        self.head = nn.Sequential(*head)
+
+    def forward(self, observation: torch.Tensor) -> torch.Tensor:
+        lead = observation.shape[:-3]
+        x = observation.reshape(-1, *self.in_shape).to(torch.float32)
+        q = self.head(self.features(x))
+        return q.reshape(*lead, q.shape[-1])
+
+
+class MultiRobotQNet(MultiAgentNetBase):
+    """``GridQNet`` over ``[..., n_robots, C, H, W]`` observations.
+
+    ``share_params=True`` applies one network to every robot (the study's shared Q); ``False``
+    gives each robot its own parameters (evaluated together with ``torch.vmap``).
+
+    Args:
+        n_robots: Robots in the group.
+        share_params: One network for all robots, or one each.
+        in_shape: ``(C, H, W)``.
+        num_actions: Actions per robot.
+        channels: Convolution block widths.
+        hidden: Fully connected widths.
+    """
+
+    def __init__(
+        self,
+        n_robots: int,
+        share_params: bool,
+        in_shape: Sequence[int],
+        num_actions: int,
+        channels: Sequence[int] = (16, 32, 32),
+        hidden: Sequence[int] = (64,),
+        device: torch.device | str | None = None,
+    ) -> None:
+        self.in_shape = tuple(int(v) for v in in_shape)
+        self.num_actions = int(num_actions)
+        self.channels = tuple(int(v) for v in channels)
+        self.hidden = tuple(int(v) for v in hidden)
+        super().__init__(
+            n_agents=n_robots,
+            centralized=False,
+            share_params=share_params,
+            agent_dim=-4,
+            device=device,
+        )
+
+    def _build_single_net(self, *, device: torch.device | str | None, **kwargs) -> nn.Module:
+        return GridQNet(self.in_shape, self.num_actions, self.channels, self.hidden, device)
+
+    def _pre_forward_check(self, inputs: torch.Tensor) -> torch.Tensor:
+        if inputs.ndim < 4 or tuple(inputs.shape[-3:]) != self.in_shape:
+            raise ValueError(
+                f"observations must be [..., {self.n_agents}, {', '.join(map(str, self.in_shape))}]"
+                f", got {tuple(inputs.shape)}"
+            )
+        if inputs.shape[-4] != self.n_agents:
+            raise ValueError(f"expected {self.n_agents} robots, got {inputs.shape[-4]}")
+        return inputs

@@ -1,0 +1,111 @@
+"""The Q network and the TorchRL modules around it."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from mrpp_bench.agents.checkpoint import EnvSignature
+from mrpp_bench.agents.config import TrainConfig, build_config
+from mrpp_bench.agents.dqn import ACTION, ACTION_VALUE, MASK, OBS, make_learner
+from mrpp_bench.agents.qnet import MultiRobotQNet
+from mrpp_bench.envs.registration import make
+from mrpp_bench.envs.torchrl_env import BatchedGridEnv
+
+pytestmark = pytest.mark.filterwarnings("ignore:PettingZoo in TorchRL is tested")
+
+
+def test_shared_has_one_parameter_set_per_robot_has_one_each():
+    shared = MultiRobotQNet(4, True, (6, 12, 10), 5, channels=(4, 8), hidden=(16,))
+    apart = MultiRobotQNet(4, False, (6, 12, 10), 5, channels=(4, 8), hidden=(16,))
+    n_shared = sum(p.numel() for p in shared.parameters())
+    n_apart = sum(p.numel() for p in apart.parameters())
+    assert n_apart == 4 * n_shared
+    # Per-robot networks differ: the same observation gives different Q values per robot.
+    x = torch.randint(0, 2, (3, 4, 6, 12, 10), dtype=torch.uint8)
+    x[:, 1:] = x[:, :1]
+    q_shared, q_apart = shared(x), apart(x)
+    assert q_shared.shape == q_apart.shape == (3, 4, 5)
+    assert torch.allclose(q_shared[:, 0], q_shared[:, 1])
+    assert not torch.allclose(q_apart[:, 0], q_apart[:, 1])
+
+
+def test_bad_observation_shape_is_named():
+    net = MultiRobotQNet(2, True, (5, 11, 11), 5)
+    with pytest.raises(ValueError, match="observations must be"):
+        net(torch.zeros(1, 2, 5, 11, 12))
+
+
+def tiny_learner(share_params=True, **train):
+    config = build_config(
+        {
+            "env_id": "mrpp/Random-16x16-4r-v0",
+            "env": {"height": 6, "width": 7, "num_robots": 2, "density": 0.0, "max_steps": 10},
+            "network": {"share_params": share_params, "channels": [4], "hidden": [8]},
+            "train": {"num_worlds": 2, "frames_per_batch": 4, "eval_every": 4, **train},
+        },
+        "test",
+    )
+    env = BatchedGridEnv(config.env_id, num_worlds=2, seed=0, **config.env)
+    signature = EnvSignature.of(make(config.env_id, **config.env))
+    return config, env, make_learner(config, env, signature)
+
+
+def test_target_stays_fixed_between_hard_updates_and_equals_online_after():
+    _, env, learner = tiny_learner(target_update_interval=3)
+    online = learner.loss.value_network_params
+    target = learner.loss.target_value_network_params
+    td = env.rollout(6, learner.explore, break_when_any_done=False)
+    frames = td.reshape(-1)
+    before = target.clone()
+    for k in range(1, 7):
+        learner.optimiser.zero_grad()
+        learner.loss(frames)["loss"].backward()
+        learner.optimiser.step()
+        learner.target.step()
+        if k % 3:
+            assert (target == before).all(), k
+            assert not (online == target).all(), k
+        else:
+            assert (online == target).all(), k
+            before = target.clone()
+
+
+def test_optimiser_holds_no_target_parameters():
+    _, _, learner = tiny_learner()
+    in_optimiser = {id(p) for group in learner.optimiser.param_groups for p in group["params"]}
+    targets = {id(p) for p in learner.loss.target_value_network_params.values(True, True)}
+    online = {id(p) for p in learner.loss.value_network_params.values(True, True)}
+    assert not in_optimiser & targets
+    assert online <= in_optimiser
+
+
+def test_masked_loss_is_the_hand_computed_loss_over_live_robots():
+    """A fixed batch: robot 1 of frame 0 is padding (not alive when acting), robot 0 of frame 1
+    arrives (terminated: the target is the reward), robot 1 of frame 1 is truncated (done but
+    not terminated: the target bootstraps)."""
+    config, env, learner = tiny_learner(loss="l2", double_dqn=False, gamma=0.9)
+    torch.manual_seed(0)
+    td = env.rollout(2, learner.explore, break_when_any_done=False)[0]  # world 0: [2] frames
+    td[MASK] = torch.tensor([[True, False], [True, True]])
+    td["next", "robot", "reward"] = torch.tensor([[[1.0], [50.0]], [[2.0], [-0.5]]])
+    td["next", "robot", "terminated"] = torch.tensor([[[False], [True]], [[True], [False]]])
+    td["next", "robot", "done"] = torch.tensor([[[False], [True]], [[True], [True]]])
+    loss = learner.loss(td.clone())["loss"]
+
+    actor = learner.loss.value_network
+    with torch.no_grad():
+        q = learner.qnet(td[OBS])
+        with learner.loss.target_value_network_params.to_module(actor):
+            q_next = actor(td["next"].select(OBS).clone())[ACTION_VALUE].max(-1).values
+    chosen = q.gather(-1, td[ACTION].unsqueeze(-1)).squeeze(-1)
+    reward = td["next", "robot", "reward"].squeeze(-1)
+    terminated = td["next", "robot", "terminated"].squeeze(-1)
+    target = reward + 0.9 * q_next * (~terminated)
+    live = td[MASK]
+    expected = ((chosen - target) ** 2)[live].mean()
+    assert torch.allclose(loss, expected, atol=1e-5), (loss, expected)
+    # The padding row never counts: changing its reward changes nothing.
+    td["next", "robot", "reward"][0, 1] = 1e6
+    assert torch.allclose(learner.loss(td.clone())["loss"], loss)
+    assert isinstance(config, TrainConfig)

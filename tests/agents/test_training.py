@@ -1,0 +1,98 @@
+"""Training end to end on a tiny config: it learns, checkpoints load, resume is exact."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+
+from mrpp_bench.agents.checkpoint import CheckpointError, load_checkpoint
+from mrpp_bench.agents.config import TrainConfigError, load_train_config
+from mrpp_bench.agents.dqn import CHECKPOINT_FILE, train
+from mrpp_bench.agents.policy import DQNPolicy
+from mrpp_bench.baselines import make_policy
+from mrpp_bench.envs.registration import make
+from mrpp_bench.experiments.runner import run_episode
+
+TINY = Path(__file__).resolve().parents[2] / "experiments" / "train" / "tiny.toml"
+pytestmark = pytest.mark.filterwarnings("ignore:PettingZoo in TorchRL is tested")
+
+
+def reached_share(env, policy, seeds):
+    rows = [row for seed in seeds for row in run_episode(env, policy, seed).robots]
+    return sum(row.reached for row in rows) / len(rows)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tiny")
+    config = load_train_config(TINY)
+    result = train(config, out)
+    return config, out, result
+
+
+def test_a_short_seeded_run_beats_random_by_a_wide_margin(trained):
+    config, out, result = trained
+    env = make(config.env_id, **config.env)
+    seeds = range(2_000_000, 2_000_040)
+    learned = reached_share(env, DQNPolicy.load(out / CHECKPOINT_FILE), seeds)
+    random = reached_share(env, make_policy("random"), seeds)
+    assert learned >= random + 0.3, (learned, random)
+    assert result.evaluations and result.frames == config.train.total_frames
+
+
+def test_checkpoint_for_another_env_names_both(trained):
+    _, out, _ = trained
+    policy = DQNPolicy.load(out / CHECKPOINT_FILE)
+    other = make("mrpp/Random-16x16-4r-v0")  # 4 robots, not 1
+    observations, infos = other.reset(seed=0)
+    with pytest.raises(CheckpointError, match=r"trained on .*1 robots.*the env is .*4 robots"):
+        policy.reset(other, observations, infos, 0)
+
+
+def test_truncated_and_foreign_checkpoints_fail_clearly(trained, tmp_path):
+    _, out, _ = trained
+    whole = (out / CHECKPOINT_FILE).read_bytes()
+    cut = tmp_path / "cut.pt"
+    cut.write_bytes(whole[: len(whole) // 2])
+    with pytest.raises(CheckpointError, match="cannot be read"):
+        load_checkpoint(cut)
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"weights": torch.zeros(3)}, foreign)
+    with pytest.raises(CheckpointError, match="format"):
+        load_checkpoint(foreign)
+    with pytest.raises(CheckpointError, match="does not exist"):
+        load_checkpoint(tmp_path / "missing.pt")
+
+
+def test_resume_after_an_interruption_gives_the_same_weights(trained, tmp_path):
+    config, out, _ = trained
+    # Stop after the first segment (as a crash after its checkpoint would), then resume.
+    half = config.replace_train(total_frames=config.train.eval_every)
+    first = tmp_path / "resumed"
+    train(half, first)
+    # Resuming with the full length continues where the checkpoint left off.
+    train(config, first, resume=True)
+    a = load_checkpoint(out / CHECKPOINT_FILE).state_dict
+    b = load_checkpoint(first / CHECKPOINT_FILE).state_dict
+    assert a.keys() == b.keys()
+    for key in a:
+        assert torch.equal(a[key], b[key]), key
+    assert (first / "episodes.csv").read_text() == (out / "episodes.csv").read_text()
+
+
+def test_bad_training_configs_name_the_field(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('env_id = "mrpp/PaperStatic-v0"\n[train]\nlearning_rate = 0.1\n')
+    with pytest.raises(TrainConfigError, match="learning_rate"):
+        load_train_config(bad)
+    bad.write_text('[train]\nrecipe = "fast"\n')
+    with pytest.raises(TrainConfigError, match="recipe='fast'"):
+        load_train_config(bad)
+    bad.write_text("[train]\nbatch_size = 0\n")
+    with pytest.raises(TrainConfigError, match="batch_size must be >= 1"):
+        load_train_config(bad)
+    bad.write_text("[network]\nchannels = [8, -1]\n")
+    with pytest.raises(TrainConfigError, match="channels"):
+        load_train_config(bad)

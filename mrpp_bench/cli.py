@@ -291,7 +291,14 @@ def _require_record_extra() -> None:
 def _play_methods(args: argparse.Namespace, suffix: str):
     """Check the inputs and output path, then play the (env, seed) episode with every method."""
     env_id = _env_id(args)
-    policies = _load_methods(_parse_methods(args.methods))
+    loaded = _load_methods(_parse_methods(args.methods))
+    # Label each method by its name (``dqn:checkpoint.pt``, not the whole path) where unique.
+    names = [getattr(policy, "name", spec) for spec, policy in loaded.items()]
+    unique = len(set(names)) == len(names)
+    policies = {
+        (name if unique else spec): policy
+        for name, (spec, policy) in zip(names, loaded.items(), strict=True)
+    }
     out = _check_output_file(args.out, suffix)
     _require_record_extra()
     from mrpp_bench.experiments.runner import run_methods

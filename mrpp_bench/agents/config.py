@@ -42,6 +42,9 @@ class TrainSettings:
     Attributes:
         recipe: ``paper`` (the study: squared loss, RMSprop lr 2.5e-4, 1-step targets, no
             Double DQN) or ``tuned`` (Huber loss, Adam lr 1e-3, Double DQN).
+        backend: ``batched`` (``BatchedGridEnv``, the fast path) or ``pettingzoo`` (the
+            registered env through ``torchrl.envs.PettingZooWrapper``, ``num_worlds`` of them in
+            a ``SerialEnv``: the interoperable path, same learner).
         seed: Seeds the networks, exploration, replay sampling and the training worlds.
         total_frames: Frames to collect in all.
         num_worlds: Worlds stepped together by ``BatchedGridEnv``.
@@ -69,6 +72,7 @@ class TrainSettings:
     """
 
     recipe: str = "tuned"
+    backend: str = "batched"
     seed: int = 0
     total_frames: int = 200_000
     num_worlds: int = 16
@@ -107,7 +111,12 @@ RECIPES: dict[str, dict[str, Any]] = {
     "tuned": {},
 }
 
-_CHOICES = {"recipe": tuple(RECIPES), "optimizer": ("rmsprop", "adam"), "loss": ("l2", "smooth_l1")}
+_CHOICES = {
+    "recipe": tuple(RECIPES),
+    "backend": ("batched", "pettingzoo"),
+    "optimizer": ("rmsprop", "adam"),
+    "loss": ("l2", "smooth_l1"),
+}
 
 
 @dataclass(frozen=True)

@@ -35,6 +35,7 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import EnvBase
 from torchrl.modules import EGreedyModule, QValueModule
 from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 
@@ -73,12 +74,37 @@ EVAL_LOG = "eval.csv"
 
 @dataclass
 class TrainResult:
-    """What a finished (or stopped) training run produced."""
+    """What a finished (or stopped) training run produced.
+
+    ``wall_s`` is collection and learning time (evaluations excluded); ``robot_transitions``
+    counts the transitions of robots alive when acting; ``updates`` the gradient steps.
+    """
 
     out_dir: Path
     frames: int
     wall_s: float
     evaluations: list[dict[str, float]]
+    robot_transitions: int = 0
+    updates: int = 0
+
+
+def make_training_env(config: TrainConfig) -> EnvBase:
+    """``num_worlds`` worlds of the config's env, by the config's backend (world ``i`` is
+    reseeded with ``base + i`` by ``env.set_seed(base)`` either way)."""
+    train = config.train
+    if train.backend == "batched":
+        return BatchedGridEnv(config.env_id, num_worlds=train.num_worlds, seed=0, **config.env)
+    from torchrl.envs import PettingZooWrapper, SerialEnv
+
+    def one_world() -> PettingZooWrapper:
+        return PettingZooWrapper(
+            make(config.env_id, **config.env),
+            use_mask=True,
+            categorical_actions=True,
+            done_on_any=False,
+        )
+
+    return SerialEnv(train.num_worlds, one_world)
 
 
 @dataclass
@@ -94,7 +120,7 @@ class Learner:
     optimiser: torch.optim.Optimizer
 
 
-def make_learner(config: TrainConfig, env: BatchedGridEnv, signature: EnvSignature) -> Learner:
+def make_learner(config: TrainConfig, env: EnvBase, signature: EnvSignature) -> Learner:
     """The Q actor, the exploring policy, the loss, the target updater and the optimiser."""
     train = config.train
     qnet = build_qnet(config.network, signature)
@@ -267,14 +293,14 @@ def train(
     np.random.seed(train_cfg.seed)
     random.seed(train_cfg.seed)
 
-    env = BatchedGridEnv(config.env_id, num_worlds=train_cfg.num_worlds, seed=0, **config.env)
+    env = make_training_env(config)
     signature = EnvSignature.of(make(config.env_id, **config.env), config.env_id)
     learner = make_learner(config, env, signature)
     qnet, greedy, loss, optimiser = learner.qnet, learner.greedy, learner.loss, learner.optimiser
     buffer = TensorDictReplayBuffer(
         storage=LazyTensorStorage(train_cfg.buffer_frames), batch_size=train_cfg.batch_size
     )
-    frames, segment, updates, wall_s = 0, 0, 0, 0.0
+    frames, segment, updates, wall_s, transitions = 0, 0, 0, 0.0, 0
     episode_rows: list[dict[str, Any]] = []
     eval_rows: list[dict[str, Any]] = []
     if resume:
@@ -293,6 +319,7 @@ def train(
         learner.target.counter = state["target_counter"]
         buffer.load_state_dict(state["buffer"])
         frames, segment, updates = state["frames"], state["segment"], state["updates"]
+        transitions = state["robot_transitions"]
         wall_s = state["wall_s"]
         episode_rows, eval_rows = state["episode_rows"], state["eval_rows"]
         _set_rng_states(state["rng"])
@@ -319,6 +346,7 @@ def train(
             flat = batch.reshape(-1).select(*STORED_KEYS)
             buffer.extend(flat)
             frames += flat.numel()
+            transitions += int(flat[MASK].sum())
             if frames >= train_cfg.learning_starts:
                 for _ in range(train_cfg.updates_per_batch):
                     sample = buffer.sample()
@@ -369,6 +397,7 @@ def train(
             "frames": frames,
             "segment": segment,
             "updates": updates,
+            "robot_transitions": transitions,
             "wall_s": wall_s,
             "episode_rows": episode_rows,
             "eval_rows": eval_rows,
@@ -379,4 +408,4 @@ def train(
         _write_csv(out / EPISODE_LOG, episode_rows)
         _write_csv(out / EVAL_LOG, eval_rows)
     env.close()
-    return TrainResult(out, frames, wall_s, eval_rows)
+    return TrainResult(out, frames, wall_s, eval_rows, transitions, updates)

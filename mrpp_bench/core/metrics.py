@@ -53,6 +53,9 @@ class EpisodeTrace:
         #: Moving-obstacle cells per step (``(M, 2)`` arrays, step 0 first) when the caller keeps
         #: them (recordings and figures); empty otherwise.
         self.moving: list[np.ndarray] = []
+        #: Per robot, ``(step, Q values)`` of the decisions of a learned policy when the caller
+        #: keeps them (recordings); empty otherwise.
+        self.q_values: dict[str, list[tuple[int, np.ndarray]]] = {}
         for agent, info in infos.items():
             cell = tuple(info["cell"])
             self.robots[agent] = RobotTrace(
@@ -75,6 +78,13 @@ class EpisodeTrace:
             robot.searched.update(map(tuple, arr.tolist()))
         for agent, seconds in (decision_s or {}).items():
             self.robots[agent].decision_s += seconds
+
+    def record_q_values(self, q_values: dict[str, Any]) -> None:
+        """Keep the action values a learned policy computed for its decision at this step."""
+        for agent, values in q_values.items():
+            self.q_values.setdefault(agent, []).append(
+                (self.length, np.asarray(values, dtype=np.float64).copy())
+            )
 
     def record(
         self, infos: dict[str, dict[str, Any]], rewards: dict[str, float] | None = None

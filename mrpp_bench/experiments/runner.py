@@ -348,6 +348,10 @@ def run_episode(
         trace.record_decision(
             {a: searched.get(a, ()) for a in agents}, dict.fromkeys(agents, share)
         )
+        q_values = getattr(policy, "q_values", None)
+        if q_values and keep_world:
+            # Learned policies' action values, for recordings (step = the decision's step).
+            trace.record_q_values(q_values)
         observations, rewards, _, _, infos = env.step(dict(actions))
         all_infos.update(infos)
         trace.record(infos, rewards)

@@ -11,6 +11,8 @@ Layout of a recording (application id ``mrpp-bench``, recording id ``"{env_id}@s
   its planner or visited by a robot), shown accumulated; ``/{method}/search/mask``: the
   accumulated search area as an image, at the steps where it grew;
 - ``/{method}/reward/robot_i`` and ``/{method}/return/robot_i``: scalars;
+- ``/{method}/q/robot_i/{action}``: for learned policies (``dqn:PATH``), the robot's Q value of
+  each action at each decision (scalars);
 - ``/{method}/metrics`` (static): the episode metrics as a markdown document.
 
 Cell ``(row, col)`` is drawn at pixel ``(x=col+0.5, y=row+0.5)``. Everything is logged with
@@ -178,6 +180,15 @@ def _log_method(
                     indexes=[rr.TimeColumn(TIMELINE, sequence=reward_steps)],
                     columns=rr.Scalars.columns(scalars=values),
                 )
+    for agent, decisions in trace.q_values.items():
+        steps = np.array([step for step, _ in decisions], dtype=np.int64)
+        values = np.stack([q for _, q in decisions])
+        for k in range(values.shape[1]):
+            rec.send_columns(
+                f"{root}/q/{agent}/action_{k}",
+                indexes=[rr.TimeColumn(TIMELINE, sequence=steps)],
+                columns=rr.Scalars.columns(scalars=values[:, k]),
+            )
     if trace.moving:
         counts = [len(m) for m in trace.moving]
         flat = np.concatenate(trace.moving) if sum(counts) else np.zeros((0, 2))

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 import torch
 
@@ -15,21 +13,12 @@ from mrpp_bench.baselines import make_policy
 from mrpp_bench.envs.registration import make
 from mrpp_bench.experiments.runner import run_episode
 
-TINY = Path(__file__).resolve().parents[2] / "experiments" / "train" / "tiny.toml"
 pytestmark = pytest.mark.filterwarnings("ignore:PettingZoo in TorchRL is tested")
 
 
 def reached_share(env, policy, seeds):
     rows = [row for seed in seeds for row in run_episode(env, policy, seed).robots]
     return sum(row.reached for row in rows) / len(rows)
-
-
-@pytest.fixture(scope="module")
-def trained(tmp_path_factory):
-    out = tmp_path_factory.mktemp("tiny")
-    config = load_train_config(TINY)
-    result = train(config, out)
-    return config, out, result
 
 
 def test_a_short_seeded_run_beats_random_by_a_wide_margin(trained):

@@ -1,0 +1,77 @@
+"""Training speed: collection and whole DQN training, through the PettingZoo wrapper (a) and the
+TorchRL-native ``BatchedGridEnv`` (b), on mrpp/PaperStatic-v0 at equal settings.
+
+Collection: robot-transitions per second (robots alive when acting) of random-action experience
+for (a) ``PettingZooWrapper`` worlds in a ``SerialEnv`` through a ``Collector``, (b)
+``BatchedGridEnv`` through the same ``Collector``, and the raw PettingZoo env in a plain loop
+(``benchmarks/training_collection.py`` has the details). Training: ``mrpp_bench.agents.dqn.train``
+on the shipped shared config, shortened to ``--frames`` frames, with ``backend = "pettingzoo"``
+or ``"batched"``: robot-transitions and gradient updates per second of collection plus learning
+(evaluation excluded). 16 worlds, one torch thread, both in the same run.
+
+Usage:
+    python benchmarks/training.py [--frames 4096] [--worlds 16]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import warnings
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).parent))
+import training_collection
+
+from mrpp_bench.agents.config import load_train_config
+from mrpp_bench.agents.dqn import train
+
+CONFIG = Path(__file__).parents[1] / "experiments" / "train" / "paper_static_shared.toml"
+
+
+def training_rate(backend: str, frames: int, worlds: int) -> tuple[float, float]:
+    config = load_train_config(CONFIG).replace_train(
+        backend=backend,
+        num_worlds=worlds,
+        total_frames=frames,
+        learning_starts=512,
+        eval_every=frames,
+        eval_episodes=1,
+        max_minutes=0.0,
+    )
+    with tempfile.TemporaryDirectory() as out, warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the wrapper's PettingZoo-version note
+        result = train(config, out)
+    return result.robot_transitions / result.wall_s, result.updates / result.wall_s
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=4096, help="frames per training run")
+    parser.add_argument("--worlds", type=int, default=16)
+    parser.add_argument("--transitions", type=int, default=16384, help="collection rows")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    sys.argv = [
+        "training_collection.py",
+        "--transitions",
+        str(args.transitions),
+        "--worlds",
+        str(args.worlds),
+    ]
+    training_collection.main()
+    print()
+    print(f"{'training':<12}{'robot-transitions/s':>21}{'updates/s':>11}")
+    rates = {}
+    for backend in ("pettingzoo", "batched"):
+        rates[backend] = training_rate(backend, args.frames, args.worlds)
+        print(f"{backend:<12}{rates[backend][0]:>21.0f}{rates[backend][1]:>11.1f}")
+    ratio = rates["batched"][0] / rates["pettingzoo"][0]
+    print(f"batched / pettingzoo, end to end: {ratio:.1f}x")
+
+
+if __name__ == "__main__":
+    main()

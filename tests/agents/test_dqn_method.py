@@ -1,0 +1,77 @@
+"""A trained DQN as a method: the policy API, eval, play and record (Q values logged)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from rerun.chunk import RrdReader
+
+from mrpp_bench.agents.dqn import CHECKPOINT_FILE
+from mrpp_bench.agents.policy import DQNPolicy, parse_dqn_method
+from mrpp_bench.cli import main
+from mrpp_bench.envs.registration import make
+from mrpp_bench.experiments.runner import run_episode
+
+pytestmark = pytest.mark.filterwarnings("ignore:PettingZoo in TorchRL is tested")
+
+
+def overrides(config) -> list[str]:
+    return [arg for k, v in config.env.items() for arg in ("--set", f"{k}={v!r}")]
+
+
+def test_greedy_is_deterministic_and_epsilon_is_seeded(trained):
+    config, out, _ = trained
+    env = make(config.env_id, **config.env)
+    path = out / CHECKPOINT_FILE
+
+    def actions(policy, seed):
+        result = run_episode(env, policy, seed)
+        return [cell for robot in result.trace.robots.values() for cell in robot.cells]
+
+    assert actions(DQNPolicy.load(path), 5) == actions(DQNPolicy.load(path), 5)
+    noisy = parse_dqn_method(f"dqn:{path}@eps=0.5")
+    assert noisy.epsilon == 0.5 and noisy.name.endswith("@eps=0.5")
+    assert actions(noisy, 5) == actions(parse_dqn_method(f"dqn:{path}@eps=0.5"), 5)
+    with pytest.raises(ValueError, match="@eps"):
+        parse_dqn_method(f"dqn:{path}@epsilon=0.1")
+
+
+def test_all_live_robots_in_one_forward_pass(trained, monkeypatch):
+    config, out, _ = trained
+    env = make(config.env_id, **{**config.env, "num_robots": 1})
+    policy = DQNPolicy.load(out / CHECKPOINT_FILE)
+    calls = []
+    forward = policy.qnet.forward
+    monkeypatch.setattr(policy.qnet, "forward", lambda x: calls.append(x.shape) or forward(x))
+    result = run_episode(env, policy, 1)
+    assert len(calls) == result.episode.length  # one call per step, not per robot
+
+
+def test_eval_and_record_with_a_checkpoint(trained, tmp_path, capsys):
+    config, out, _ = trained
+    method = f"dqn:{out / CHECKPOINT_FILE}"
+    results = tmp_path / "dqn.parquet"
+    argv = ["eval", "--env", config.env_id, "--method", method, "--episodes", "5"]
+    assert main([*argv, *overrides(config), "-o", str(results)]) == 0
+    table = pq.read_table(results)
+    assert set(table["method"].to_pylist()) == {"dqn:checkpoint.pt"}
+    rrd = tmp_path / "dqn.rrd"
+    argv = ["record", "--env", config.env_id, "--methods", f"astar,{method}", "-o", str(rrd)]
+    assert main([*argv, *overrides(config)]) == 0
+    capsys.readouterr()
+    q_chunks = [
+        chunk for chunk in RrdReader(rrd).stream().to_chunks() if "/q/" in str(chunk.entity_path)
+    ]
+    paths = {str(chunk.entity_path).replace("\\", "") for chunk in q_chunks}
+    assert paths == {f"/dqn:checkpoint.pt/q/robot_0/action_{k}" for k in range(5)}
+    assert not any(str(c.entity_path).startswith("/astar/q") for c in q_chunks)
+    values = np.concatenate(
+        [c.to_record_batch().column(c.to_record_batch().num_columns - 1) for c in q_chunks]
+    )
+    assert len(values) > 0
+
+
+def test_a_missing_checkpoint_is_one_line(capsys):
+    assert main(["eval", "--env", "mrpp/PaperStatic-v0", "--method", "dqn:nope.pt"]) == 2
+    assert "checkpoint nope.pt does not exist" in capsys.readouterr().err

@@ -68,6 +68,9 @@ STORED_KEYS = (
 )
 RESUME_FILE = "resume.pt"
 CHECKPOINT_FILE = "checkpoint.pt"
+#: The checkpoint with the best evaluation so far (validation seeds ``eval_seed ..``; report
+#: final figures on other seeds).
+BEST_FILE = "best.pt"
 EPISODE_LOG = "episodes.csv"
 EVAL_LOG = "eval.csv"
 
@@ -208,6 +211,15 @@ def evaluate(
     }
 
 
+def selection_score(scores: dict[str, float]) -> float:
+    """How ``best.pt`` is chosen: the share of robots home, discounted by how far the mean path
+    ratio of those robots exceeds 1 (so a policy that arrives by wandering does not win)."""
+    ratio = scores["path_ratio_arrived"]
+    if not math.isfinite(ratio):
+        return 0.0
+    return scores["reached"] / max(ratio, 1.0)
+
+
 class EpisodeTracker:
     """Per-world running returns and arrivals, turned into one log row per finished episode."""
 
@@ -280,7 +292,8 @@ def train(
 
     Args:
         config: The run.
-        out_dir: Folder for ``checkpoint.pt`` (weights + config, what ``dqn:PATH`` loads),
+        out_dir: Folder for ``checkpoint.pt`` (weights + config, what ``dqn:PATH`` loads; the
+            latest), ``best.pt`` (the best evaluation so far, see ``selection_score``),
             ``resume.pt`` (everything ``--resume`` needs), ``episodes.csv``, ``eval.csv``.
         resume: Continue from ``out_dir/resume.pt``.
         on_progress: Called after every batch with frames, epsilon, recent goal rate, fps.
@@ -301,6 +314,7 @@ def train(
         storage=LazyTensorStorage(train_cfg.buffer_frames), batch_size=train_cfg.batch_size
     )
     frames, segment, updates, wall_s, transitions = 0, 0, 0, 0.0, 0
+    best_score = -math.inf
     episode_rows: list[dict[str, Any]] = []
     eval_rows: list[dict[str, Any]] = []
     if resume:
@@ -320,6 +334,7 @@ def train(
         buffer.load_state_dict(state["buffer"])
         frames, segment, updates = state["frames"], state["segment"], state["updates"]
         transitions = state["robot_transitions"]
+        best_score = state["best_score"]
         wall_s = state["wall_s"]
         episode_rows, eval_rows = state["episode_rows"], state["eval_rows"]
         _set_rng_states(state["rng"])
@@ -380,13 +395,11 @@ def train(
         eval_rows.append(
             {"frame": frames, "updates": updates, "wall_s": round(wall_s, 1), **scores}
         )
-        save_checkpoint(
-            out / CHECKPOINT_FILE,
-            config,
-            signature,
-            qnet.state_dict(),
-            meta={"frames": frames, "updates": updates, "wall_s": wall_s, "eval": scores},
-        )
+        meta = {"frames": frames, "updates": updates, "wall_s": wall_s, "eval": scores}
+        save_checkpoint(out / CHECKPOINT_FILE, config, signature, qnet.state_dict(), meta)
+        if selection_score(scores) > best_score:
+            best_score = selection_score(scores)
+            save_checkpoint(out / BEST_FILE, config, signature, qnet.state_dict(), meta)
         state = {
             "config": config.to_json(),
             "loss": loss.state_dict(),
@@ -398,6 +411,7 @@ def train(
             "segment": segment,
             "updates": updates,
             "robot_transitions": transitions,
+            "best_score": best_score,
             "wall_s": wall_s,
             "episode_rows": episode_rows,
             "eval_rows": eval_rows,

@@ -32,8 +32,12 @@ from mrpp_bench.agents.dqn import train
 CONFIG = Path(__file__).parents[1] / "experiments" / "train" / "paper_static_shared.toml"
 
 
-def training_rate(backend: str, frames: int, worlds: int) -> tuple[float, float]:
-    config = load_train_config(CONFIG).replace_train(
+def training_rate(
+    backend: str, frames: int, worlds: int, updates_per_batch: int | None = None
+) -> tuple[float, float]:
+    config = load_train_config(CONFIG)
+    config = config.replace_train(
+        updates_per_batch=updates_per_batch or config.train.updates_per_batch,
         backend=backend,
         num_worlds=worlds,
         total_frames=frames,
@@ -53,6 +57,13 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=4096, help="frames per training run")
     parser.add_argument("--worlds", type=int, default=16)
     parser.add_argument("--transitions", type=int, default=16384, help="collection rows")
+    parser.add_argument(
+        "--updates-per-batch",
+        type=int,
+        nargs="+",
+        default=[None],
+        help="gradient updates per 64-frame batch (default: the config's, 4)",
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     sys.argv = [
@@ -64,13 +75,15 @@ def main() -> None:
     ]
     training_collection.main()
     print()
-    print(f"{'training':<12}{'robot-transitions/s':>21}{'updates/s':>11}")
-    rates = {}
-    for backend in ("pettingzoo", "batched"):
-        rates[backend] = training_rate(backend, args.frames, args.worlds)
-        print(f"{backend:<12}{rates[backend][0]:>21.0f}{rates[backend][1]:>11.1f}")
-    ratio = rates["batched"][0] / rates["pettingzoo"][0]
-    print(f"batched / pettingzoo, end to end: {ratio:.1f}x")
+    print(f"{'training':<12}{'updates/batch':>14}{'robot-transitions/s':>21}{'updates/s':>11}")
+    for updates in args.updates_per_batch:
+        rates = {}
+        for backend in ("pettingzoo", "batched"):
+            rates[backend] = training_rate(backend, args.frames, args.worlds, updates)
+            shown = updates or "config"
+            print(f"{backend:<12}{shown!s:>14}{rates[backend][0]:>21.0f}{rates[backend][1]:>11.1f}")
+        ratio = rates["batched"][0] / rates["pettingzoo"][0]
+        print(f"batched / pettingzoo, end to end: {ratio:.1f}x")
 
 
 if __name__ == "__main__":

@@ -388,7 +388,7 @@ def train(
                         "fps": frames / max(elapsed, 1e-9),
                     }
                 )
-        collector.shutdown()
+        collector.shutdown(close_env=False)  # the next segment steps the same worlds
         segment += 1
         wall_s += time.perf_counter() - started
         scores = evaluate(config, qnet, signature)
@@ -421,5 +421,6 @@ def train(
             torch.save(state, tmp)
         _write_csv(out / EPISODE_LOG, episode_rows)
         _write_csv(out / EVAL_LOG, eval_rows)
-    env.close()
+    if not env.is_closed:  # a collector that ran to its end may have closed it
+        env.close()
     return TrainResult(out, frames, wall_s, eval_rows, transitions, updates)

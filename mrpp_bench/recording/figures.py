@@ -13,6 +13,7 @@ matplotlib.use("Agg")  # files only: no display needed
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.colors import ListedColormap
+from matplotlib.ticker import FuncFormatter
 
 from mrpp_bench.core.files import atomic_output
 from mrpp_bench.core.metrics import EpisodeTrace, episode_metrics, search_area_by_step
@@ -150,7 +151,8 @@ def draw_curve_comparison(
     bins: int = 40,
     dpi: int = 110,
 ) -> Path:
-    """Mean and spread (min to max over runs) of several runs per group against frames.
+    """Mean and spread (min to max over runs) of several runs per group against frames, up to
+    the shortest run of the group.
 
     Panels: training score per episode, training goal rate per episode, greedy goal rate on
     held-out seeds (``eval.csv``).
@@ -161,29 +163,25 @@ def draw_curve_comparison(
         data = [d for d in data if d]
         if data:
             last = min(d["frame"][-1] for d in data)
-            edges = np.linspace(0, last, bins + 1)
-            centres = (edges[:-1] + edges[1:]) / 2
+            grid = np.linspace(0, last, bins)
             for ax, key in ((axes[0], "score"), (axes[1], "reached")):
+                # Each run: a rolling mean over 50 episodes, read at common frame counts.
                 curves = []
                 for d in data:
-                    which = np.digitize(d["frame"], edges) - 1
-                    curves.append(
-                        [
-                            d[key][which == b].mean() if (which == b).any() else np.nan
-                            for b in range(bins)
-                        ]
-                    )
+                    smooth = _rolling(d[key], 50)
+                    frames = d["frame"][len(d["frame"]) - len(smooth) :]
+                    curves.append(np.interp(grid, frames, smooth))
                 curves = np.array(curves)
                 ax.plot(
-                    centres,
-                    np.nanmean(curves, axis=0),
+                    grid,
+                    curves.mean(axis=0),
                     color=f"C{color}",
                     label=f"{label} ({len(data)} runs)",
                 )
                 ax.fill_between(
-                    centres,
-                    np.nanmin(curves, axis=0),
-                    np.nanmax(curves, axis=0),
+                    grid,
+                    curves.min(axis=0),
+                    curves.max(axis=0),
                     color=f"C{color}",
                     alpha=0.2,
                 )
@@ -207,6 +205,7 @@ def draw_curve_comparison(
         strict=True,
     ):
         ax.set_xlabel("frames (world steps)")
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:.0f}k"))
         ax.set_ylabel(name)
         ax.legend(fontsize=8)
     axes[1].set_ylim(0, 1)

@@ -91,7 +91,7 @@ class TrainSettings:
     eps_end: float = 0.05
     eps_frames: int = 100_000
     grad_clip: float = 10.0
-    eval_every: int = 20_000
+    eval_every: int = 20_032
     eval_episodes: int = 40
     eval_seed: int = 1_000_000
     eval_epsilon: float = 0.0

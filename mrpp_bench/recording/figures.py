@@ -78,6 +78,16 @@ def draw_figure(
     return Path(path)
 
 
+def _save(fig: plt.Figure, path: str | Path, title: str, dpi: int) -> Path:
+    """Title, lay out and write ``fig`` as a PNG atomically, then free it."""
+    fig.suptitle(title)
+    fig.tight_layout()
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
+    plt.close(fig)
+    return Path(path)
+
+
 def _read_csv(path: Path) -> dict[str, np.ndarray]:
     import csv
 
@@ -136,12 +146,7 @@ def draw_learning_curves(path: str | Path, run_dir: str | Path, title: str, dpi:
     axes[2].set_ylabel("goal rate per epoch")
     axes[2].set_ylim(0, 1)
     axes[2].legend(loc="lower right", fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, dpi=dpi, format="png")
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, path, title, dpi)
 
 
 def draw_curve_comparison(
@@ -210,9 +215,4 @@ def draw_curve_comparison(
         ax.legend(fontsize=8)
     axes[1].set_ylim(0, 1)
     axes[2].set_ylim(0, 1)
-    fig.suptitle(title)
-    fig.tight_layout()
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, dpi=dpi, format="png")
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, path, title, dpi)

@@ -12,6 +12,7 @@ from mrpp_bench.agents.policy import DQNPolicy
 from mrpp_bench.baselines import make_policy
 from mrpp_bench.envs.registration import make
 from mrpp_bench.experiments.runner import run_episode
+from tests.agents.conftest import TINY
 
 pytestmark = pytest.mark.filterwarnings("ignore:PettingZoo in TorchRL is tested")
 
@@ -85,3 +86,33 @@ def test_bad_training_configs_name_the_field(tmp_path):
     bad.write_text("[network]\nchannels = [8, -1]\n")
     with pytest.raises(TrainConfigError, match="channels"):
         load_train_config(bad)
+
+
+def test_learning_curve_figures(trained, tmp_path):
+    from mrpp_bench.recording.figures import draw_curve_comparison, draw_learning_curves
+
+    _, out, _ = trained
+    one = draw_learning_curves(tmp_path / "curves.png", out, "tiny")
+    both = draw_curve_comparison(tmp_path / "cmp.png", {"a": [out], "b": [out, out]}, "tiny")
+    for path in (one, both):
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_train_command_answers_mistakes(tmp_path, capsys):
+    from mrpp_bench.cli import main
+
+    assert main(["train", str(tmp_path / "missing.toml")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    bad = tmp_path / "bad.toml"
+    bad.write_text('env_id = "mrpp/PaperStatc-v0"\n')
+    assert main(["train", str(bad), "--out", str(tmp_path / "run")]) == 2
+    assert "mrpp/PaperStatic-v0" in capsys.readouterr().err  # the closest id
+    assert main(["train", str(TINY), "--out", str(tmp_path / "run"), "--resume"]) == 2
+    assert "resume.pt does not exist" in capsys.readouterr().err
+
+
+def test_the_defaults_are_a_valid_config():
+    from mrpp_bench.agents.config import build_config
+
+    config = build_config({}, "defaults")
+    assert config.train.eval_every % config.train.frames_per_batch == 0

@@ -22,6 +22,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import pickle
 import random
 import time
 from collections.abc import Callable
@@ -259,16 +260,19 @@ def _resumable(config_json: str) -> str:
 
 
 def _rng_states() -> dict[str, Any]:
+    """The global generators' states as tensors and plain values (``weights_only`` loads them)."""
+    name, keys, pos, has_gauss, gauss = np.random.get_state()
     return {
         "torch": torch.get_rng_state(),
-        "numpy": np.random.get_state(),
+        "numpy": [name, torch.from_numpy(keys.astype(np.int64)), pos, has_gauss, gauss],
         "python": random.getstate(),
     }
 
 
 def _set_rng_states(states: dict[str, Any]) -> None:
     torch.set_rng_state(states["torch"])
-    np.random.set_state(states["numpy"])
+    name, keys, pos, has_gauss, gauss = states["numpy"]
+    np.random.set_state((name, keys.numpy().astype(np.uint32), pos, has_gauss, gauss))
     random.setstate(states["python"])
 
 
@@ -321,7 +325,13 @@ def train(
         state_path = out / RESUME_FILE
         if not state_path.is_file():
             raise CheckpointError(f"--resume: {state_path} does not exist; start without --resume")
-        state = torch.load(state_path, map_location="cpu", weights_only=False)
+        try:
+            state = torch.load(state_path, map_location="cpu", weights_only=True)
+        except (pickle.UnpicklingError, RuntimeError, EOFError, OSError) as err:
+            raise CheckpointError(
+                f"--resume: {state_path} cannot be read ({type(err).__name__}); it is truncated "
+                "or was written by another version: start again without --resume"
+            ) from err
         if _resumable(state["config"]) != _resumable(config.to_json()):
             raise CheckpointError(
                 f"--resume: {state_path} was written by another config; resume with the same "

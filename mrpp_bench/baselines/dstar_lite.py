@@ -214,47 +214,6 @@ def _compute(
 
 
 @numba.njit(cache=True, nogil=True)
-def _set_cell(
-    blocked,
-    width,
-    height,
-    diagonal,
-    cell,
-    value,
-    goal,
-    start,
-    km,
-    g,
-    rhs,
-    key1,
-    key2,
-    in_open,
-    heap,
-    size,
-):
-    """Block or free one cell and repair rhs around it (every edge that changed touches it)."""
-    blocked[cell] = value
-    moves = 8 if diagonal else 4
-    r0, c0 = cell // width, cell % width
-    for dr in range(-1, 2):
-        for dc in range(-1, 2):
-            r, c = r0 + dr, c0 + dc
-            if r < 0 or r >= height or c < 0 or c >= width:
-                continue
-            u = r * width + c
-            if u != goal:
-                rhs[u] = (
-                    INF
-                    if blocked[u]
-                    else _best_successor_cost(blocked, width, height, u, g, moves, diagonal)
-                )
-            size, heap = _update_vertex(
-                u, g, rhs, key1, key2, in_open, heap, size, start, km, width, diagonal
-            )
-    return size, heap
-
-
-@numba.njit(cache=True, nogil=True)
 def _apply_changes(
     blocked,
     width,
@@ -273,30 +232,32 @@ def _apply_changes(
     heap,
     size,
 ):
-    """Apply every ``(cells[i], values[i])`` change in one call, one cell at a time."""
+    """Apply every ``(cells[i], values[i])`` change in one call, one cell at a time: block or
+    free the cell and repair rhs around it (every edge that changed touches it)."""
+    moves = 8 if diagonal else 4
     applied = 0
     for i in range(cells.shape[0]):
-        if blocked[cells[i]] == values[i]:
+        cell = cells[i]
+        if blocked[cell] == values[i]:
             continue
-        size, heap = _set_cell(
-            blocked,
-            width,
-            height,
-            diagonal,
-            cells[i],
-            values[i],
-            goal,
-            start,
-            km,
-            g,
-            rhs,
-            key1,
-            key2,
-            in_open,
-            heap,
-            size,
-        )
+        blocked[cell] = values[i]
         applied += 1
+        r0, c0 = cell // width, cell % width
+        for dr in range(-1, 2):
+            for dc in range(-1, 2):
+                r, c = r0 + dr, c0 + dc
+                if r < 0 or r >= height or c < 0 or c >= width:
+                    continue
+                u = r * width + c
+                if u != goal:
+                    rhs[u] = (
+                        INF
+                        if blocked[u]
+                        else _best_successor_cost(blocked, width, height, u, g, moves, diagonal)
+                    )
+                size, heap = _update_vertex(
+                    u, g, rhs, key1, key2, in_open, heap, size, start, km, width, diagonal
+                )
     return applied, size, heap
 
 

@@ -116,3 +116,12 @@ def test_the_defaults_are_a_valid_config():
 
     config = build_config({}, "defaults")
     assert config.train.eval_every % config.train.frames_per_batch == 0
+
+
+def test_a_truncated_resume_file_fails_clearly(trained, tmp_path):
+    config, out, _ = trained
+    (tmp_path / "resume.pt").write_bytes((out / "resume.pt").read_bytes()[:1000])
+    with pytest.raises(CheckpointError, match="cannot be read"):
+        train(config, tmp_path, resume=True)
+    # The whole file is plain data: it loads without unpickling code.
+    assert torch.load(out / "resume.pt", weights_only=True)["frames"] == config.train.total_frames

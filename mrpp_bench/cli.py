@@ -57,6 +57,8 @@ COMMANDS = {
     "record": "record one seeded episode of several methods to a Rerun .rrd",
     "figure": "draw paths and search areas of several methods to a PNG",
     "train": "train a DQN (TorchRL) from a TOML config: checkpoints, logs, learning curves",
+    "sweep": "run an experiment file (experiments/*.toml): chunked Parquet results, a report",
+    "report": "write report.md and figures (the study's tables) from a sweep's results folder",
 }
 METHOD_HELP = (
     f"{', '.join(METHODS)}, dqn:CHECKPOINT (dqn:CHECKPOINT@eps=0.05 for seeded epsilon), or your "
@@ -477,7 +479,91 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--resume", action="store_true", help="continue from OUT/resume.pt")
     tr.add_argument("--seed", type=_seed, default=None, help="replace the config's seed")
     tr.set_defaults(func=_cmd_train)
+
+    sw = sub.add_parser("sweep", help=COMMANDS["sweep"], description=COMMANDS["sweep"])
+    sw.add_argument("file", metavar="FILE.toml", help="an experiment file (experiments/)")
+    sw.add_argument(
+        "--size", choices=("quick", "paper", "full"), default="quick", help="(default quick)"
+    )
+    sw.add_argument("--out", default=None, help="results folder (default: the file's output_dir)")
+    sw.add_argument("--backend", choices=("local", "ray"), default="local", help="(default local)")
+    sw.add_argument(
+        "--workers",
+        type=_positive,
+        default=None,
+        help="worker processes (local) or CPUs of a local Ray runtime (default: all cores)",
+    )
+    sw.add_argument("--resume", action="store_true", help="finish the sweep in --out")
+    sw.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="ADDRESS",
+        help="join this Ray cluster (default: RAY_ADDRESS, else a local runtime)",
+    )
+    sw.add_argument("--no-record", action="store_true", help="skip the recordings")
+    sw.add_argument("--no-report", action="store_true", help="skip the report")
+    sw.set_defaults(func=_cmd_sweep)
+
+    rp = sub.add_parser("report", help=COMMANDS["report"], description=COMMANDS["report"])
+    rp.add_argument("dir", metavar="DIR", help="a sweep's results folder")
+    rp.set_defaults(func=_cmd_report)
     return parser
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from mrpp_bench.experiments.spec import load_experiment
+    from mrpp_bench.experiments.sweep import sweep
+
+    experiment = load_experiment(args.file)
+    experiment.size(args.size)  # a size the file lacks fails before anything else
+    record = not args.no_record and experiment.record_episodes > 0
+    if record:
+        _require_record_extra()
+    _announce_compilation()
+    try:
+        outcome = sweep(
+            experiment,
+            size=args.size,
+            out=args.out,
+            backend=args.backend,
+            workers=args.workers,
+            resume=args.resume,
+            ray_address=args.ray_address,
+            record=record,
+        )
+    except KeyboardInterrupt:
+        out = args.out or experiment.output_dir
+        print(
+            f"\nmrpp-bench: interrupted; finished chunks are kept: finish with "
+            f"mrpp-bench sweep {args.file} --size {args.size} --out {out} --resume",
+            file=sys.stderr,
+        )
+        return 130
+    print(
+        f"{outcome.chunks_run} chunks played, {outcome.chunks_reused} already there, "
+        f"{outcome.chunks_total} in all ({outcome.episodes} episodes); "
+        f"{outcome.wall_s:.1f} s; results in {outcome.out}"
+    )
+    for path in outcome.recordings:
+        print(f"recording {path}  (open it with: rerun {path})")
+    if not args.no_report:
+        _print_report(outcome.out)
+    return 0
+
+
+def _print_report(out: Path) -> None:
+    from mrpp_bench.experiments.report import write_report
+
+    path = write_report(out)
+    print(f"report {path}")
+    for png in sorted((path.parent / "figures").glob("*.png")):
+        print(f"figure {png}")
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    _require_record_extra()
+    _print_report(Path(args.dir))
+    return 0
 
 
 def _cmd_train(args: argparse.Namespace) -> int:

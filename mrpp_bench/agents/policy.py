@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -92,18 +93,20 @@ class DQNPolicy(Policy):
         self._rng = np.random.default_rng(seed)
         self.q_values = {}
 
-    @torch.no_grad()
-    def q_of(self, observations: dict[str, Any]) -> dict[str, np.ndarray]:
-        """Q values of the robots in ``observations`` (one forward pass)."""
-        batch = np.zeros((1, len(self._agents), *self.signature.observation_shape), np.float32)
-        for agent, obs in observations.items():
-            batch[0, self._index[agent]] = obs
-        q = self.qnet(torch.from_numpy(batch))[0].numpy()
-        return {agent: q[self._index[agent]] for agent in observations}
+    def fork(self) -> DQNPolicy:
+        """A policy that shares this one's network (and settings) with its own episode state;
+        ``act_together`` serves many of them with one forward pass."""
+        return DQNPolicy(self.qnet, self.signature, self.epsilon, self.name, self.source)
 
-    def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
-        live = list(self.env.agents)
-        self.q_values = self.q_of({agent: observations[agent] for agent in live})
+    def _rows(self, observations: dict[str, Any], agents: Sequence[str]) -> np.ndarray:
+        # One row per robot of the env (the network's robot axis); finished robots stay zero.
+        rows = np.zeros((len(self._agents), *self.signature.observation_shape), np.float32)
+        for agent in agents:
+            rows[self._index[agent]] = observations[agent]
+        return rows
+
+    def _choose(self, q: np.ndarray, live: Sequence[str]) -> dict[str, int]:
+        self.q_values = {agent: q[self._index[agent]] for agent in live}
         actions = {agent: int(np.argmax(self.q_values[agent])) for agent in live}
         if self.epsilon > 0.0:
             explore = self._rng.random(len(live)) < self.epsilon
@@ -112,6 +115,37 @@ class DQNPolicy(Policy):
                 if explore[k]:
                     actions[agent] = int(draws[k])
         return actions
+
+    @torch.no_grad()
+    def q_of(self, observations: dict[str, Any]) -> dict[str, np.ndarray]:
+        """Q values of the robots in ``observations`` (one forward pass)."""
+        q = self.qnet(torch.from_numpy(self._rows(observations, list(observations))[None]))
+        return {agent: q[0, self._index[agent]].numpy() for agent in observations}
+
+    def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
+        return self.act_together([self], [observations])[0]
+
+    @staticmethod
+    @torch.no_grad()
+    def act_together(
+        policies: Sequence[DQNPolicy], observations: Sequence[dict[str, Any]]
+    ) -> list[dict[str, int]]:
+        """Actions of many episodes at once: every live robot of every episode in one forward
+        pass. ``policies`` share one network (``fork``), each reset on its own env; each
+        explores with its own generator, so an episode's actions do not depend on which
+        others it is batched with.
+        """
+        if not policies:
+            return []
+        qnet = policies[0].qnet
+        if any(p.qnet is not qnet for p in policies):
+            raise ValueError("act_together needs policies that share one network (use fork())")
+        live = [list(p.env.agents) for p in policies]
+        batch = np.stack(
+            [p._rows(o, a) for p, o, a in zip(policies, observations, live, strict=True)]
+        )
+        q = qnet(torch.from_numpy(batch)).numpy()
+        return [p._choose(q[k], live[k]) for k, p in enumerate(policies)]
 
 
 def parse_dqn_method(spec: str) -> DQNPolicy:

@@ -280,16 +280,42 @@ def format_robot_metrics(rows: list[RobotMetrics]) -> str:
     return "\n".join(lines)
 
 
-def situation_class(map_has_obstacles: bool, learned: EpisodeMetrics, astar: EpisodeMetrics) -> int:
-    """The study's situation class (its Table 3) of a paired learned-vs-A* episode.
+def situation_classes(
+    has_obstacles: np.ndarray,
+    learned_mean_path: np.ndarray,
+    planner_mean_path: np.ndarray,
+    learned_search_range: np.ndarray,
+    planner_search_range: np.ndarray,
+) -> np.ndarray:
+    """The study's situation class (its Table 3) of paired learned-vs-planner episodes.
 
-    3 if the map has no obstacles; else 4 if the mean path lengths (over arrived robots) are
-    equal; else 1 if the learned search range is below 90% of A*'s; else 2.
+    Per pair: 3 if the map has no obstacles; else 4 if the mean path lengths (over arrived
+    robots) are equal; else 1 if the learned search range is below 90% of the planner's;
+    else 2. Mean paths that are NaN (no robot arrived) are never equal.
     """
-    if not map_has_obstacles:
-        return 3
-    if math.isclose(learned.mean_path_length, astar.mean_path_length):
-        return 4
-    if learned.search_range < 0.9 * astar.search_range:
-        return 1
-    return 2
+    has_obstacles = np.asarray(has_obstacles, dtype=bool)
+    same_path = np.isclose(
+        np.asarray(learned_mean_path, dtype=float),
+        np.asarray(planner_mean_path, dtype=float),
+        rtol=1e-9,
+        atol=0.0,
+    )
+    smaller = np.asarray(learned_search_range, dtype=float) < 0.9 * np.asarray(
+        planner_search_range, dtype=float
+    )
+    return np.where(~has_obstacles, 3, np.where(same_path, 4, np.where(smaller, 1, 2))).astype(
+        np.int64
+    )
+
+
+def situation_class(map_has_obstacles: bool, learned: EpisodeMetrics, astar: EpisodeMetrics) -> int:
+    """``situation_classes`` of one paired learned-vs-A* episode."""
+    return int(
+        situation_classes(
+            np.array([map_has_obstacles]),
+            np.array([learned.mean_path_length]),
+            np.array([astar.mean_path_length]),
+            np.array([learned.search_range]),
+            np.array([astar.search_range]),
+        )[0]
+    )

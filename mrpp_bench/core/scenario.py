@@ -120,6 +120,35 @@ def generate_map(config: EnvConfig, rng: np.random.Generator) -> GridMap:
     raise ConfigError(f"map_kind={config.map_kind!r} is a fixed map, not a generator")
 
 
+MAP_STREAM = 0x6D6170  # "map": keeps map streams apart from reset-seed streams
+
+
+def map_for_seed(config: EnvConfig, map_seed: int) -> GridMap:
+    """The generated map of ``map_seed``: a function of the config and ``map_seed`` alone.
+
+    Maps are drawn from the stream ``default_rng([MAP_STREAM, map_seed])`` until one can hold
+    the scenario (checked with a probe draw from the same stream), so every run on this map
+    seed, whatever its run seed, plays on the same map.
+
+    Raises:
+        ConfigError: if none of ``config.max_retries`` maps can hold the scenario.
+    """
+    rng = np.random.default_rng([MAP_STREAM, map_seed])
+    last_reason = ""
+    for _ in range(config.max_retries):
+        grid = generate_map(config, rng)
+        try:
+            scenario = _sample_on(config, grid, rng, generated=True, scen=None)
+        except _Unsatisfiable as why:
+            last_reason = str(why)
+            continue
+        return scenario.grid  # with the study's goal corner cleared where needed
+    raise ConfigError(
+        f"cannot place the scenario on {config.max_retries} maps of map seed {map_seed}: "
+        f"{last_reason}. Use fewer robots or moving obstacles, or a lower obstacle density"
+    )
+
+
 def sample_scenario(
     config: EnvConfig,
     rng: np.random.Generator,
@@ -131,7 +160,8 @@ def sample_scenario(
     Args:
         config: The environment config.
         rng: Source of all randomness for this scenario.
-        fixed_map: The map to use instead of generating one (from ``load_fixed_map``).
+        fixed_map: The map to use instead of generating one (from ``load_fixed_map``, or
+            ``map_for_seed`` for a generated map fixed by its map seed).
         scen_cells: Optional ``(starts, goals)`` arrays taken from a ``.scen`` file.
 
     Raises:

@@ -9,10 +9,15 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from mrpp_bench.core.config import EnvConfig
+from mrpp_bench.core.config import ConfigError, EnvConfig
 from mrpp_bench.core.observation import ObservationBuilder, build_state
 from mrpp_bench.core.rewards import compute_rewards
-from mrpp_bench.core.scenario import load_fixed_map, load_scen_cells, sample_scenario
+from mrpp_bench.core.scenario import (
+    load_fixed_map,
+    load_scen_cells,
+    map_for_seed,
+    sample_scenario,
+)
 from mrpp_bench.core.world import (
     COLLISION_KINDS,
     DIRECTION_NAMES,
@@ -172,6 +177,8 @@ class MultiRobotGridEnv(ParallelEnv):
         - ``step()`` once ``agents`` is empty returns five empty dicts (raised
           ``RuntimeError`` before);
         - ``render_mode="human"`` prints the text frame (was not supported);
+        - ``reset(seed=run, options={"map_seed": m})`` separates the map from the run
+          (mrpp-bench 0.3; a reset without the option is unchanged);
         - ``env.config`` of an ``ascii`` or ``movingai`` map carries the map's own
           ``height`` and ``width`` (was the unused 32x32 default), and setting ``height`` or
           ``width`` there is an error, as is any other field the config does not read.
@@ -200,6 +207,7 @@ class MultiRobotGridEnv(ParallelEnv):
         #: The registered id this env was made from (set by ``make``), else None.
         self.env_id: str | None = None
         self._fixed_map = load_fixed_map(config)
+        self._seeded_map: tuple[int, Any] | None = None  # (map seed, its map): runs reuse it
         self._scen_cells = load_scen_cells(config)
         if self._fixed_map is not None:
             self.map_height, self.map_width = self._fixed_map.shape
@@ -248,16 +256,37 @@ class MultiRobotGridEnv(ParallelEnv):
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
         """Start an episode. The same ``seed`` gives the same episode, bit for bit; without a
-        seed the env continues the sequence of its last seed (or fresh entropy the first time)."""
+        seed the env continues the sequence of its last seed (or fresh entropy the first time).
+
+        ``options={"map_seed": m}`` (generated maps only) separates the map from the run: the
+        map is drawn from ``m`` alone (``mrpp_bench.core.scenario.map_for_seed``), the starts,
+        goals and moving obstacles from ``seed`` and ``m`` together. So one map is played many
+        times with new starts (the study's protocol), the same ``(seed, m)`` pair gives the same
+        episode, and different maps with the same run seed get unrelated starts.
+
+        Raises:
+            ValueError: for a ``map_seed`` that is not an integer >= 0 (other option keys are
+                ignored).
+            ConfigError: for ``map_seed`` on an env whose map is fixed (``map_path``,
+                ``map_text``).
+        """
+        map_seed = self._map_seed_option(options)
         if seed is not None:
             self._reset_rng = np.random.default_rng(seed)
         elif self._reset_rng is None:
             self._reset_rng = np.random.default_rng()
         scenario_seed, motion_seed = self._reset_rng.bit_generator.seed_seq.spawn(2)
+        fixed_map = self._fixed_map
+        if map_seed is not None:
+            if self._seeded_map is None or self._seeded_map[0] != map_seed:
+                self._seeded_map = (map_seed, map_for_seed(self.config, map_seed))
+            fixed_map = self._seeded_map[1]
+            # The starts depend on the map seed too: run r of map m and of map m' differ.
+            scenario_seed = np.random.SeedSequence([*scenario_seed.generate_state(4), map_seed])
         scenario = sample_scenario(
             self.config,
             np.random.default_rng(scenario_seed),
-            fixed_map=self._fixed_map,
+            fixed_map=fixed_map,
             scen_cells=self._scen_cells,
         )
         self.world = World(self.config, scenario, np.random.default_rng(motion_seed))
@@ -265,6 +294,20 @@ class MultiRobotGridEnv(ParallelEnv):
         everyone = np.arange(self.config.num_robots)
         zeros = np.zeros(self.config.num_robots, dtype=np.int64)
         return self._observations(everyone), self._infos(everyone, zeros)
+
+    def _map_seed_option(self, options: dict[str, Any] | None) -> int | None:
+        # Other keys are ignored, as Gymnasium envs do (PettingZoo's API test passes one).
+        map_seed = (options or {}).get("map_seed")
+        if map_seed is None:
+            return None
+        if isinstance(map_seed, bool) or not isinstance(map_seed, int | np.integer) or map_seed < 0:
+            raise ValueError(f"map_seed must be an integer >= 0, got {map_seed!r}")
+        if self._fixed_map is not None:
+            raise ConfigError(
+                f"map_seed given, but the map of {self.config.map_kind!r} env is fixed "
+                "(map_path or map_text): drop the map_seed option or use a generated-map env"
+            )
+        return int(map_seed)
 
     def step(
         self, actions: dict[str, Any]

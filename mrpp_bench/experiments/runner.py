@@ -259,6 +259,7 @@ class EpisodeResult:
 
     Attributes:
         config_hash: ``EnvConfig.config_hash()`` of the env played (None for other envs).
+        map_seed: The ``map_seed`` reset option of the episode (None without one).
     """
 
     env_id: str
@@ -268,6 +269,7 @@ class EpisodeResult:
     episode: EpisodeMetrics
     trace: EpisodeTrace
     config_hash: str | None = None
+    map_seed: int | None = None
 
     def rows(self) -> list[dict[str, Any]]:
         """Per-robot rows with the episode columns (prefixed ``episode_`` where names clash)."""
@@ -278,6 +280,7 @@ class EpisodeResult:
             "env_id": self.env_id,
             "method": self.method,
             "seed": self.seed,
+            "map_seed": self.map_seed,
             "config_hash": self.config_hash,
         }
         return [base | robot.as_dict() | shared for robot in self.robots]
@@ -288,6 +291,104 @@ def _mapping(policy: Any, name: str) -> Mapping[str, Any]:
     return value if isinstance(value, Mapping) else {}
 
 
+class EpisodePlay:
+    """One episode in progress: the env, its trace, and the checks on each step's actions.
+
+    ``run_episode`` drives one with one policy; the sweep's lockstep runner drives many with
+    one batched policy. Both record the same trace, so both give the same rows.
+
+    Args:
+        env: The env (already made).
+        env_id: The id for the rows.
+        seed: The reset seed.
+        options: Reset options (``{"map_seed": m}``).
+        keep_world: Keep the moving obstacles per step (recordings and figures).
+    """
+
+    def __init__(
+        self,
+        env: Any,
+        env_id: str,
+        seed: int,
+        options: Mapping[str, Any] | None = None,
+        keep_world: bool = False,
+    ) -> None:
+        self.env = env
+        self.env_id = env_id
+        self.seed = seed
+        self.map_seed = None if not options else options.get("map_seed")
+        self.keep_world = keep_world
+        config = getattr(env.unwrapped, "config", None)
+        self.config_hash = config.config_hash() if isinstance(config, EnvConfig) else None
+        self.observations, infos = env.reset(seed=seed, options=dict(options) if options else None)
+        self.reset_infos = infos
+        self.trace = EpisodeTrace(infos)
+        if keep_world:
+            self.trace.moving.append(np.argwhere(env.state()[1] > 0))
+        self.infos = dict(infos)  # every robot's latest info, finished robots' too
+        self._known = frozenset(getattr(env, "possible_agents", ()))
+        self._ranges = _action_ranges(env)
+
+    @property
+    def live(self) -> list[str]:
+        """The robots still acting."""
+        return list(self.env.agents)
+
+    def step(
+        self,
+        name: str,
+        actions: Any,
+        elapsed_s: float,
+        searched: Mapping[str, Any] | None = None,
+        q_values: Mapping[str, Any] | None = None,
+    ) -> None:
+        """Check ``actions`` (``PolicyError``), record the decision, and step the env.
+
+        ``elapsed_s`` is the decision's wall time, shared equally among the live robots.
+        """
+        agents = self.live
+        if not isinstance(actions, Mapping):
+            raise PolicyError(
+                f"{name}.act returned a {type(actions).__name__}; it must return a dict "
+                "{agent: action} with an action for every live robot (env.agents)"
+            )
+        _check_actions(self.env, name, actions, self._known, self._ranges)
+        share = elapsed_s / len(agents)
+        searched = searched or {}
+        self.trace.record_decision(
+            {a: searched.get(a, ()) for a in agents}, dict.fromkeys(agents, share)
+        )
+        if q_values and self.keep_world:
+            # Learned policies' action values, for recordings (step = the decision's step).
+            self.trace.record_q_values(q_values)
+        self.observations, rewards, _, _, infos = self.env.step(dict(actions))
+        self.infos.update(infos)
+        self.trace.record(infos, rewards)
+        if self.keep_world:
+            self.trace.moving.append(np.argwhere(self.env.state()[1] > 0))
+
+    def result(self, method: str, policy: Any = None) -> EpisodeResult:
+        """The finished episode's rows (planner counters taken from ``policy.stats``)."""
+        for agent, stats in _mapping(policy, "stats").items():
+            if agent in self.trace.robots:
+                self.trace.set_planner_stats(
+                    agent,
+                    int(getattr(stats, "expansions", 0)),
+                    int(getattr(stats, "replans", 0)),
+                    int(getattr(stats, "bypasses", 0)),
+                )
+        return EpisodeResult(
+            env_id=self.env_id,
+            method=method,
+            seed=self.seed,
+            robots=robot_metrics(self.trace),
+            episode=episode_metrics(self.trace),
+            trace=self.trace,
+            config_hash=self.config_hash,
+            map_seed=self.map_seed,
+        )
+
+
 def run_episode(
     env: Any,
     policy: Any,
@@ -295,6 +396,8 @@ def run_episode(
     env_id: str | None = None,
     on_step: Callable[[EpisodeTrace], None] | None = None,
     keep_world: bool = False,
+    options: Mapping[str, Any] | None = None,
+    policy_seed: int | None = None,
 ) -> EpisodeResult:
     """Play one episode of ``env`` (an env or a registered id) with ``policy`` from ``seed``.
 
@@ -306,6 +409,10 @@ def run_episode(
     for (planners do their work inside ``act``, and the first ``act`` reports the plans made at
     ``reset``, whose time is counted too).
 
+    Args:
+        options: Reset options, e.g. ``{"map_seed": m}`` (the map drawn from ``m`` alone).
+        policy_seed: The seed handed to ``policy.reset`` (default ``seed``).
+
     Raises:
         PolicyError: if ``policy`` has no ``act`` or ``act`` returns something other than a
             mapping ``{agent: action}`` with a valid action for every live robot.
@@ -316,66 +423,28 @@ def run_episode(
     if isinstance(env, str):
         env_id, env = env, make(env)
     env_id = env_id or getattr(env.unwrapped, "env_id", None) or type(env).__name__
-    config = getattr(env.unwrapped, "config", None)
-    config_hash = config.config_hash() if isinstance(config, EnvConfig) else None
     name = _policy_name(policy)
-    observations, infos = env.reset(seed=seed)
-    trace = EpisodeTrace(infos)
-    if keep_world:
-        trace.moving.append(np.argwhere(env.state()[1] > 0))
+    play = EpisodePlay(env, env_id, seed, options, keep_world)
     start = time.perf_counter()
     if callable(getattr(policy, "reset", None)):
-        _call_policy(policy, name, "reset", env, observations, infos, seed)
-    reset_s = time.perf_counter() - start
-    all_infos = dict(infos)
-    known = frozenset(getattr(env, "possible_agents", ()))
-    ranges = _action_ranges(env)
-    first = True
+        reset_seed = seed if policy_seed is None else policy_seed
+        _call_policy(policy, name, "reset", env, play.observations, play.reset_infos, reset_seed)
+    pending_s = time.perf_counter() - start  # the reset's planning, counted with the first act
     while env.agents:
-        agents = list(env.agents)
         start = time.perf_counter()
-        actions = _call_policy(policy, name, "act", observations, all_infos)
-        elapsed = time.perf_counter() - start + (reset_s if first else 0.0)
-        if not isinstance(actions, Mapping):
-            raise PolicyError(
-                f"{name}.act returned a {type(actions).__name__}; it must return a dict "
-                "{agent: action} with an action for every live robot (env.agents)"
-            )
-        _check_actions(env, name, actions, known, ranges)
-        first = False
-        share = elapsed / len(agents)
-        searched = _mapping(policy, "searched")
-        trace.record_decision(
-            {a: searched.get(a, ()) for a in agents}, dict.fromkeys(agents, share)
+        actions = _call_policy(policy, name, "act", play.observations, play.infos)
+        elapsed = time.perf_counter() - start + pending_s
+        pending_s = 0.0
+        play.step(
+            name,
+            actions,
+            elapsed,
+            _mapping(policy, "searched"),
+            getattr(policy, "q_values", None),
         )
-        q_values = getattr(policy, "q_values", None)
-        if q_values and keep_world:
-            # Learned policies' action values, for recordings (step = the decision's step).
-            trace.record_q_values(q_values)
-        observations, rewards, _, _, infos = env.step(dict(actions))
-        all_infos.update(infos)
-        trace.record(infos, rewards)
-        if keep_world:
-            trace.moving.append(np.argwhere(env.state()[1] > 0))
         if on_step is not None:
-            on_step(trace)
-    for agent, stats in _mapping(policy, "stats").items():
-        if agent in trace.robots:
-            trace.set_planner_stats(
-                agent,
-                int(getattr(stats, "expansions", 0)),
-                int(getattr(stats, "replans", 0)),
-                int(getattr(stats, "bypasses", 0)),
-            )
-    return EpisodeResult(
-        env_id=env_id,
-        method=name,
-        seed=seed,
-        robots=robot_metrics(trace),
-        episode=episode_metrics(trace),
-        trace=trace,
-        config_hash=config_hash,
-    )
+            on_step(play.trace)
+    return play.result(name, policy)
 
 
 def check_episodes(episodes: int, seed: int, record_first: int = 0) -> None:
@@ -521,6 +590,8 @@ def run_methods(
     seed: int,
     methods: Sequence[str] | Mapping[str, Any],
     overrides: dict[str, Any] | None = None,
+    options: Mapping[str, Any] | None = None,
+    policy_seed: int | None = None,
 ) -> tuple[np.ndarray, dict[str, EpisodeResult]]:
     """The same (env id, seed) episode played by each method, world kept for recordings.
 
@@ -530,6 +601,8 @@ def run_methods(
         methods: Method names or ``package.module:Class`` (``load_method``), or
             ``{label: policy}``.
         overrides: Config overrides.
+        options: Reset options (``{"map_seed": m}``).
+        policy_seed: The seed handed to each ``policy.reset`` (default ``seed``).
 
     Returns:
         ``(static obstacles, {method: result})``.
@@ -540,7 +613,9 @@ def run_methods(
     obstacles = None
     for method, policy in methods.items():
         env = make(env_id, **(overrides or {}))
-        results[method] = run_episode(env, policy, seed, env_id, keep_world=True)
+        results[method] = run_episode(
+            env, policy, seed, env_id, keep_world=True, options=options, policy_seed=policy_seed
+        )
         obstacles = env.state()[0] > 0
     return obstacles, results
 

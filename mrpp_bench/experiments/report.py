@@ -1,0 +1,493 @@
+"""``mrpp-bench report DIR``: the study's tables from a sweep's results, with 95% intervals.
+
+For every env of the sweep: a table of every method (success, robots home, path ratio,
+makespan, search range, collisions, decision time). Where the experiment pairs a planner with
+a learned method (``[report]``), the study's tables from the paired (map seed, run) episodes:
+on envs without moving obstacles Tables 1-3 (search range and mean robot path per situation,
+how often each situation occurs), on envs with moving obstacles Tables 4-5 (search range in
+episodes where the planner bypassed once / twice or more, and its min / max / mean), each
+beside the study's published numbers (labelled as the study's). Intervals are mean +- 1.96
+standard errors (normal approximation; for rates, the Wald interval). A partial results folder
+is reported as far as it goes, with how complete it is.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+
+from mrpp_bench.core.files import atomic_output
+from mrpp_bench.core.metrics import situation_classes
+from mrpp_bench.experiments.sweep import read_results
+
+#: The study's published numbers (SPEC section 1): (A* or D*, learned) per row.
+STUDY_TABLE1 = {1: (258, 155), 2: (83, 67), 3: (69, 69), 4: (120, 101)}
+STUDY_TABLE2 = {1: (35, 36), 2: (28, 30), 3: (30, 31), 4: (32, 32)}
+STUDY_TABLE3 = {1: 3262, 2: 1556, 3: 102, 4: 80}
+STUDY_TABLE4 = {1: (84, 65), 2: (126, 83)}
+STUDY_TABLE5 = {"min": (66, 66), "max": (294, 237), "mean": (188, 141)}
+SITUATIONS = {
+    1: "learned search range clearly smaller (< 90% of the planner's), path longer",
+    2: "search range similar, path longer",
+    3: "no obstacles",
+    4: "search range similar, same mean path",
+}
+EPISODE_KEY = ("env_id", "config_hash", "map_seed", "run")
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A mean with its 95% interval half-width over ``n`` values (NaN where undefined)."""
+
+    mean: float
+    half: float
+    n: int
+
+    @classmethod
+    def of(cls, values: Any) -> Estimate:
+        values = np.asarray(values, dtype=float)
+        values = values[~np.isnan(values)]
+        n = len(values)
+        mean = float(values.mean()) if n else math.nan
+        half = float(1.96 * values.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+        return cls(mean, half, n)
+
+    def text(self, digits: int = 1) -> str:
+        if math.isnan(self.mean):
+            return "-"
+        if math.isnan(self.half):
+            return f"{self.mean:.{digits}f}"
+        return f"{self.mean:.{digits}f} ± {self.half:.{digits}f}"
+
+
+def episode_table(rows: pa.Table) -> dict[str, np.ndarray]:
+    """One entry per (env, config, method, map seed, run): the episode columns as arrays."""
+    columns = rows.column_names
+    keys = list(zip(*(rows[c].to_pylist() for c in ("method", *EPISODE_KEY)), strict=True))
+    first: dict[tuple, int] = {}
+    for i, key in enumerate(keys):
+        first.setdefault(key, i)
+    index = np.fromiter(first.values(), dtype=np.int64, count=len(first))
+    return {c: np.asarray(rows[c].take(pa.array(index)).to_pylist(), dtype=object) for c in columns}
+
+
+def _numeric(values: np.ndarray) -> np.ndarray:
+    return np.array([math.nan if v is None else v for v in values], dtype=float)
+
+
+def paired_episodes(
+    episodes: dict[str, np.ndarray], env_id: str, config_hash: str, planner: str, learned: str
+) -> dict[str, np.ndarray]:
+    """The (map seed, run) episodes both methods played on one env, aligned, with their
+    situation class: ``{"planner_<col>", "learned_<col>", "situation", "has_obstacles"}``."""
+    on_env = (episodes["env_id"] == env_id) & (episodes["config_hash"] == config_hash)
+    sides = {}
+    for side, method in (("planner", planner), ("learned", learned)):
+        mask = on_env & (episodes["method"] == method)
+        keys = list(zip(episodes["map_seed"][mask], episodes["run"][mask], strict=True))
+        sides[side] = {k: i for k, i in zip(keys, np.flatnonzero(mask), strict=True)}
+    common = sorted(set(sides["planner"]) & set(sides["learned"]))
+    out: dict[str, np.ndarray] = {}
+    for side in ("planner", "learned"):
+        idx = np.array([sides[side][k] for k in common], dtype=np.int64)
+        for column in ("search_range", "mean_path_length", "episode_bypasses", "success"):
+            out[f"{side}_{column}"] = _numeric(episodes[column][idx]) if len(idx) else np.zeros(0)
+        if side == "planner":
+            cells = _numeric(episodes["map_static_cells"][idx]) if len(idx) else np.zeros(0)
+            out["has_obstacles"] = cells > 0
+    out["situation"] = situation_classes(
+        out["has_obstacles"],
+        out["learned_mean_path_length"],
+        out["planner_mean_path_length"],
+        out["learned_search_range"],
+        out["planner_search_range"],
+    )
+    return out
+
+
+def situation_tables(pairs: dict[str, np.ndarray]) -> dict[int, dict[str, Any]]:
+    """Tables 1-3 per situation: count, share, and planner / learned search range and mean
+    robot path (over robots home; episodes where none arrived are left out of the path)."""
+    tables = {}
+    total = len(pairs["situation"])
+    for s in SITUATIONS:
+        mask = pairs["situation"] == s
+        tables[s] = {
+            "count": int(mask.sum()),
+            "share": float(mask.sum() / total) if total else math.nan,
+            "planner_range": Estimate.of(pairs["planner_search_range"][mask]),
+            "learned_range": Estimate.of(pairs["learned_search_range"][mask]),
+            "planner_path": Estimate.of(pairs["planner_mean_path_length"][mask]),
+            "learned_path": Estimate.of(pairs["learned_mean_path_length"][mask]),
+        }
+    return tables
+
+
+def bypass_tables(pairs: dict[str, np.ndarray]) -> dict[str, dict[str, Any]]:
+    """Tables 4-5: search range in episodes where the planner bypassed once (``1``) and twice
+    or more (``2``), and min / max / mean over every paired episode."""
+    bypasses = pairs["planner_episode_bypasses"]
+    table4 = {}
+    for row, mask in ((1, bypasses == 1), (2, bypasses >= 2)):
+        table4[row] = {
+            "count": int(mask.sum()),
+            "planner_range": Estimate.of(pairs["planner_search_range"][mask]),
+            "learned_range": Estimate.of(pairs["learned_search_range"][mask]),
+        }
+    table5 = {}
+    for side in ("planner", "learned"):
+        values = pairs[f"{side}_search_range"]
+        has = len(values) > 0
+        table5[side] = {
+            "min": float(values.min()) if has else math.nan,
+            "max": float(values.max()) if has else math.nan,
+            "mean": Estimate.of(values),
+        }
+    return {"table4": table4, "table5": table5}
+
+
+def method_table(
+    rows: pa.Table,
+    episodes: dict[str, np.ndarray],
+    env_id: str,
+    config_hash: str,
+    order: list[str] | None = None,
+) -> dict[str, dict[str, Any]]:
+    """Per method on one env: episodes, success, robots home, path ratio (arrived), makespan,
+    search range, collisions per episode by kind, decision time per robot-step."""
+    on_env = (episodes["env_id"] == env_id) & (episodes["config_hash"] == config_hash)
+    robot_env = np.asarray(rows["env_id"].to_pylist(), dtype=object) == env_id
+    robot_hash = np.asarray(rows["config_hash"].to_pylist(), dtype=object) == config_hash
+    robot_method = np.asarray(rows["method"].to_pylist(), dtype=object)
+    reached = np.asarray(rows["reached"].to_pylist(), dtype=float)
+    ratio = _numeric(np.asarray(rows["path_ratio"].to_pylist(), dtype=object))
+    steps = np.asarray(rows["steps"].to_pylist(), dtype=float)
+    decision = np.asarray(rows["decision_ms"].to_pylist(), dtype=float)
+    table = {}
+    for method in order or dict.fromkeys(episodes["method"][on_env]):
+        if not (on_env & (episodes["method"] == method)).any():
+            continue
+        e = on_env & (episodes["method"] == method)
+        r = robot_env & robot_hash & (robot_method == method)
+        table[method] = {
+            "episodes": int(e.sum()),
+            "success": Estimate.of(_numeric(episodes["success"][e])),
+            "reached": Estimate.of(reached[r]),
+            "path_ratio": Estimate.of(ratio[r & (reached > 0)]),
+            "makespan": Estimate.of(_numeric(episodes["makespan"][e])),
+            "search_range": Estimate.of(_numeric(episodes["search_range"][e])),
+            "collisions_wall": Estimate.of(_numeric(episodes["episode_collisions_wall"][e])),
+            "collisions_obstacle": Estimate.of(
+                _numeric(episodes["episode_collisions_obstacle"][e])
+            ),
+            "collisions_robot": Estimate.of(_numeric(episodes["episode_collisions_robot"][e])),
+            "decision_ms_per_step": float(decision[r].sum() / max(steps[r].sum(), 1)),
+        }
+    return table
+
+
+def _md_table(header: list[str], rows: list[list[str]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return lines
+
+
+def _pct(e: Estimate) -> str:
+    if math.isnan(e.mean):
+        return "-"
+    half = "" if math.isnan(e.half) else f" ± {100 * e.half:.1f}"
+    return f"{100 * e.mean:.1f}{half}%"
+
+
+def write_report(out: str | Path) -> Path:
+    """Write ``out/report.md`` and its figures (``out/figures/*.png``); returns the report.
+
+    Raises:
+        FileNotFoundError: if ``out`` holds no sweep.
+    """
+    out = Path(out)
+    rows, manifest = read_results(out)
+    lines = _header(manifest, out)
+    figures: list[Path] = []
+    if rows.num_rows == 0:
+        lines.append("No chunk has finished yet: nothing to report.")
+    else:
+        episodes = episode_table(rows)
+        experiment = manifest["experiment"]
+        planner, learned = experiment.get("planner"), experiment.get("learned")
+        for k, env in enumerate(manifest["envs"]):
+            env_id, config_hash = env["id"], env["config_hash"]
+            lines += ["", f"## {env_id}" + (f" {env['overrides']}" if env["overrides"] else "")]
+            table = method_table(rows, episodes, env_id, config_hash, _method_order(manifest))
+            lines += _method_section(table)
+            if planner and learned:
+                pairs = paired_episodes(episodes, env_id, config_hash, planner, learned)
+                moving = _has_moving_obstacles(env["config"])
+                if moving:
+                    lines += _dynamic_section(bypass_tables(pairs), planner, learned)
+                else:
+                    lines += _static_section(situation_tables(pairs), planner, learned)
+                figures += _figures(out, k, env_id, pairs, planner, learned, moving)
+        figures += [_success_figure(out, manifest, rows, episodes)]
+        lines += ["", "## Figures", ""]
+        lines += [f"![{p.stem}]({p.relative_to(out).as_posix()})" for p in figures]
+    path = out / "report.md"
+    with atomic_output(path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def _has_moving_obstacles(config: dict[str, Any]) -> bool:
+    num_moving = config.get("num_moving", 0)
+    high = num_moving[1] if isinstance(num_moving, list | tuple) else num_moving
+    return bool(high)
+
+
+def _method_order(manifest: dict[str, Any]) -> list[str]:
+    # The file's order (the manifest's JSON sorts its keys).
+    return [label for label, _ in manifest["experiment"]["methods"]]
+
+
+def _header(manifest: dict[str, Any], out: Path) -> list[str]:
+    done = len(manifest["chunks"])
+    total = manifest["chunks_total"]
+    rows_done = sum(c["rows"] for c in manifest["chunks"].values())
+    episodes_done = sum(c["episodes"] for c in manifest["chunks"].values())
+    experiment = manifest["experiment"]
+    status = "complete" if done == total else f"PARTIAL: {done} of {total} chunks"
+    return [
+        f"# Report: {experiment['name']} ({manifest['size']})",
+        "",
+        experiment.get("description", ""),
+        "",
+        f"- Results: `{out}` ({status}; {episodes_done} of {manifest['episodes_total']} "
+        f"episodes ({100 * episodes_done / max(manifest['episodes_total'], 1):.1f}%), "
+        f"{rows_done} robot rows)",
+        f"- Protocol: {manifest['maps']} maps x {manifest['runs']} runs per env and method "
+        f"(map seeds {experiment['base_seed']}..{experiment['base_seed'] + manifest['maps'] - 1}; "
+        "run r of map m is `reset(seed=r, options={'map_seed': m})`)",
+        "- Methods: "
+        + ", ".join(
+            f"`{label}` = `{manifest['methods'][label]['spec']}`"
+            for label in _method_order(manifest)
+        ),
+        f"- mrpp-bench {manifest['version']}, git commit {manifest['git_commit']}"
+        + (" (with local changes)" if manifest.get("git_dirty") else ""),
+        "- Intervals: mean ± 1.96 standard errors. Path ratio and mean path over robots that "
+        "reached their goal.",
+    ]
+
+
+def _method_section(table: dict[str, dict[str, Any]]) -> list[str]:
+    header = [
+        "method",
+        "episodes",
+        "success",
+        "robots home",
+        "path ratio",
+        "makespan",
+        "search range",
+        "wall / obstacle / robot collisions per episode",
+        "decision ms per robot-step",
+    ]
+    rows = []
+    for method, t in table.items():
+        rows.append(
+            [
+                f"`{method}`",
+                str(t["episodes"]),
+                _pct(t["success"]),
+                _pct(t["reached"]),
+                t["path_ratio"].text(3),
+                t["makespan"].text(1),
+                t["search_range"].text(1),
+                " / ".join(t[f"collisions_{k}"].text(2) for k in ("wall", "obstacle", "robot")),
+                f"{t['decision_ms_per_step']:.3f}",
+            ]
+        )
+    intro = "Every method (success and collisions: numbers the study did not report):"
+    return ["", intro, "", *_md_table(header, rows)]
+
+
+def _static_section(tables: dict[int, dict[str, Any]], planner: str, learned: str) -> list[str]:
+    lines = [
+        "",
+        f"Situations of the paired episodes (`{learned}` against `{planner}`, SPEC section 4): "
+        + "; ".join(f"{s}: {what}" for s, what in SITUATIONS.items())
+        + ".",
+        "",
+        f"**Table 1: search range** (`{planner}` / `{learned}`)",
+        "",
+    ]
+    lines += _md_table(
+        ["situation", "episodes", planner, learned, "the study's (A* / learned)"],
+        [
+            [
+                str(s),
+                str(t["count"]),
+                t["planner_range"].text(1),
+                t["learned_range"].text(1),
+                "{} / {}".format(*STUDY_TABLE1[s]),
+            ]
+            for s, t in tables.items()
+        ],
+    )
+    lines += ["", f"**Table 2: mean robot path** in steps (`{planner}` / `{learned}`)", ""]
+    lines += _md_table(
+        ["situation", planner, learned, "the study's (A* / learned)"],
+        [
+            [
+                str(s),
+                t["planner_path"].text(1),
+                t["learned_path"].text(1),
+                "{} / {}".format(*STUDY_TABLE2[s]),
+            ]
+            for s, t in tables.items()
+        ],
+    )
+    study_total = sum(STUDY_TABLE3.values())
+    lines += ["", "**Table 3: how often each situation occurred**", ""]
+    lines += _md_table(
+        ["situation", "episodes", "share", "the study's (of 5000)", "the study's share"],
+        [
+            [
+                str(s),
+                str(t["count"]),
+                "-" if math.isnan(t["share"]) else f"{100 * t['share']:.1f}%",
+                str(STUDY_TABLE3[s]),
+                f"{100 * STUDY_TABLE3[s] / study_total:.1f}%",
+            ]
+            for s, t in tables.items()
+        ],
+    )
+    return lines
+
+
+def _dynamic_section(tables: dict[str, Any], planner: str, learned: str) -> list[str]:
+    lines = [
+        "",
+        f"**Table 4: search range at bypasses** (`{planner}` / `{learned}`): paired episodes in "
+        f"which `{planner}` bypassed a moving obstacle once, and twice or more",
+        "",
+    ]
+    names = {1: "first bypass (1)", 2: "second bypass (2+)"}
+    lines += _md_table(
+        ["bypasses", "episodes", planner, learned, "the study's (D* / learned)"],
+        [
+            [
+                names[row],
+                str(t["count"]),
+                t["planner_range"].text(1),
+                t["learned_range"].text(1),
+                "{} / {}".format(*STUDY_TABLE4[row]),
+            ]
+            for row, t in tables["table4"].items()
+        ],
+    )
+    t5 = tables["table5"]
+    lines += ["", "**Table 5: search range** over every paired episode", ""]
+    lines += _md_table(
+        ["", planner, learned, "the study's (D* / learned)"],
+        [
+            ["min", f"{t5['planner']['min']:.0f}", f"{t5['learned']['min']:.0f}", "66 / 66"],
+            ["max", f"{t5['planner']['max']:.0f}", f"{t5['learned']['max']:.0f}", "294 / 237"],
+            ["mean", t5["planner"]["mean"].text(1), t5["learned"]["mean"].text(1), "188 / 141"],
+        ],
+    )
+    return lines
+
+
+def _figures(
+    out: Path,
+    k: int,
+    env_id: str,
+    pairs: dict[str, np.ndarray],
+    planner: str,
+    learned: str,
+    moving: bool,
+) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    slug = f"e{k:02d}-{env_id.replace('/', '_')}"
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    for side, method in (("planner", planner), ("learned", learned)):
+        axes[0].hist(pairs[f"{side}_search_range"], bins=40, alpha=0.6, label=f"{method}")
+    axes[0].set_xlabel("search range (cells)")
+    axes[0].set_ylabel("episodes")
+    axes[0].legend()
+    if moving:
+        groups = [
+            ("1 bypass", pairs["planner_episode_bypasses"] == 1),
+            ("2+", pairs["planner_episode_bypasses"] >= 2),
+        ]
+    else:
+        groups = [(f"situation {s}", pairs["situation"] == s) for s in SITUATIONS]
+    x = np.arange(len(groups))
+    for j, (side, method) in enumerate((("planner", planner), ("learned", learned))):
+        est = [Estimate.of(pairs[f"{side}_search_range"][mask]) for _, mask in groups]
+        axes[1].bar(
+            x + (j - 0.5) * 0.38,
+            [e.mean for e in est],
+            0.38,
+            yerr=[0 if math.isnan(e.half) else e.half for e in est],
+            label=method,
+        )
+    axes[1].set_xticks(x, [name for name, _ in groups])
+    axes[1].set_ylabel("mean search range (95% interval)")
+    axes[1].legend()
+    fig.suptitle(env_id)
+    fig.tight_layout()
+    path = out / "figures" / f"{slug}-search-range.png"
+    _save(fig, path)
+    return [path]
+
+
+def _success_figure(out: Path, manifest: dict[str, Any], rows: pa.Table, episodes) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    envs = manifest["envs"]
+    methods = _method_order(manifest)
+    fig, ax = plt.subplots(figsize=(max(5, 1.6 * len(envs) * len(methods) / 2), 3.6))
+    width = 0.8 / len(methods)
+    for j, method in enumerate(methods):
+        means, halves = [], []
+        for env in envs:
+            table = method_table(rows, episodes, env["id"], env["config_hash"]).get(method)
+            e = table["reached"] if table else Estimate(math.nan, math.nan, 0)
+            means.append(100 * e.mean)
+            halves.append(0 if math.isnan(e.half) else 100 * e.half)
+        ax.bar(
+            np.arange(len(envs)) + (j - (len(methods) - 1) / 2) * width,
+            means,
+            width,
+            yerr=halves,
+            label=method,
+        )
+    ax.set_xticks(np.arange(len(envs)), [e["id"].removeprefix("mrpp/") for e in envs], fontsize=8)
+    ax.set_ylabel("robots home (%)")
+    ax.set_ylim(0, 105)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = out / "figures" / "robots-home.png"
+    _save(fig, path)
+    return path
+
+
+def _save(fig: Any, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)

@@ -1,0 +1,655 @@
+"""Sweeps: an experiment file's envs x methods x maps x runs, in chunks, locally or on Ray.
+
+The product is split into chunks (one env, one method, a block of maps with all their runs).
+Each chunk is played by a worker (a local process pool, or Ray tasks on a cluster or a local
+Ray runtime), returned to the driver as an Arrow table and written as one Parquet file, to a
+temporary name then renamed; after each file the manifest (``manifest.json``: every file's
+SHA-256, the package version, git commit, the resolved experiment and env configs) is
+rewritten the same way. ``--resume`` plays only the chunks without a file. Every method of a
+sweep plays the same (map seed, run) episodes: run ``r`` of map ``m`` is
+``env.reset(seed=r, options={"map_seed": base_seed + m})``.
+
+Rows are keyed by ``env_id``, ``config_hash``, ``method`` (the file's label), ``map_seed``,
+``run`` and ``agent`` (the robot). Learned policies that can (``fork`` and ``act_together``,
+as ``DQNPolicy``) play many episodes of a chunk in lockstep: one forward pass for every live
+robot of ``LOCKSTEP_EPISODES`` episodes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import multiprocessing
+import os
+import time
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+import mrpp_bench
+from mrpp_bench.core.config import ConfigError
+from mrpp_bench.core.files import atomic_output
+from mrpp_bench.envs.registration import make
+from mrpp_bench.experiments.runner import (
+    EpisodePlay,
+    EpisodeResult,
+    git_commit,
+    git_dirty,
+    load_method,
+    run_episode,
+)
+from mrpp_bench.experiments.spec import Experiment, ExperimentError, _line_of
+
+#: Episodes a learned policy plays at once (one forward pass for all their live robots).
+LOCKSTEP_EPISODES = 64
+MANIFEST = "manifest.json"
+CHUNK_DIR = "chunks"
+BACKENDS = ("local", "ray")
+#: Columns that hold wall times: equal rows from two sweeps differ only here.
+TIMING_COLUMNS = ("decision_ms", "episode_decision_ms")
+
+
+@dataclass(frozen=True)
+class Chunk:
+    """One unit of work: ``method`` on env ``env_index``, maps ``map_start .. map_stop - 1``
+    (map seeds ``base_seed + m``), runs ``0 .. runs - 1`` on each."""
+
+    env_index: int
+    env_id: str
+    overrides: tuple[tuple[str, Any], ...]
+    method: str
+    spec: str
+    base_seed: int
+    map_start: int
+    map_stop: int
+    runs: int
+
+    @property
+    def key(self) -> str:
+        slug = self.env_id.replace("/", "_")
+        return (
+            f"e{self.env_index:02d}-{slug}-{self.method}-m{self.map_start:06d}-{self.map_stop:06d}"
+        )
+
+    @property
+    def episodes(self) -> int:
+        return (self.map_stop - self.map_start) * self.runs
+
+    def episode_keys(self) -> Iterator[tuple[int, int]]:
+        """``(map_seed, run)`` of each episode, map by map."""
+        for m in range(self.map_start, self.map_stop):
+            for run in range(self.runs):
+                yield self.base_seed + m, run
+
+
+def policy_seed(map_seed: int, run: int) -> int:
+    """The seed a policy's ``reset`` gets for run ``run`` of map ``map_seed`` (its own
+    exploration, e.g. ``dqn:...@eps=0.05``): different on every (map, run)."""
+    return int(np.random.SeedSequence([map_seed, run]).generate_state(1)[0])
+
+
+def plan_chunks(experiment: Experiment, size: str) -> list[Chunk]:
+    """The chunks of ``experiment`` at ``size``, env by env, method by method."""
+    chosen = experiment.size(size)
+    maps_per_chunk = max(1, experiment.chunk_episodes // chosen.runs)
+    chunks = []
+    for k, env in enumerate(experiment.envs):
+        for label, spec in experiment.methods:
+            for start in range(0, chosen.maps, maps_per_chunk):
+                chunks.append(
+                    Chunk(
+                        env_index=k,
+                        env_id=env.id,
+                        overrides=env.overrides,
+                        method=label,
+                        spec=_absolute_spec(spec, experiment),
+                        base_seed=experiment.base_seed,
+                        map_start=start,
+                        map_stop=min(start + maps_per_chunk, chosen.maps),
+                        runs=chosen.runs,
+                    )
+                )
+    return chunks
+
+
+def _absolute_spec(spec: str, experiment: Experiment) -> str:
+    # Checkpoint paths are read relative to the working folder; workers (Ray's too) may run
+    # elsewhere, so hand them absolute paths.
+    if spec.startswith("dqn:"):
+        path, sep, option = spec.removeprefix("dqn:").partition("@")
+        return f"dqn:{Path(path).resolve()}{sep}{option}"
+    return spec
+
+
+def _file_error(experiment: Experiment, where: str, section: str | None, key: str, k: int, err):
+    text = Path(experiment.path).read_text(encoding="utf-8") if experiment.path else ""
+    line = _line_of(text, section, key, k) if text else None
+    at = experiment.path + (f", line {line}" if line else "")
+    return ExperimentError(f"{at}: {where}: {err}")
+
+
+def check_experiment(experiment: Experiment) -> dict[str, Any]:
+    """Make every env and load every method once, before any work starts.
+
+    Returns:
+        ``{"envs": [{id, overrides, config, config_hash}], "methods": {label: info}}`` for the
+        manifest (a checkpoint's SHA-256 is part of its method's info).
+
+    Raises:
+        ExperimentError: naming the field and line of an env or method that does not work
+            (unknown id, bad override, fixed map, missing checkpoint, checkpoint of another
+            env, ...).
+    """
+    envs_info = []
+    envs = []
+    for k, entry in enumerate(experiment.envs):
+        try:
+            env = make(entry.id, **entry.override_dict)
+        except (ConfigError, ValueError, TypeError, KeyError) as err:
+            field_name = "overrides" if entry.overrides else "id"
+            raise _file_error(
+                experiment, f"envs[{k}].{field_name}", "envs", field_name, k, err
+            ) from err
+        if getattr(env.unwrapped, "_fixed_map", None) is not None:
+            raise _file_error(
+                experiment,
+                f"envs[{k}].id",
+                "envs",
+                "id",
+                k,
+                f"{entry.id} plays a fixed map; sweeps draw maps from map seeds, so use a "
+                "generated-map env (PaperStatic, Random-*, Moving-*, ...)",
+            )
+        config = env.unwrapped.config
+        envs.append(env)
+        envs_info.append(
+            {
+                "id": entry.id,
+                "overrides": entry.override_dict,
+                "config": json.loads(config.to_json()),
+                "config_hash": config.config_hash(),
+            }
+        )
+    methods_info = {}
+    for label, spec in experiment.methods:
+        absolute = _absolute_spec(spec, experiment)
+        try:
+            policy = load_method(absolute)
+        except (ValueError, TypeError, ImportError, OSError) as err:
+            raise _file_error(experiment, f"methods.{label}", "methods", label, 0, err) from err
+        signature = getattr(policy, "signature", None)
+        info: dict[str, Any] = {"spec": spec}
+        if signature is not None:
+            for env, entry in zip(envs, experiment.envs, strict=True):
+                try:
+                    signature.check_matches(type(signature).of(env), spec)
+                except ValueError as err:
+                    raise _file_error(
+                        experiment, f"methods.{label}", "methods", label, 0, f"{err} ({entry.id})"
+                    ) from err
+            info["checkpoint_sha256"] = _sha256(Path(str(policy.source)))
+        methods_info[label] = info
+    return {"envs": envs_info, "methods": methods_info}
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+# -- workers ------------------------------------------------------------------------------------
+
+_CACHE: dict[Any, Any] = {}
+
+
+def _cached(key: Any, build: Callable[[], Any]) -> Any:
+    # A worker plays many chunks: load each checkpoint and make each env once.
+    if key not in _CACHE:
+        _CACHE[key] = build()
+    return _CACHE[key]
+
+
+def _limit_threads() -> None:
+    # One worker per core: torch's own thread pool would oversubscribe them.
+    import sys
+
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(1)
+
+
+def _static_cells(env: Any) -> int:
+    return int(np.count_nonzero(env.unwrapped.state()[0]))
+
+
+def _rows(chunk: Chunk, result: EpisodeResult, map_seed: int, run: int, static_cells: int):
+    extra = {"run": run, "map_static_cells": static_cells}
+    return [row | extra | {"method": chunk.method} for row in result.rows()]
+
+
+def run_chunk(chunk: Chunk) -> pa.Table:
+    """Play every episode of ``chunk``; its rows, map by map, run by run, robot by robot."""
+    policy = _cached(("method", chunk.spec), lambda: load_method(chunk.spec))
+    _limit_threads()
+    rows: list[dict[str, Any]] = []
+    if callable(getattr(policy, "fork", None)) and callable(getattr(policy, "act_together", None)):
+        for result, map_seed, run, cells in _lockstep(chunk, policy):
+            rows.extend(_rows(chunk, result, map_seed, run, cells))
+    else:
+        env = _cached(
+            ("env", chunk.env_id, chunk.overrides),
+            lambda: make(chunk.env_id, **dict(chunk.overrides)),
+        )
+        for map_seed, run in chunk.episode_keys():
+            result = run_episode(
+                env,
+                policy,
+                run,
+                env_id=chunk.env_id,
+                options={"map_seed": map_seed},
+                policy_seed=policy_seed(map_seed, run),
+            )
+            rows.extend(_rows(chunk, result, map_seed, run, _static_cells(env)))
+    return pa.Table.from_pylist(rows)
+
+
+@dataclass
+class _Slot:
+    env: Any
+    policy: Any
+    play: EpisodePlay | None = None
+    index: int = -1
+    key: tuple[int, int] = (0, 0)
+
+
+def _lockstep(chunk: Chunk, policy: Any) -> list[tuple[EpisodeResult, int, int, int]]:
+    """The chunk's episodes played ``LOCKSTEP_EPISODES`` at a time with one batched policy."""
+    keys = list(chunk.episode_keys())
+    results: list[Any] = [None] * len(keys)
+    pending = iter(enumerate(keys))
+    name = getattr(policy, "name", chunk.spec)
+    slots = [
+        _Slot(make(chunk.env_id, **dict(chunk.overrides)), policy.fork())
+        for _ in range(min(LOCKSTEP_EPISODES, len(keys)))
+    ]
+
+    def start(slot: _Slot) -> bool:
+        nxt = next(pending, None)
+        if nxt is None:
+            slot.play = None
+            return False
+        slot.index, slot.key = nxt
+        map_seed, run = slot.key
+        slot.play = EpisodePlay(slot.env, chunk.env_id, run, {"map_seed": map_seed})
+        slot.policy.reset(
+            slot.env, slot.play.observations, slot.play.reset_infos, policy_seed(map_seed, run)
+        )
+        return True
+
+    active = [slot for slot in slots if start(slot)]
+    while active:
+        began = time.perf_counter()
+        actions = type(policy).act_together(
+            [s.policy for s in active], [s.play.observations for s in active]
+        )
+        elapsed = time.perf_counter() - began
+        live = [len(s.play.live) for s in active]
+        total = sum(live)
+        still = []
+        for slot, action, n in zip(active, actions, live, strict=True):
+            # The forward pass's time, shared equally among every robot it decided for.
+            slot.play.step(name, action, elapsed * n / total)
+            if slot.env.agents:
+                still.append(slot)
+                continue
+            map_seed, run = slot.key
+            results[slot.index] = (
+                slot.play.result(name, slot.policy),
+                map_seed,
+                run,
+                _static_cells(slot.env),
+            )
+            if start(slot):
+                still.append(slot)
+        active = still
+    return results
+
+
+def _init_worker() -> None:
+    # Spawned workers inherit nothing: quiet numba's first compile notice is the CLI's job.
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+# -- driver -------------------------------------------------------------------------------------
+
+
+@dataclass
+class SweepOutcome:
+    """What a sweep did: where, how many chunks were played now and before, the wall time."""
+
+    out: Path
+    chunks_total: int
+    chunks_run: int
+    chunks_reused: int
+    episodes: int
+    wall_s: float
+    recordings: list[Path] = field(default_factory=list)
+
+
+def chunk_path(out: Path, chunk: Chunk) -> Path:
+    return out / CHUNK_DIR / f"{chunk.key}.parquet"
+
+
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    with atomic_output(path) as tmp:
+        tmp.write_text(json.dumps(data, indent=1, sort_keys=True, default=repr) + "\n")
+
+
+def read_manifest(out: str | Path) -> dict[str, Any]:
+    """The manifest of a results folder.
+
+    Raises:
+        FileNotFoundError: if ``out`` holds no sweep (no ``manifest.json``).
+    """
+    path = Path(out) / MANIFEST
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"{out} holds no sweep results (no {MANIFEST}); run `mrpp-bench sweep FILE --out {out}`"
+        )
+    return json.loads(path.read_text(encoding="utf-8"))
+
+
+def _start_manifest(
+    out: Path, experiment: Experiment, size: str, checked: dict[str, Any], chunks: list[Chunk]
+) -> dict[str, Any]:
+    return {
+        "experiment": experiment.as_dict(),
+        "experiment_file": experiment.path,
+        "fingerprint": experiment.fingerprint(),
+        "size": size,
+        "maps": experiment.size(size).maps,
+        "runs": experiment.size(size).runs,
+        "envs": checked["envs"],
+        "methods": checked["methods"],
+        "version": mrpp_bench.__version__,
+        "git_commit": git_commit(),
+        "git_dirty": git_dirty(),
+        "chunks_total": len(chunks),
+        "episodes_total": sum(c.episodes for c in chunks),
+        "chunks": {},
+    }
+
+
+def _check_resumable(out: Path, manifest: dict[str, Any], experiment: Experiment, size: str):
+    if manifest.get("fingerprint") != experiment.fingerprint():
+        old = manifest.get("experiment", {})
+        new = experiment.as_dict()
+        changed = sorted(
+            k for k in new if k not in ("sizes", "description") and old.get(k) != new[k]
+        )
+        raise ExperimentError(
+            f"{out} holds a sweep of another experiment (fields that differ: "
+            f"{', '.join(changed) or 'the settings'}); resume with the file it was made "
+            "with, or pick another --out"
+        )
+    if manifest.get("size") != size:
+        raise ExperimentError(
+            f"{out} holds the {manifest.get('size')!r} size of this experiment; resume with "
+            f"--size {manifest.get('size')}, or pick another --out for {size!r}"
+        )
+
+
+def _verified_done(out: Path, chunks: list[Chunk], manifest: dict[str, Any]) -> set[str]:
+    """Chunks whose file is whole: listed with a matching hash, or present but unlisted (the
+    run stopped between the rename and the manifest) and readable. Others are played again."""
+    done = set()
+    listed = manifest["chunks"]
+    for chunk in chunks:
+        path = chunk_path(out, chunk)
+        if not path.is_file():
+            listed.pop(chunk.key, None)
+            continue
+        digest = _sha256(path)
+        entry = listed.get(chunk.key)
+        if entry is not None and entry["sha256"] != digest:
+            path.unlink()  # changed since it was written: play it again
+            listed.pop(chunk.key)
+            continue
+        if entry is None:
+            try:
+                rows = pq.read_metadata(path).num_rows
+            except (OSError, pa.ArrowInvalid):
+                path.unlink()
+                continue
+            listed[chunk.key] = {
+                "file": f"{CHUNK_DIR}/{path.name}",
+                "sha256": digest,
+                "rows": rows,
+                "episodes": chunk.episodes,
+            }
+        done.add(chunk.key)
+    for stale in (out / CHUNK_DIR).glob(".*.tmp"):
+        stale.unlink()  # a write cut short: never read
+    return done
+
+
+def sweep(
+    experiment: Experiment,
+    size: str = "quick",
+    out: str | Path | None = None,
+    backend: str = "local",
+    workers: int | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    ray_address: str | None = None,
+    record: bool = True,
+) -> SweepOutcome:
+    """Run (or finish) a sweep; see the module docstring.
+
+    Args:
+        experiment: A checked experiment (``load_experiment``).
+        size: ``quick``, ``paper`` or ``full`` (as the file defines them).
+        out: The results folder (default: the file's ``output_dir``).
+        backend: ``local`` (a process pool; no server) or ``ray``.
+        workers: Processes (local) or CPUs of a local Ray runtime; default all cores. With
+            ``local`` and 1 worker the chunks run in this process.
+        resume: Finish the sweep in ``out``, playing only the chunks without a file.
+        progress: Show a progress bar (episodes, rate, ETA).
+        ray_address: An existing Ray cluster (``ray.init(address=...)``); None starts a local
+            runtime (or joins ``RAY_ADDRESS`` when set).
+        record: Write Rerun recordings of the file's ``record_episodes`` (needs the record
+            extra; skipped quietly without it only when ``record_episodes`` is 0).
+
+    Raises:
+        ExperimentError: for a bad experiment, size, or results folder (one of another sweep,
+            or one already holding this sweep without ``resume``).
+        ValueError: for an unknown backend or ``workers < 1``.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; use one of {', '.join(BACKENDS)}")
+    if workers is None:
+        workers = os.cpu_count() or 1
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    out = Path(out if out is not None else experiment.output_dir)
+    chunks = plan_chunks(experiment, size)
+    manifest_path = out / MANIFEST
+    if manifest_path.is_file():
+        if not resume:
+            raise ExperimentError(
+                f"{out} already holds sweep results; add --resume to finish that sweep, or "
+                "pick another --out"
+            )
+        manifest = read_manifest(out)
+        _check_resumable(out, manifest, experiment, size)
+    elif out.exists() and any(out.iterdir()):
+        raise ExperimentError(f"{out} is not empty and holds no sweep; pick another --out")
+    else:
+        manifest = None
+    checked = check_experiment(experiment)
+    if manifest is None:
+        manifest = _start_manifest(out, experiment, size, checked, chunks)
+        _write_json(manifest_path, manifest)
+    done = _verified_done(out, chunks, manifest)
+    _write_json(manifest_path, manifest)
+    todo = [c for c in chunks if c.key not in done]
+
+    began = time.perf_counter()
+    bar = _progress(chunks, todo, progress)
+
+    def finished(chunk: Chunk, table: pa.Table) -> None:
+        path = chunk_path(out, chunk)
+        table = table.replace_schema_metadata({b"mrpp_bench.chunk": json.dumps(chunk.key).encode()})
+        with atomic_output(path) as tmp:
+            pq.write_table(table, tmp)
+        manifest["chunks"][chunk.key] = {
+            "file": f"{CHUNK_DIR}/{path.name}",
+            "sha256": _sha256(path),
+            "rows": table.num_rows,
+            "episodes": chunk.episodes,
+        }
+        _write_json(manifest_path, manifest)
+        bar.update(chunk.episodes)
+
+    try:
+        if backend == "ray":
+            _run_ray(todo, workers, ray_address, finished)
+        elif workers == 1 or len(todo) <= 1:
+            for chunk in todo:
+                finished(chunk, run_chunk(chunk))
+        else:
+            _run_pool(todo, workers, finished)
+    finally:
+        bar.close()
+    recordings = []
+    if record and experiment.record_episodes:
+        recordings = write_recordings(experiment, size, out)
+    return SweepOutcome(
+        out=out,
+        chunks_total=len(chunks),
+        chunks_run=len(todo),
+        chunks_reused=len(chunks) - len(todo),
+        episodes=sum(c.episodes for c in chunks),
+        wall_s=time.perf_counter() - began,
+        recordings=recordings,
+    )
+
+
+def _progress(chunks: list[Chunk], todo: list[Chunk], show: bool):
+    from tqdm import tqdm
+
+    total = sum(c.episodes for c in chunks)
+    done = total - sum(c.episodes for c in todo)
+    return tqdm(total=total, initial=done, unit="ep", desc="sweep", disable=not show or None)
+
+
+def _run_pool(todo: list[Chunk], workers: int, finished: Callable[[Chunk, pa.Table], None]):
+    # spawn, not fork: numba and torch hold threads a fork would copy half-made.
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker) as pool:
+        futures = {pool.submit(run_chunk, chunk): chunk for chunk in todo}
+        try:
+            for future in as_completed(futures):
+                finished(futures[future], future.result())
+        except BaseException:
+            for future in futures:
+                future.cancel()
+            raise
+
+
+def _run_ray(
+    todo: list[Chunk],
+    workers: int,
+    address: str | None,
+    finished: Callable[[Chunk, pa.Table], None],
+) -> None:
+    try:
+        import ray
+    except ImportError as err:
+        raise ValueError(
+            "the ray backend needs Ray: pip install 'mrpp-bench[ray]' (or use --backend local)"
+        ) from err
+    started_here = not ray.is_initialized()
+    if started_here:
+        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+        if address is None and not os.environ.get("RAY_ADDRESS"):
+            kwargs["num_cpus"] = workers  # a local runtime the size of --workers
+        ray.init(address=address, **kwargs)
+    try:
+        remote = ray.remote(num_cpus=1)(run_chunk)
+        refs = {remote.remote(chunk): chunk for chunk in todo}
+        pending = list(refs)
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            finished(refs[ready[0]], ray.get(ready[0]))
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+# -- reading -------------------------------------------------------------------------------------
+
+
+def read_results(out: str | Path) -> tuple[pa.Table, dict[str, Any]]:
+    """Every finished chunk of a results folder as one table, and the manifest.
+
+    Files that are not listed in the manifest, or whose hash differs from it, are not read.
+    """
+    out = Path(out)
+    manifest = read_manifest(out)
+    tables = []
+    for key in sorted(manifest["chunks"]):
+        entry = manifest["chunks"][key]
+        path = out / entry["file"]
+        if not path.is_file() or _sha256(path) != entry["sha256"]:
+            continue
+        tables.append(pq.read_table(path).replace_schema_metadata(None))
+    if not tables:
+        return pa.table({}), manifest
+    return pa.concat_tables(tables, promote_options="default"), manifest
+
+
+# -- recordings ---------------------------------------------------------------------------------
+
+
+def write_recordings(experiment: Experiment, size: str, out: Path) -> list[Path]:
+    """The first ``record_episodes`` (map, run) episodes of each env, every method side by
+    side, as Rerun recordings in ``out/recordings`` (skipped where the file exists)."""
+    from mrpp_bench.experiments.runner import run_methods
+    from mrpp_bench.recording.rerun_recording import write_recording
+
+    chosen = experiment.size(size)
+    keys = [
+        (experiment.base_seed + m, run) for m in range(chosen.maps) for run in range(chosen.runs)
+    ][: experiment.record_episodes]
+    written = []
+    for k, entry in enumerate(experiment.envs):
+        for map_seed, run in keys:
+            slug = entry.id.replace("/", "_")
+            path = out / "recordings" / f"e{k:02d}-{slug}-map{map_seed}-run{run}.rrd"
+            written.append(path)
+            if path.exists():
+                continue
+            methods = {
+                label: load_method(_absolute_spec(spec, experiment))
+                for label, spec in experiment.methods
+            }
+            obstacles, results = run_methods(
+                entry.id,
+                run,
+                methods,
+                entry.override_dict,
+                options={"map_seed": map_seed},
+                policy_seed=policy_seed(map_seed, run),
+            )
+            traces = {label: r.trace for label, r in results.items()}
+            write_recording(path, entry.id, run, obstacles, traces)
+    return written

@@ -61,6 +61,8 @@ class DQNPolicy(Policy):
         self.name = name
         self.source = source
         self.q_values: dict[str, np.ndarray] = {}
+        #: Inference copies of the network (``load`` sets them: its weights never change).
+        self._frozen_nets: list[torch.nn.Module] | None = None
 
     @classmethod
     def load(cls, path: str | Path, epsilon: float = 0.0) -> DQNPolicy:
@@ -77,7 +79,9 @@ class DQNPolicy(Policy):
             raise CheckpointError(f"checkpoint {path} does not fit its network: {err}") from err
         qnet.eval()
         name = f"dqn:{Path(path).name}" + (f"@eps={epsilon:g}" if epsilon else "")
-        return cls(qnet, checkpoint.signature, epsilon, name, path)
+        policy = cls(qnet, checkpoint.signature, epsilon, name, path)
+        policy._frozen_nets = qnet.robot_networks()
+        return policy
 
     def reset(
         self,
@@ -96,7 +100,9 @@ class DQNPolicy(Policy):
     def fork(self) -> DQNPolicy:
         """A policy that shares this one's network (and settings) with its own episode state;
         ``act_together`` serves many of them with one forward pass."""
-        return DQNPolicy(self.qnet, self.signature, self.epsilon, self.name, self.source)
+        twin = DQNPolicy(self.qnet, self.signature, self.epsilon, self.name, self.source)
+        twin._frozen_nets = self._frozen_nets
+        return twin
 
     def _rows(self, observations: dict[str, Any], agents: Sequence[str]) -> np.ndarray:
         # One row per robot of the env (the network's robot axis); finished robots stay zero.
@@ -126,14 +132,19 @@ class DQNPolicy(Policy):
         return self.act_together([self], [observations])[0]
 
     @staticmethod
-    @torch.no_grad()
+    @torch.inference_mode()
     def act_together(
         policies: Sequence[DQNPolicy], observations: Sequence[dict[str, Any]]
     ) -> list[dict[str, int]]:
         """Actions of many episodes at once: every live robot of every episode in one forward
         pass. ``policies`` share one network (``fork``), each reset on its own env; each
         explores with its own generator, so an episode's actions do not depend on which
-        others it is batched with.
+        others it is batched with (its Q values may differ in the last float bits: batched
+        convolutions round differently, which can flip an exact tie).
+
+        A policy from ``load`` (weights that never change) runs only the live robots' rows
+        through stand-alone ``channels_last`` copies of its network(s); one built on a
+        network being trained runs the network itself.
         """
         if not policies:
             return []
@@ -141,10 +152,29 @@ class DQNPolicy(Policy):
         if any(p.qnet is not qnet for p in policies):
             raise ValueError("act_together needs policies that share one network (use fork())")
         live = [list(p.env.agents) for p in policies]
-        batch = np.stack(
-            [p._rows(o, a) for p, o, a in zip(policies, observations, live, strict=True)]
-        )
-        q = qnet(torch.from_numpy(batch)).numpy()
+        nets = policies[0]._frozen_nets
+        if nets is None:
+            batch = np.stack(
+                [p._rows(o, a) for p, o, a in zip(policies, observations, live, strict=True)]
+            )
+            q = qnet(torch.from_numpy(batch)).numpy()
+            return [p._choose(q[k], live[k]) for k, p in enumerate(policies)]
+        n_robots, num_actions = len(policies[0]._agents), policies[0].signature.num_actions
+        q = np.zeros((len(policies), n_robots, num_actions), np.float32)
+        # Rows grouped by network: all live robots at once when shared, robot k's rows else.
+        groups: list[list[tuple[int, int]]] = [[] for _ in nets]
+        for k, (p, agents) in enumerate(zip(policies, live, strict=True)):
+            for agent in agents:
+                robot = p._index[agent]
+                groups[0 if len(nets) == 1 else robot].append((k, robot))
+        for net, group in zip(nets, groups, strict=True):
+            if not group:
+                continue
+            rows = np.stack([observations[k][policies[k]._agents[r]] for k, r in group])
+            x = torch.from_numpy(rows).contiguous(memory_format=torch.channels_last)
+            values = net(x).numpy()
+            for (k, robot), value in zip(group, values, strict=True):
+                q[k, robot] = value
         return [p._choose(q[k], live[k]) for k, p in enumerate(policies)]
 
 

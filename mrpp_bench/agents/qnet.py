@@ -14,8 +14,9 @@ from torchrl.modules.models.multiagent import MultiAgentNetBase
 class GridQNet(nn.Module):
     """Q values of one robot's observation.
 
-    Each block is ``conv 3x3 (padding 1) -> ReLU -> max pool 2x2`` (the pool is skipped once the
-    image is 1 cell wide), then ``hidden`` fully connected layers with ReLU and a linear head.
+    Each block is ``conv 3x3 (padding 1) -> max pool 2x2 -> ReLU`` (the same values as ReLU
+    then pool; the pool is skipped once the image is 1 cell wide), then ``hidden`` fully
+    connected layers with ReLU and a linear head.
     Inputs may be uint8 (stored compactly): they are cast to float here. Any leading dimensions
     are folded into one batch dimension for the convolutions.
 
@@ -39,10 +40,13 @@ class GridQNet(nn.Module):
         self.in_shape = (c, h, w)
         layers: list[nn.Module] = []
         for out in channels:
-            layers += [nn.Conv2d(c, out, 3, padding=1, device=device), nn.ReLU()]
+            layers.append(nn.Conv2d(c, out, 3, padding=1, device=device))
             if min(h, w) >= 2:
+                # Pool before ReLU: the same values as ReLU then pool (ReLU is monotone), with
+                # ReLU on a quarter of the cells (1.5x faster inference here).
                 layers.append(nn.MaxPool2d(2))
                 h, w = h // 2, w // 2
+            layers.append(nn.ReLU())
             c = out
         self.features = nn.Sequential(*layers, nn.Flatten())
         width = c * h * w
@@ -96,6 +100,20 @@ class MultiRobotQNet(MultiAgentNetBase):
             agent_dim=-4,
             device=device,
         )
+
+    def robot_networks(self) -> list[GridQNet]:
+        """Stand-alone copies of the networks for inference: one if shared, else one per robot
+        (in that order), in ``channels_last`` memory format (about 2x faster on CPU here).
+        They are copies: later updates of this network do not reach them."""
+        nets = []
+        count = 1 if self.share_params else self.n_agents
+        for k in range(count):
+            params = self.params if self.share_params else self.params[k]
+            net = GridQNet(self.in_shape, self.num_actions, self.channels, self.hidden)
+            state = {key: value.detach().clone() for key, value in params.flatten_keys(".").items()}
+            net.load_state_dict(state)
+            nets.append(net.eval().to(memory_format=torch.channels_last))
+        return nets
 
     def _build_single_net(self, *, device: torch.device | str | None, **kwargs) -> nn.Module:
         return GridQNet(self.in_shape, self.num_actions, self.channels, self.hidden, device)

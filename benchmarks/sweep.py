@@ -1,0 +1,123 @@
+"""Sweep speed: episodes per second per core for each method on the Paper presets, the full
+static protocol extrapolated, and the speed-up with workers (process pool and local Ray).
+
+1. Per method, one chunk of ``--episodes`` (map, run) episodes played in this process
+   (``run_chunk``, what a sweep's worker does) after a warm-up chunk (numba compiled, the
+   checkpoint loaded): episodes/s on one core, and for the DQN the arithmetic of its cost:
+   robot-decisions per episode x time per robot-decision (its batched forward passes).
+2. The full static protocol (A* and shared DQN on mrpp/PaperStatic-v0, 5000 maps x 100 runs):
+   500 000 episodes per method at those rates on 2 cores.
+3. Scaling: the same sweep (``--scaling-episodes`` episodes of A* and of the DQN on
+   PaperStatic) with the local backend and 1 worker, 2 workers, and a local Ray runtime of 2
+   CPUs: wall time (pool or Ray start-up included) and speed-up against 1 worker.
+
+Usage:
+    python benchmarks/sweep.py [--episodes 400] [--scaling-episodes 2000] [--skip-scaling]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mrpp_bench.experiments.spec import EnvEntry, Experiment, Size
+from mrpp_bench.experiments.sweep import Chunk, run_chunk, sweep
+
+CASES = [
+    ("mrpp/PaperStatic-v0", "astar", "astar"),
+    ("mrpp/PaperStatic-v0", "dqn", "dqn:checkpoints/paper_static_shared.pt"),
+    ("mrpp/PaperDynamic-v0", "dstar_lite", "dstar_lite"),
+    ("mrpp/PaperDynamic-v0", "dqn", "dqn:checkpoints/paper_dynamic_shared.pt"),
+]
+FULL_EPISODES = 5000 * 100
+CORES = 2
+
+
+def _chunk(env_id: str, label: str, spec: str, maps: int, runs: int, base: int) -> Chunk:
+    if spec.startswith("dqn:"):
+        spec = f"dqn:{Path(spec.removeprefix('dqn:')).resolve()}"
+    return Chunk(0, env_id, (), label, spec, base, 0, maps, runs)
+
+
+def per_method(episodes: int) -> dict[tuple[str, str], float]:
+    print(f"## One core: {episodes} episodes per method (10 runs per map), after a warm-up\n")
+    print("| env | method | episodes/s (1 core) | robot-decisions per episode | ms per episode |")
+    print("|---|---|---|---|---|")
+    rates = {}
+    for env_id, label, spec in CASES:
+        run_chunk(_chunk(env_id, label, spec, 2, 4, 900_000))  # compile, load, warm caches
+        chunk = _chunk(env_id, label, spec, episodes // 10, 10, 0)
+        began = time.perf_counter()
+        table = run_chunk(chunk)
+        wall = time.perf_counter() - began
+        decisions = float(np.sum(table["steps"].to_numpy())) / chunk.episodes
+        rates[(env_id, label)] = chunk.episodes / wall
+        print(
+            f"| {env_id} | {label} | {chunk.episodes / wall:.1f} | {decisions:.1f} | "
+            f"{1e3 * wall / chunk.episodes:.2f} |"
+        )
+    return rates
+
+
+def full_protocol(rates: dict[tuple[str, str], float]) -> None:
+    astar = rates[("mrpp/PaperStatic-v0", "astar")]
+    dqn = rates[("mrpp/PaperStatic-v0", "dqn")]
+    core_s = FULL_EPISODES / astar + FULL_EPISODES / dqn
+    print(
+        f"\nFull static protocol: {FULL_EPISODES} episodes x (A* at {astar:.1f}/s + DQN at "
+        f"{dqn:.1f}/s per core) = {FULL_EPISODES / astar:.0f} + {FULL_EPISODES / dqn:.0f} "
+        f"core-seconds = {core_s / 3600:.2f} core-hours; on {CORES} cores with perfect "
+        f"scaling {core_s / CORES / 3600:.2f} h"
+    )
+
+
+def _experiment(episodes: int) -> Experiment:
+    return Experiment(
+        name="bench",
+        description="-",
+        base_seed=0,
+        output_dir="unused",
+        record_episodes=0,
+        chunk_episodes=100,
+        envs=(EnvEntry("mrpp/PaperStatic-v0"),),
+        methods=(("astar", "astar"), ("dqn", "dqn:checkpoints/paper_static_shared.pt")),
+        sizes=(("quick", Size(episodes // 10, 10)),),
+    )
+
+
+def scaling(episodes: int) -> None:
+    experiment = _experiment(episodes)
+    print(f"\n## Workers: {episodes} episodes each of A* and DQN on PaperStatic (100 per chunk)\n")
+    print("| backend | workers | wall s | episodes/s | speed-up |")
+    print("|---|---|---|---|---|")
+    base = None
+    for backend, workers in (("local", 1), ("local", 2), ("ray", 2)):
+        with tempfile.TemporaryDirectory() as tmp:
+            began = time.perf_counter()
+            sweep(experiment, "quick", Path(tmp) / "out", backend, workers, progress=False)
+            wall = time.perf_counter() - began
+        base = base or wall
+        print(
+            f"| {backend} | {workers} | {wall:.1f} | {2 * episodes / wall:.1f} | "
+            f"{base / wall:.2f}x |"
+        )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=400)
+    parser.add_argument("--scaling-episodes", type=int, default=2000)
+    parser.add_argument("--skip-scaling", action="store_true")
+    args = parser.parse_args()
+    rates = per_method(args.episodes)
+    full_protocol(rates)
+    if not args.skip_scaling:
+        scaling(args.scaling_episodes)
+
+
+if __name__ == "__main__":
+    main()

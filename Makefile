@@ -1,4 +1,6 @@
-# Quick start: `make run` plays a seeded episode, `make test` runs the test suite.
+# Quick start: `make run` runs the study's static and dynamic sweeps in small (the shipped
+# checkpoints against A* and D* Lite), writes their reports, figures and recordings;
+# `make test` runs the test suite.
 # Both create .venv (Python >= 3.11) and install the package when it is missing.
 PYTHON ?= python3
 VENV := .venv
@@ -17,8 +19,15 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[dev,record,learn]"
 	touch $(STAMP)
 
+QUICK := runs/quick
+
 run: $(STAMP)
-	$(BIN)/mrpp-bench play mrpp/PaperStatic-v0 --seed 0 --render ansi
+	$(BIN)/mrpp-bench sweep experiments/paper_static.toml --size quick --out $(QUICK)/paper_static --resume
+	$(BIN)/mrpp-bench sweep experiments/paper_dynamic.toml --size quick --out $(QUICK)/paper_dynamic --resume
+	@echo
+	@echo "reports:    $(QUICK)/paper_static/report.md  $(QUICK)/paper_dynamic/report.md"
+	@echo "figures:    $(QUICK)/paper_static/figures/  $(QUICK)/paper_dynamic/figures/"
+	@echo "recordings: $(QUICK)/paper_static/recordings/  $(QUICK)/paper_dynamic/recordings/  (rerun FILE.rrd)"
 
 test: $(STAMP)
 	$(BIN)/ruff check mrpp_bench tests benchmarks docs

@@ -516,6 +516,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
     experiment = load_experiment(args.file)
     experiment.size(args.size)  # a size the file lacks fails before anything else
+    if any(":" in spec for _, spec in experiment.methods) and os.getcwd() not in sys.path:
+        # package.module:Class from the current folder, as the other commands (and the
+        # spawned workers, which inherit sys.path) find it.
+        sys.path.insert(0, os.getcwd())
     record = not args.no_record and experiment.record_episodes > 0
     if record:
         _require_record_extra()

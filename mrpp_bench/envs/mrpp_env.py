@@ -281,8 +281,9 @@ class MultiRobotGridEnv(ParallelEnv):
             if self._seeded_map is None or self._seeded_map[0] != map_seed:
                 self._seeded_map = (map_seed, map_for_seed(self.config, map_seed))
             fixed_map = self._seeded_map[1]
-            # The starts depend on the map seed too: run r of map m and of map m' differ.
+            # Starts and motion depend on the map seed too: run r of map m and of map m' differ.
             scenario_seed = np.random.SeedSequence([*scenario_seed.generate_state(4), map_seed])
+            motion_seed = np.random.SeedSequence([*motion_seed.generate_state(4), map_seed])
         scenario = sample_scenario(
             self.config,
             np.random.default_rng(scenario_seed),

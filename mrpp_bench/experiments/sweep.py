@@ -35,7 +35,7 @@ import pyarrow.parquet as pq
 import mrpp_bench
 from mrpp_bench.core.config import ConfigError
 from mrpp_bench.core.files import atomic_output
-from mrpp_bench.envs.registration import make
+from mrpp_bench.envs.registration import check_env_id, make
 from mrpp_bench.experiments.runner import (
     EpisodePlay,
     EpisodeResult,
@@ -95,13 +95,14 @@ def policy_seed(map_seed: int, run: int) -> int:
 
 
 def plan_chunks(experiment: Experiment, size: str) -> list[Chunk]:
-    """The chunks of ``experiment`` at ``size``, env by env, method by method."""
+    """The chunks of ``experiment`` at ``size``: env by env, block of maps by block of maps,
+    every method of a block together (so a sweep stopped part-way holds paired episodes)."""
     chosen = experiment.size(size)
     maps_per_chunk = max(1, experiment.chunk_episodes // chosen.runs)
     chunks = []
     for k, env in enumerate(experiment.envs):
-        for label, spec in experiment.methods:
-            for start in range(0, chosen.maps, maps_per_chunk):
+        for start in range(0, chosen.maps, maps_per_chunk):
+            for label, spec in experiment.methods:
                 chunks.append(
                     Chunk(
                         env_index=k,
@@ -150,11 +151,14 @@ def check_experiment(experiment: Experiment) -> dict[str, Any]:
     envs = []
     for k, entry in enumerate(experiment.envs):
         try:
+            check_env_id(entry.id)
+        except (ValueError, KeyError) as err:
+            raise _file_error(experiment, f"envs[{k}].id", "envs", "id", k, err) from err
+        try:
             env = make(entry.id, **entry.override_dict)
         except (ConfigError, ValueError, TypeError, KeyError) as err:
-            field_name = "overrides" if entry.overrides else "id"
             raise _file_error(
-                experiment, f"envs[{k}].{field_name}", "envs", field_name, k, err
+                experiment, f"envs[{k}].overrides", "envs", "overrides", k, err
             ) from err
         if getattr(env.unwrapped, "_fixed_map", None) is not None:
             raise _file_error(
@@ -391,7 +395,7 @@ def _start_manifest(
 def _check_resumable(out: Path, manifest: dict[str, Any], experiment: Experiment, size: str):
     if manifest.get("fingerprint") != experiment.fingerprint():
         old = manifest.get("experiment", {})
-        new = experiment.as_dict()
+        new = json.loads(json.dumps(experiment.as_dict(), default=repr))  # as the manifest has it
         changed = sorted(
             k for k in new if k not in ("sizes", "description") and old.get(k) != new[k]
         )
@@ -482,6 +486,8 @@ def sweep(
     out = Path(out if out is not None else experiment.output_dir)
     chunks = plan_chunks(experiment, size)
     manifest_path = out / MANIFEST
+    for stale in out.glob(f".{MANIFEST}.*.tmp"):
+        stale.unlink()  # a manifest write cut short: the last whole one (if any) stands
     if manifest_path.is_file():
         if not resume:
             raise ExperimentError(

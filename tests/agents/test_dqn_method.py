@@ -42,8 +42,9 @@ def test_all_live_robots_in_one_forward_pass(trained, monkeypatch):
     env = make(config.env_id, **{**config.env, "num_robots": 1})
     policy = DQNPolicy.load(out / CHECKPOINT_FILE)
     calls = []
-    forward = policy.qnet.forward
-    monkeypatch.setattr(policy.qnet, "forward", lambda x: calls.append(x.shape) or forward(x))
+    (net,) = policy._frozen_nets  # a loaded policy runs inference copies of its network
+    forward = net.forward
+    monkeypatch.setattr(net, "forward", lambda x: calls.append(x.shape) or forward(x))
     result = run_episode(env, policy, 1)
     assert len(calls) == result.episode.length  # one call per step, not per robot
 

@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 # torch first, pinned: a looser spec (what the `learn` extra alone asks for) makes pip fetch
 # the multi-GB CUDA build, while torch==2.13.0 takes the ~200 MB CPU build on local disk.
 	$(BIN)/python -m pip install --quiet torch==2.13.0
-	$(BIN)/python -m pip install --quiet -e ".[dev,record,learn]"
+	$(BIN)/python -m pip install --quiet -e ".[dev,record,learn,ray]"
 	touch $(STAMP)
 
 QUICK := runs/quick

@@ -247,8 +247,12 @@ def load_experiment(path: str | Path) -> Experiment:
     """
     path = Path(path)
     if not path.is_file():
+        folder = path.parent if path.parent.is_dir() else Path("experiments")
+        names = sorted(str(p) for p in folder.glob("*.toml")) if folder.is_dir() else []
+        close = difflib.get_close_matches(str(path), names, n=1, cutoff=0.6)
+        hint = f"did you mean {close[0]}? " if close else ""
         raise ExperimentError(
-            f"no experiment file {path}; the shipped ones are in experiments/ "
+            f"no experiment file {path}; {hint}the shipped ones are in experiments/ "
             "(e.g. experiments/paper_static.toml)"
         )
     text = path.read_text(encoding="utf-8")

@@ -17,10 +17,14 @@ robot of ``LOCKSTEP_EPISODES`` episodes.
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import hashlib
 import json
 import multiprocessing
 import os
+import signal
+import sys
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -224,8 +228,6 @@ def _cached(key: Any, build: Callable[[], Any]) -> Any:
 
 def _limit_threads() -> None:
     # One worker per core: torch's own thread pool would oversubscribe them.
-    import sys
-
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
 
@@ -327,9 +329,14 @@ def _lockstep(chunk: Chunk, policy: Any) -> list[tuple[EpisodeResult, int, int, 
     return results
 
 
-def _init_worker() -> None:
-    # Spawned workers inherit nothing: quiet numba's first compile notice is the CLI's job.
+def _init_worker(driver_pid: int) -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    if sys.platform.startswith("linux"):
+        # Die with the driver (killed, even by SIGKILL) instead of playing on orphaned.
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    if os.getppid() != driver_pid:
+        os._exit(1)  # the driver died before the line above took effect
 
 
 # -- driver -------------------------------------------------------------------------------------
@@ -549,18 +556,48 @@ def sweep(
     )
 
 
+class _LogLines:
+    """Progress as a line a minute, where no terminal shows a bar (nohup, a cluster job)."""
+
+    def __init__(self, total: int, done: int, every_s: float = 60.0) -> None:
+        self.total, self.done, self.every_s = total, done, every_s
+        self.start_done, self.began = done, time.perf_counter()
+        self.last = self.began
+
+    def update(self, episodes: int) -> None:
+        self.done += episodes
+        now = time.perf_counter()
+        if now - self.last < self.every_s and self.done < self.total:
+            return
+        self.last = now
+        rate = (self.done - self.start_done) / max(now - self.began, 1e-9)
+        eta = (self.total - self.done) / rate if rate else float("inf")
+        print(
+            f"sweep: {self.done}/{self.total} episodes ({100 * self.done / self.total:.1f}%), "
+            f"{rate:.1f} ep/s, ETA {eta / 60:.0f} min",
+            flush=True,
+        )
+
+    def close(self) -> None:
+        pass
+
+
 def _progress(chunks: list[Chunk], todo: list[Chunk], show: bool):
     from tqdm import tqdm
 
     total = sum(c.episodes for c in chunks)
     done = total - sum(c.episodes for c in todo)
-    return tqdm(total=total, initial=done, unit="ep", desc="sweep", disable=not show or None)
+    if show and not sys.stderr.isatty():
+        return _LogLines(total, done)
+    return tqdm(total=total, initial=done, unit="ep", desc="sweep", disable=not show)
 
 
 def _run_pool(todo: list[Chunk], workers: int, finished: Callable[[Chunk, pa.Table], None]):
     # spawn, not fork: numba and torch hold threads a fork would copy half-made.
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker) as pool:
+    with ProcessPoolExecutor(
+        workers, mp_context=context, initializer=_init_worker, initargs=(os.getpid(),)
+    ) as pool:
         futures = {pool.submit(run_chunk, chunk): chunk for chunk in todo}
         try:
             for future in as_completed(futures):

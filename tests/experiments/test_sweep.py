@@ -332,7 +332,6 @@ def test_one_worker_and_a_process_pool_give_the_same_rows(tmp_path):
 
 
 def test_a_local_ray_runtime_gives_the_rows_of_the_local_backend(tmp_path):
-    pytest.importorskip("ray")
     experiment = planners(tmp_path)
     run(experiment, tmp_path / "local")
     began = time.perf_counter()

@@ -6,9 +6,9 @@ a learned method (``[report]``), the study's tables from the paired (map seed, r
 on envs without moving obstacles Tables 1-3 (search range and mean robot path per situation,
 how often each situation occurs), on envs with moving obstacles Tables 4-5 (search range in
 episodes where the planner bypassed once / twice or more, and its min / max / mean), each
-beside the study's published numbers (labelled as the study's). Intervals are mean +- 1.96
-standard errors (normal approximation; for rates, the Wald interval). A partial results folder
-is reported as far as it goes, with how complete it is.
+beside the study's published numbers (labelled as the study's). Intervals are 95%: rates with
+the Wilson score interval, means +- 1.96 standard errors (normal approximation). A partial
+results folder is reported as far as it goes, with how complete it is.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 
 from mrpp_bench.core.files import atomic_output
 from mrpp_bench.core.metrics import situation_classes
@@ -38,6 +39,24 @@ SITUATIONS = {
     4: "search range similar, same mean path",
 }
 EPISODE_KEY = ("env_id", "config_hash", "map_seed", "run")
+#: The result columns a report reads (a full sweep has millions of rows: read no more).
+REPORT_COLUMNS = [
+    "method",
+    *EPISODE_KEY,
+    "reached",
+    "path_ratio",
+    "steps",
+    "decision_ms",
+    "success",
+    "makespan",
+    "search_range",
+    "mean_path_length",
+    "episode_bypasses",
+    "episode_collisions_wall",
+    "episode_collisions_obstacle",
+    "episode_collisions_robot",
+    "map_static_cells",
+]
 
 
 @dataclass(frozen=True)
@@ -66,17 +85,28 @@ class Estimate:
 
 
 def episode_table(rows: pa.Table) -> dict[str, np.ndarray]:
-    """One entry per (env, config, method, map seed, run): the episode columns as arrays."""
-    columns = rows.column_names
-    keys = list(zip(*(rows[c].to_pylist() for c in ("method", *EPISODE_KEY)), strict=True))
-    first: dict[tuple, int] = {}
-    for i, key in enumerate(keys):
-        first.setdefault(key, i)
-    index = np.fromiter(first.values(), dtype=np.int64, count=len(first))
-    return {c: np.asarray(rows[c].take(pa.array(index)).to_pylist(), dtype=object) for c in columns}
+    """One entry per (env, config, method, map seed, run): the episode columns as arrays
+    (numbers as float arrays with NaN for missing values, text as object arrays)."""
+    keys = ["method", *EPISODE_KEY]
+    indexed = rows.append_column("_row", pa.array(np.arange(rows.num_rows, dtype=np.int64)))
+    first = indexed.group_by(keys, use_threads=False).aggregate([("_row", "min")])
+    index = np.sort(first["_row_min"].to_numpy())
+    picked = rows.take(pa.array(index))
+    return {c: _array(picked[c]) for c in picked.column_names}
+
+
+def _array(column: pa.ChunkedArray) -> np.ndarray:
+    kind = column.type
+    if pa.types.is_integer(kind) or pa.types.is_floating(kind) or pa.types.is_boolean(kind):
+        return np.asarray(column.cast(pa.float64()).to_numpy(zero_copy_only=False), dtype=float)
+    if pa.types.is_null(kind):
+        return np.full(len(column), np.nan)
+    return np.asarray(column.to_numpy(zero_copy_only=False), dtype=object)
 
 
 def _numeric(values: np.ndarray) -> np.ndarray:
+    if values.dtype != object:
+        return values.astype(float)
     return np.array([math.nan if v is None else v for v in values], dtype=float)
 
 
@@ -161,19 +191,20 @@ def method_table(
     """Per method on one env: episodes, success, robots home, path ratio (arrived), makespan,
     search range, collisions per episode by kind, decision time per robot-step."""
     on_env = (episodes["env_id"] == env_id) & (episodes["config_hash"] == config_hash)
-    robot_env = np.asarray(rows["env_id"].to_pylist(), dtype=object) == env_id
-    robot_hash = np.asarray(rows["config_hash"].to_pylist(), dtype=object) == config_hash
-    robot_method = np.asarray(rows["method"].to_pylist(), dtype=object)
-    reached = np.asarray(rows["reached"].to_pylist(), dtype=float)
-    ratio = _numeric(np.asarray(rows["path_ratio"].to_pylist(), dtype=object))
-    steps = np.asarray(rows["steps"].to_pylist(), dtype=float)
-    decision = np.asarray(rows["decision_ms"].to_pylist(), dtype=float)
+    # Robot rows of this env and config, filtered in Arrow (a full sweep has millions).
+    mask = pc.and_(pc.equal(rows["env_id"], env_id), pc.equal(rows["config_hash"], config_hash))
+    robots = rows.select(["method", "reached", "path_ratio", "steps", "decision_ms"]).filter(mask)
+    robot_method = _array(robots["method"])
+    reached = _array(robots["reached"])
+    ratio = _array(robots["path_ratio"])
+    steps = _array(robots["steps"])
+    decision = _array(robots["decision_ms"])
     table = {}
     for method in order or dict.fromkeys(episodes["method"][on_env]):
         if not (on_env & (episodes["method"] == method)).any():
             continue
         e = on_env & (episodes["method"] == method)
-        r = robot_env & robot_hash & (robot_method == method)
+        r = robot_method == method
         table[method] = {
             "episodes": int(e.sum()),
             "success": Estimate.of(_numeric(episodes["success"][e])),
@@ -197,11 +228,22 @@ def _md_table(header: list[str], rows: list[list[str]]) -> list[str]:
     return lines
 
 
+def wilson(successes: float, n: int, z: float = 1.96) -> tuple[float, float]:
+    """The Wilson score interval of a rate (stays inside [0, 1], sensible at 0% and 100%)."""
+    if n == 0:
+        return math.nan, math.nan
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return centre - half, centre + half
+
+
 def _pct(e: Estimate) -> str:
+    """A rate with its 95% Wilson interval: ``87.8% [86.4, 89.1]``."""
     if math.isnan(e.mean):
         return "-"
-    half = "" if math.isnan(e.half) else f" ± {100 * e.half:.1f}"
-    return f"{100 * e.mean:.1f}{half}%"
+    low, high = wilson(e.mean * e.n, e.n)
+    return f"{100 * e.mean:.1f}% [{100 * low:.1f}, {100 * high:.1f}]"
 
 
 def write_report(out: str | Path) -> Path:
@@ -211,7 +253,7 @@ def write_report(out: str | Path) -> Path:
         FileNotFoundError: if ``out`` holds no sweep.
     """
     out = Path(out)
-    rows, manifest = read_results(out)
+    rows, manifest = read_results(out, columns=REPORT_COLUMNS)
     lines = _header(manifest, out)
     figures: list[Path] = []
     if rows.num_rows == 0:
@@ -278,8 +320,10 @@ def _header(manifest: dict[str, Any], out: Path) -> list[str]:
         ),
         f"- mrpp-bench {manifest['version']}, git commit {manifest['git_commit']}"
         + (" (with local changes)" if manifest.get("git_dirty") else ""),
-        "- Intervals: mean ± 1.96 standard errors. Path ratio and mean path over robots that "
-        "reached their goal.",
+        "- Intervals (95%): rates with the Wilson score interval, means ± 1.96 standard "
+        "errors. Robot rows are taken as independent (the robots of an episode and the runs "
+        "of a map are not quite), so robot-level intervals are somewhat narrow. Path ratio "
+        "and mean path are over robots that reached their goal.",
     ]
 
 
@@ -337,7 +381,12 @@ def _static_section(tables: dict[int, dict[str, Any]], planner: str, learned: st
             for s, t in tables.items()
         ],
     )
-    lines += ["", f"**Table 2: mean robot path** in steps (`{planner}` / `{learned}`)", ""]
+    lines += [
+        "",
+        f"**Table 2: mean robot path** in moves, waits excluded, over robots home "
+        f"(`{planner}` / `{learned}`)",
+        "",
+    ]
     lines += _md_table(
         ["situation", planner, learned, "the study's (A* / learned)"],
         [
@@ -372,7 +421,9 @@ def _dynamic_section(tables: dict[str, Any], planner: str, learned: str) -> list
     lines = [
         "",
         f"**Table 4: search range at bypasses** (`{planner}` / `{learned}`): paired episodes in "
-        f"which `{planner}` bypassed a moving obstacle once, and twice or more",
+        f"which `{planner}`'s robots changed course (its `bypasses`: a new path that differs "
+        "from the rest of the old one, around a moving obstacle or, in a recovery, a robot; "
+        "summed over the robots) once, and twice or more",
         "",
     ]
     names = {1: "first bypass (1)", 2: "second bypass (2+)"}

@@ -235,6 +235,12 @@ class _Reader:
         return value
 
 
+def _tuples(value: Any) -> Any:
+    if isinstance(value, list):
+        return tuple(_tuples(v) for v in value)
+    return value
+
+
 def load_experiment(path: str | Path) -> Experiment:
     """Read and check an experiment file (the fields are in this module's docstring).
 
@@ -281,7 +287,9 @@ def load_experiment(path: str | Path) -> Experiment:
                 "overrides",
                 k,
             )
-        envs.append(EnvEntry(env_id, tuple(sorted(overrides.items()))))
+        # TOML arrays are lists; configs take tuples (num_moving = [1, 4] means (1, 4)).
+        frozen = {key: _tuples(value) for key, value in overrides.items()}
+        envs.append(EnvEntry(env_id, tuple(sorted(frozen.items()))))
     if len({(e.id, e.overrides) for e in envs}) != len(envs):
         r.fail("envs", "the same env and overrides are listed twice; drop one", None, "envs")
 

@@ -26,7 +26,7 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -184,6 +184,19 @@ def check_experiment(experiment: Experiment) -> dict[str, Any]:
                 "config_hash": config.config_hash(),
             }
         )
+    hashes = [info["config_hash"] for info in envs_info]
+    for k, config_hash in enumerate(hashes):
+        if config_hash in hashes[:k]:
+            first = hashes.index(config_hash)
+            raise _file_error(
+                experiment,
+                f"envs[{k}]",
+                "envs",
+                "id",
+                k,
+                f"resolves to the same config as envs[{first}] (config hash {config_hash}): "
+                "their rows could not be told apart; drop one",
+            )
     methods_info = {}
     for label, spec in experiment.methods:
         absolute = _absolute_spec(spec, experiment)
@@ -312,7 +325,9 @@ def _lockstep(chunk: Chunk, policy: Any) -> list[tuple[EpisodeResult, int, int, 
         still = []
         for slot, action, n in zip(active, actions, live, strict=True):
             # The forward pass's time, shared equally among every robot it decided for.
-            slot.play.step(name, action, elapsed * n / total)
+            searched = getattr(slot.policy, "searched", None)
+            searched = searched if isinstance(searched, Mapping) else None
+            slot.play.step(name, action, elapsed * n / total, searched)
             if slot.env.agents:
                 still.append(slot)
                 continue
@@ -399,7 +414,13 @@ def _start_manifest(
     }
 
 
-def _check_resumable(out: Path, manifest: dict[str, Any], experiment: Experiment, size: str):
+def _check_resumable(
+    out: Path,
+    manifest: dict[str, Any],
+    experiment: Experiment,
+    size: str,
+    checked: dict[str, Any],
+) -> None:
     if manifest.get("fingerprint") != experiment.fingerprint():
         old = manifest.get("experiment", {})
         new = json.loads(json.dumps(experiment.as_dict(), default=repr))  # as the manifest has it
@@ -416,6 +437,27 @@ def _check_resumable(out: Path, manifest: dict[str, Any], experiment: Experiment
             f"{out} holds the {manifest.get('size')!r} size of this experiment; resume with "
             f"--size {manifest.get('size')}, or pick another --out for {size!r}"
         )
+    chosen = experiment.size(size)
+    if (manifest.get("maps"), manifest.get("runs")) != (chosen.maps, chosen.runs):
+        raise ExperimentError(
+            f"{out} holds {manifest.get('maps')} maps x {manifest.get('runs')} runs, but "
+            f"[sizes.{size}] now says maps = {chosen.maps}, runs = {chosen.runs}; a changed "
+            "size is a new sweep: pick another --out (or restore the size to finish this one)"
+        )
+    old_envs = [(e["id"], e["config_hash"]) for e in manifest.get("envs", [])]
+    new_envs = [(e["id"], e["config_hash"]) for e in checked["envs"]]
+    if old_envs != new_envs:
+        raise ExperimentError(
+            f"{out} was played with other env configs ({old_envs}); this package resolves "
+            f"them to {new_envs}. Rows of both would mix: pick another --out"
+        )
+    for label, info in checked["methods"].items():
+        before = manifest.get("methods", {}).get(label, {}).get("checkpoint_sha256")
+        if before != info.get("checkpoint_sha256"):
+            raise ExperimentError(
+                f"{out} was played with another checkpoint for method {label!r} (its SHA-256 "
+                "changed since): pick another --out, or restore that checkpoint to finish"
+            )
 
 
 def _verified_done(out: Path, chunks: list[Chunk], manifest: dict[str, Any]) -> set[str]:
@@ -502,12 +544,13 @@ def sweep(
                 "pick another --out"
             )
         manifest = read_manifest(out)
-        _check_resumable(out, manifest, experiment, size)
+        checked = check_experiment(experiment)
+        _check_resumable(out, manifest, experiment, size, checked)
     elif out.exists() and any(out.iterdir()):
         raise ExperimentError(f"{out} is not empty and holds no sweep; pick another --out")
     else:
         manifest = None
-    checked = check_experiment(experiment)
+        checked = check_experiment(experiment)
     if manifest is None:
         manifest = _start_manifest(out, experiment, size, checked, chunks)
         _write_json(manifest_path, manifest)
@@ -603,8 +646,8 @@ def _run_pool(todo: list[Chunk], workers: int, finished: Callable[[Chunk, pa.Tab
             for future in as_completed(futures):
                 finished(futures[future], future.result())
         except BaseException:
-            for future in futures:
-                future.cancel()
+            # Ctrl-C or a failed chunk: drop what is queued, do not wait for running chunks.
+            pool.shutdown(wait=False, cancel_futures=True)
             raise
 
 
@@ -641,20 +684,27 @@ def _run_ray(
 # -- reading -------------------------------------------------------------------------------------
 
 
-def read_results(out: str | Path) -> tuple[pa.Table, dict[str, Any]]:
-    """Every finished chunk of a results folder as one table, and the manifest.
+def read_results(
+    out: str | Path, columns: list[str] | None = None
+) -> tuple[pa.Table, dict[str, Any]]:
+    """Every finished chunk of a results folder as one table, and the manifest (its
+    ``chunks`` narrowed to the files read).
 
     Files that are not listed in the manifest, or whose hash differs from it, are not read.
+    ``columns`` reads only those (a full sweep has millions of rows).
     """
     out = Path(out)
     manifest = read_manifest(out)
     tables = []
+    verified = {}
     for key in sorted(manifest["chunks"]):
         entry = manifest["chunks"][key]
         path = out / entry["file"]
         if not path.is_file() or _sha256(path) != entry["sha256"]:
             continue
-        tables.append(pq.read_table(path).replace_schema_metadata(None))
+        verified[key] = entry
+        tables.append(pq.read_table(path, columns=columns).replace_schema_metadata(None))
+    manifest = manifest | {"chunks": verified}  # what was read: the report counts these
     if not tables:
         return pa.table({}), manifest
     return pa.concat_tables(tables, promote_options="default"), manifest

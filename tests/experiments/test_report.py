@@ -482,3 +482,22 @@ def test_the_report_command(static_sweep, tmp_path, capsys):
     assert "holds no sweep results" in capsys.readouterr().err
     with pytest.raises(FileNotFoundError):
         write_report(tmp_path / "nothing")
+
+
+def test_wilson_interval_matches_its_formula_and_stays_in_bounds():
+    from mrpp_bench.experiments.report import wilson
+
+    low, high = wilson(0, 20)
+    assert low == pytest.approx(0.0, abs=1e-12) and high == pytest.approx(0.1611, abs=1e-4)
+    low, high = wilson(20, 20)
+    assert high == pytest.approx(1.0, abs=1e-12) and low == pytest.approx(0.8389, abs=1e-4)
+    low, high = wilson(45, 100)
+    assert (low, high) == pytest.approx((0.3561, 0.5475), abs=1e-4)
+
+
+def test_the_report_counts_only_the_chunk_files_it_could_read(static_sweep, tmp_path):
+    out = _copy(static_sweep, tmp_path)
+    first = sorted((out / "chunks").glob("*.parquet"))[0]
+    first.unlink()
+    text = write_report(out).read_text()
+    assert "PARTIAL" in text

@@ -638,3 +638,50 @@ def test_exploration_changes_the_dqn_episodes(tmp_path):
     assert sorted(dqn_paths(greedy)) != sorted(dqn_paths(noisy))
     astar = [canonical(t.filter(pc.equal(t["method"], "astar"))) for t in (greedy, noisy)]
     assert astar[0] == astar[1]  # the planner's episodes do not depend on the other methods
+
+
+def test_resume_refuses_a_size_whose_maps_or_runs_changed(tmp_path):
+    out = tmp_path / "out"
+    run(planners(tmp_path), out)
+    changed = tmp_path / "changed"
+    changed.mkdir()
+    text = PLANNERS.format(base_seed=5, chunk_episodes=2).replace("runs = 2", "runs = 3", 1)
+    experiment = load_experiment(write(changed, text, "planners.toml"))
+    with pytest.raises(ExperimentError, match=r"holds 3 maps x 2 runs.*runs = 3.*another --out"):
+        run(experiment, out, resume=True)
+
+
+def test_resume_refuses_a_changed_checkpoint(tmp_path):
+    checkpoint = tmp_path / "mine.pt"
+    shutil.copy(STATIC_CHECKPOINT, checkpoint)
+    text = STATIC.format(checkpoint=checkpoint, option="", chunk_episodes=6)
+    path = write(tmp_path, text.replace("maps = 3", "maps = 1"), "static.toml")
+    out = tmp_path / "out"
+    run(load_experiment(path), out)
+    with checkpoint.open("ab") as f:
+        f.write(b"\0")  # another file (torch reads past trailing bytes)
+    with pytest.raises(ExperimentError, match=r"another checkpoint for method 'dqn'"):
+        run(load_experiment(path), out, resume=True)
+
+
+def test_two_envs_that_resolve_to_one_config_are_refused(tmp_path):
+    text = PLANNERS.format(base_seed=5, chunk_episodes=2).replace(
+        'id = "mrpp/Moving-16x16-4r-v0"\noverrides = { max_steps = 40 }',
+        'id = "mrpp/Random-16x16-4r-v0"\noverrides = { num_robots = 4 }',
+    )
+    assert "num_robots = 4" in text
+    with pytest.raises(
+        ExperimentError, match=r"envs\[1\]: resolves to the same config as envs\[0\]"
+    ):
+        run(load_experiment(write(tmp_path, text)), tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def test_toml_arrays_in_overrides_are_tuples(tmp_path):
+    text = PLANNERS.format(base_seed=5, chunk_episodes=2).replace(
+        "overrides = { max_steps = 40 }", "overrides = { max_steps = 40, num_moving = [1, 2] }"
+    )
+    experiment = load_experiment(write(tmp_path, text))
+    assert dict(experiment.envs[1].overrides)["num_moving"] == (1, 2)
+    outcome = run(experiment, tmp_path / "out")
+    assert outcome.chunks_run == outcome.chunks_total

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
 #: Action term of the study's Algorithm 1, indexed by relative action
@@ -40,13 +43,38 @@ def compute_rewards(
     """
     if kind == "sparse":
         return np.where(reached, SPARSE_GOAL, 0.0)
-    before = np.hypot(*(prev_positions - goals).T)
-    after = np.hypot(*(positions - goals).T)
-    reward = np.where(before > after, PAPER_PROGRESS, -PAPER_PROGRESS)
-    reward = reward + PAPER_ACTION_TERM[relative_actions]
-    if kind == "paper_astar":
-        goal_reward = PAPER_GOAL * np.minimum(1.0, optimal_lengths / np.maximum(steps, 1))
-    else:
-        goal_reward = np.full(len(reward), PAPER_GOAL)
-    reward = np.where(reached, goal_reward, reward)
-    return np.where(collided, PAPER_COLLISION, reward)
+    return _paper_rewards(
+        np.asarray(prev_positions, dtype=np.int64),
+        np.asarray(positions, dtype=np.int64),
+        np.asarray(goals, dtype=np.int64),
+        np.asarray(relative_actions, dtype=np.int64),
+        np.asarray(collided, dtype=np.bool_),
+        np.asarray(reached, dtype=np.bool_),
+        np.asarray(steps, dtype=np.int64),
+        np.asarray(optimal_lengths, dtype=np.int64),
+        kind == "paper_astar",
+    )
+
+
+_ACTION_TERM = PAPER_ACTION_TERM.copy()  # the compiled kernel freezes this copy
+
+
+@numba.njit(cache=True, nogil=True)
+def _paper_rewards(prev, positions, goals, relative, collided, reached, steps, optimal, astar):
+    # Compiled (called every step); the same float64 operations, in the same order, as the
+    # rule: progress +-0.2, plus the action term; then arrival, then collision override.
+    n = prev.shape[0]
+    out = np.empty(n, dtype=np.float64)
+    for i in range(n):
+        before = math.hypot(float(prev[i, 0] - goals[i, 0]), float(prev[i, 1] - goals[i, 1]))
+        after = math.hypot(
+            float(positions[i, 0] - goals[i, 0]), float(positions[i, 1] - goals[i, 1])
+        )
+        reward = PAPER_PROGRESS if before > after else -PAPER_PROGRESS
+        reward = reward + _ACTION_TERM[relative[i]]
+        if reached[i]:
+            reward = PAPER_GOAL * min(1.0, optimal[i] / max(steps[i], 1)) if astar else PAPER_GOAL
+        if collided[i]:
+            reward = PAPER_COLLISION
+        out[i] = reward
+    return out

@@ -34,6 +34,8 @@ STAY = -1
 TURN_LEFT = np.array([2, 3, 1, 0], dtype=np.int64)
 TURN_RIGHT = np.array([3, 2, 0, 1], dtype=np.int64)
 TURN_BACK = np.array([1, 0, 3, 2], dtype=np.int64)
+# Copies the compiled kernels freeze (numba reads module arrays as constants).
+_TURN_LEFT, _TURN_RIGHT, _TURN_BACK = TURN_LEFT.copy(), TURN_RIGHT.copy(), TURN_BACK.copy()
 
 #: Collision kinds, indexed by the codes in ``StepOutcome.collision`` and ``info["collided"]``.
 COLLISION_KINDS: tuple[str | None, ...] = (None, "wall", "obstacle", "robot")
@@ -54,16 +56,30 @@ def initial_headings(starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
 
 def relative_to_direction(actions: np.ndarray, headings: np.ndarray) -> np.ndarray:
     """Relative actions (0 forward, 1 left, 2 right, 3 back, 4 wait) to directions or ``STAY``."""
-    out = np.where(
-        actions == 0,
-        headings,
-        np.where(
-            actions == 1,
-            TURN_LEFT[headings],
-            np.where(actions == 2, TURN_RIGHT[headings], TURN_BACK[headings]),
-        ),
+    actions, headings = np.broadcast_arrays(
+        np.asarray(actions, dtype=np.int64), np.asarray(headings, dtype=np.int64)
     )
-    return np.where(actions == 4, STAY, out)
+    flat = _relative_to_direction(actions.ravel(), headings.ravel())
+    return flat.reshape(actions.shape)
+
+
+@numba.njit(cache=True, nogil=True)
+def _relative_to_direction(actions: np.ndarray, headings: np.ndarray) -> np.ndarray:
+    # Compiled: called every step, where numpy's where-chains cost more than the world step.
+    out = np.empty(actions.shape[0], dtype=np.int64)
+    for i in range(actions.shape[0]):
+        a, h = actions[i], headings[i]
+        if a == 4:
+            out[i] = STAY
+        elif a == 0:
+            out[i] = h
+        elif a == 1:
+            out[i] = _TURN_LEFT[h]
+        elif a == 2:
+            out[i] = _TURN_RIGHT[h]
+        else:
+            out[i] = _TURN_BACK[h]
+    return out
 
 
 def direction_to_relative(directions: np.ndarray, headings: np.ndarray) -> np.ndarray:

@@ -469,8 +469,12 @@ def _figures(
 
     slug = f"e{k:02d}-{env_id.replace('/', '_')}"
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
-    for side, method in (("planner", planner), ("learned", learned)):
-        axes[0].hist(pairs[f"{side}_search_range"], bins=40, alpha=0.6, label=f"{method}")
+    ranges = [pairs[f"{side}_search_range"] for side in ("planner", "learned")]
+    both = np.concatenate(ranges)
+    bins = np.histogram_bin_edges(both, bins=40) if len(both) else 40  # one set of bins
+    for values, method in zip(ranges, (planner, learned), strict=True):
+        axes[0].hist(values, bins=bins, alpha=0.6, label=method)
+
     axes[0].set_xlabel("search range (cells)")
     axes[0].set_ylabel("episodes")
     axes[0].legend()

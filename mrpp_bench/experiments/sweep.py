@@ -52,8 +52,6 @@ from mrpp_bench.experiments.spec import Experiment, ExperimentError, _line_of
 
 #: Episodes a learned policy plays at once (one forward pass for all their live robots).
 LOCKSTEP_EPISODES = 64
-#: Chunks a pool worker plays before it is replaced by a fresh process.
-CHUNKS_PER_WORKER = 20
 MANIFEST = "manifest.json"
 CHUNK_DIR = "chunks"
 BACKENDS = ("local", "ray")
@@ -640,14 +638,8 @@ def _progress(chunks: list[Chunk], todo: list[Chunk], show: bool):
 def _run_pool(todo: list[Chunk], workers: int, finished: Callable[[Chunk, pa.Table], None]):
     # spawn, not fork: numba and torch hold threads a fork would copy half-made.
     context = multiprocessing.get_context("spawn")
-    # Fresh workers every CHUNKS_PER_WORKER chunks: long-lived ones were seen to slow to
-    # about half speed after 20-30 minutes of chunks (cause not found; a restart cured it).
     with ProcessPoolExecutor(
-        workers,
-        mp_context=context,
-        initializer=_init_worker,
-        initargs=(os.getpid(),),
-        max_tasks_per_child=CHUNKS_PER_WORKER,
+        workers, mp_context=context, initializer=_init_worker, initargs=(os.getpid(),)
     ) as pool:
         futures = {pool.submit(run_chunk, chunk): chunk for chunk in todo}
         try:

@@ -337,7 +337,7 @@ def test_a_cold_numba_cache_is_announced_once(tmp_path, monkeypatch, capsys):
     # One module cached is not enough: every kernel module needs its index.
     index("core", "search")
     assert cli.cold_cache()
-    for module in ("observation", "world"):
+    for module in ("observation", "rewards", "world"):
         index("core", module)
     # The env's kernels are cached: methods other than D* Lite compile nothing more...
     assert not cli.cold_cache([make_policy("astar")])
@@ -348,6 +348,7 @@ def test_a_cold_numba_cache_is_announced_once(tmp_path, monkeypatch, capsys):
     assert {p.stem for p in cli._kernel_modules()} == {
         "search",
         "observation",
+        "rewards",
         "world",
         "dstar_lite",
     }

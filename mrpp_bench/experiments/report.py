@@ -467,6 +467,8 @@ def _figures(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from mrpp_bench.recording.figures import save_figure
+
     slug = f"e{k:02d}-{env_id.replace('/', '_')}"
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
     ranges = [pairs[f"{side}_search_range"] for side in ("planner", "learned")]
@@ -498,10 +500,8 @@ def _figures(
     axes[1].set_xticks(x, [name for name, _ in groups])
     axes[1].set_ylabel("mean search range (95% interval)")
     axes[1].legend()
-    fig.suptitle(env_id)
-    fig.tight_layout()
     path = out / "figures" / f"{slug}-search-range.png"
-    _save(fig, path)
+    save_figure(fig, path, env_id)
     return [path]
 
 
@@ -510,6 +510,8 @@ def _success_figure(out: Path, manifest: dict[str, Any], rows: pa.Table, episode
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from mrpp_bench.recording.figures import save_figure
 
     envs = manifest["envs"]
     methods = _method_order(manifest)
@@ -533,16 +535,6 @@ def _success_figure(out: Path, manifest: dict[str, Any], rows: pa.Table, episode
     ax.set_ylabel("robots home (%)")
     ax.set_ylim(0, 105)
     ax.legend(fontsize=8)
-    fig.tight_layout()
     path = out / "figures" / "robots-home.png"
-    _save(fig, path)
+    save_figure(fig, path, None)
     return path
-
-
-def _save(fig: Any, path: Path) -> None:
-    import matplotlib.pyplot as plt
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
-    plt.close(fig)

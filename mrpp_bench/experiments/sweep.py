@@ -724,6 +724,7 @@ def write_recordings(experiment: Experiment, size: str, out: Path) -> list[Path]
         (experiment.base_seed + m, run) for m in range(chosen.maps) for run in range(chosen.runs)
     ][: experiment.record_episodes]
     written = []
+    methods = None  # loaded once, when the first recording is missing
     for k, entry in enumerate(experiment.envs):
         for map_seed, run in keys:
             slug = entry.id.replace("/", "_")
@@ -731,10 +732,11 @@ def write_recordings(experiment: Experiment, size: str, out: Path) -> list[Path]
             written.append(path)
             if path.exists():
                 continue
-            methods = {
-                label: load_method(_absolute_spec(spec, experiment))
-                for label, spec in experiment.methods
-            }
+            if methods is None:
+                methods = {
+                    label: load_method(_absolute_spec(spec, experiment))
+                    for label, spec in experiment.methods
+                }
             obstacles, results = run_methods(
                 entry.id,
                 run,

@@ -78,9 +78,11 @@ def draw_figure(
     return Path(path)
 
 
-def _save(fig: plt.Figure, path: str | Path, title: str, dpi: int) -> Path:
-    """Title, lay out and write ``fig`` as a PNG atomically, then free it."""
-    fig.suptitle(title)
+def save_figure(fig: plt.Figure, path: str | Path, title: str | None, dpi: int = 110) -> Path:
+    """Title (unless None), lay out and write ``fig`` as a PNG atomically, then free it."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    if title is not None:
+        fig.suptitle(title)
     fig.tight_layout()
     with atomic_output(path) as tmp:
         fig.savefig(tmp, dpi=dpi, format="png")
@@ -146,7 +148,7 @@ def draw_learning_curves(path: str | Path, run_dir: str | Path, title: str, dpi:
     axes[2].set_ylabel("goal rate per epoch")
     axes[2].set_ylim(0, 1)
     axes[2].legend(loc="lower right", fontsize=8)
-    return _save(fig, path, title, dpi)
+    return save_figure(fig, path, title, dpi)
 
 
 def draw_curve_comparison(
@@ -215,4 +217,4 @@ def draw_curve_comparison(
         ax.legend(fontsize=8)
     axes[1].set_ylim(0, 1)
     axes[2].set_ylim(0, 1)
-    return _save(fig, path, title, dpi)
+    return save_figure(fig, path, title, dpi)

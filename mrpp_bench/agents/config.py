@@ -54,7 +54,12 @@ class TrainSettings:
         buffer_frames: Replay capacity in frames (observations stored as uint8).
         learning_starts: Frames collected before the first update.
         gamma: Discount.
-        lr: Learning rate.
+        lr: Learning rate (at the start, when it decays).
+        lr_decay_frames: Frames of learning (counted from ``learning_starts``) over which the
+            learning rate falls linearly from ``lr`` to ``lr_end``
+            (``torch.optim.lr_scheduler.LinearLR``, stepped after each batch's updates); 0
+            keeps ``lr`` throughout.
+        lr_end: The learning rate after the decay (only with ``lr_decay_frames > 0``).
         optimizer: ``rmsprop`` or ``adam``.
         loss: ``l2`` (squared, the study) or ``smooth_l1`` (Huber).
         double_dqn: Double DQN targets.
@@ -83,6 +88,8 @@ class TrainSettings:
     learning_starts: int = 2_000
     gamma: float = 0.99
     lr: float = 1e-3
+    lr_decay_frames: int = 0
+    lr_end: float = 0.0
     optimizer: str = "adam"
     loss: str = "smooth_l1"
     double_dqn: bool = True
@@ -239,7 +246,7 @@ def _validate(train: TrainSettings, where: str) -> None:
     for name in positive:
         if getattr(train, name) < 1:
             raise TrainConfigError(f"{where}: {name} must be >= 1, got {getattr(train, name)}")
-    for name in ("updates_per_batch", "learning_starts", "seed", "eval_seed"):
+    for name in ("updates_per_batch", "learning_starts", "seed", "eval_seed", "lr_decay_frames"):
         if getattr(train, name) < 0:
             raise TrainConfigError(f"{where}: {name} must be >= 0, got {getattr(train, name)}")
     if train.frames_per_batch % train.num_worlds:
@@ -256,6 +263,16 @@ def _validate(train: TrainSettings, where: str) -> None:
         raise TrainConfigError(f"{where}: gamma must be in (0, 1], got {train.gamma}")
     if train.lr <= 0:
         raise TrainConfigError(f"{where}: lr must be > 0, got {train.lr}")
+    if train.lr_decay_frames and not 0.0 < train.lr_end <= train.lr:
+        raise TrainConfigError(
+            f"{where}: lr_end must be in (0, lr={train.lr}] when lr_decay_frames > 0, got "
+            f"{train.lr_end}"
+        )
+    if train.lr_end and not train.lr_decay_frames:
+        raise TrainConfigError(
+            f"{where}: lr_end={train.lr_end} needs lr_decay_frames > 0 (the frames over which "
+            "the learning rate falls to it)"
+        )
     for name in ("eps_start", "eps_end", "eval_epsilon"):
         if not 0.0 <= getattr(train, name) <= 1.0:
             raise TrainConfigError(f"{where}: {name} must be in [0, 1], got {getattr(train, name)}")

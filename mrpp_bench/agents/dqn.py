@@ -122,6 +122,7 @@ class Learner:
     loss: DQNLoss
     target: HardUpdate
     optimiser: torch.optim.Optimizer
+    schedule: torch.optim.lr_scheduler.LRScheduler | None  # stepped after a batch's updates
 
 
 def make_learner(config: TrainConfig, env: EnvBase, signature: EnvSignature) -> Learner:
@@ -170,7 +171,15 @@ def make_learner(config: TrainConfig, env: EnvBase, signature: EnvSignature) -> 
         optimiser = torch.optim.RMSprop(params, lr=train.lr)
     else:
         optimiser = torch.optim.Adam(params, lr=train.lr)
-    return Learner(qnet, actor, greedy, explore, loss, target, optimiser)
+    schedule = None
+    if train.lr_decay_frames:
+        schedule = torch.optim.lr_scheduler.LinearLR(
+            optimiser,
+            start_factor=1.0,
+            end_factor=train.lr_end / train.lr,
+            total_iters=max(train.lr_decay_frames // train.frames_per_batch, 1),
+        )
+    return Learner(qnet, actor, greedy, explore, loss, target, optimiser, schedule)
 
 
 def world_seed_base(config: TrainConfig, segment: int) -> int:
@@ -339,6 +348,8 @@ def train(
             )
         loss.load_state_dict(state["loss"])
         optimiser.load_state_dict(state["optimiser"])
+        if learner.schedule is not None:
+            learner.schedule.load_state_dict(state["schedule"])
         greedy.load_state_dict(state["greedy"])
         learner.target.counter = state["target_counter"]
         buffer.load_state_dict(state["buffer"])
@@ -383,6 +394,8 @@ def train(
                     optimiser.step()
                     learner.target.step()
                     updates += 1
+                if learner.schedule is not None:
+                    learner.schedule.step()
                 collector.update_policy_weights_()
             greedy.step(flat.numel())
             if on_progress is not None:
@@ -414,6 +427,7 @@ def train(
             "config": config.to_json(),
             "loss": loss.state_dict(),
             "optimiser": optimiser.state_dict(),
+            "schedule": None if learner.schedule is None else learner.schedule.state_dict(),
             "greedy": greedy.state_dict(),
             "target_counter": learner.target.counter,  # updates since the last hard copy
             "buffer": buffer.state_dict(),

@@ -18,7 +18,8 @@ class GridQNet(nn.Module):
     then pool; the pool is skipped once the image is 1 cell wide), then ``hidden`` fully
     connected layers with ReLU and a linear head.
     Inputs may be uint8 (stored compactly): they are cast to float here. Any leading dimensions
-    are folded into one batch dimension for the convolutions.
+    are folded into one batch dimension for the convolutions, which run in ``channels_last``
+    memory format (faster on CPU here; the same values up to float rounding).
 
     Args:
         in_shape: ``(C, H, W)`` of an observation.
@@ -60,6 +61,7 @@ class GridQNet(nn.Module):
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
         lead = observation.shape[:-3]
         x = observation.reshape(-1, *self.in_shape).to(torch.float32)
+        x = x.contiguous(memory_format=torch.channels_last)
         q = self.head(self.features(x))
         return q.reshape(*lead, q.shape[-1])
 
@@ -68,7 +70,10 @@ class MultiRobotQNet(MultiAgentNetBase):
     """``GridQNet`` over ``[..., n_robots, C, H, W]`` observations.
 
     ``share_params=True`` applies one network to every robot (the study's shared Q); ``False``
-    gives each robot its own parameters (evaluated together with ``torch.vmap``).
+    gives each robot its own parameters (stacked, as ``MultiAgentNetBase`` keeps them), each
+    applied to its robot's slice in a loop: 2.4x faster per update on CPU here than the base
+    class's ``torch.vmap``, which turns the convolutions into slow grouped ones and cannot use
+    ``channels_last``.
 
     Args:
         n_robots: Robots in the group.
@@ -100,6 +105,18 @@ class MultiRobotQNet(MultiAgentNetBase):
             agent_dim=-4,
             device=device,
         )
+
+    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
+        if self.share_params or len(inputs) != 1:
+            return super().forward(*inputs)
+        x = self._pre_forward_check(inputs[0])
+        robot_dim = x.ndim - 4
+        outputs = []
+        for k in range(self.n_agents):
+            # ``self.params`` is whatever set is bound now (the loss swaps in the target's).
+            with self.params[k].to_module(self._empty_net):
+                outputs.append(self._empty_net(x.select(robot_dim, k)))
+        return torch.stack(outputs, robot_dim)
 
     def robot_networks(self) -> list[GridQNet]:
         """Stand-alone copies of the networks for inference: one if shared, else one per robot

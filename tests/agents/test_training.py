@@ -72,6 +72,25 @@ def test_resume_after_an_interruption_gives_the_same_weights(trained, tmp_path):
     assert (first / "episodes.csv").read_text() == (out / "episodes.csv").read_text()
 
 
+def test_learning_rate_decays_to_its_end_and_resumes_exactly(tmp_path):
+    config = load_train_config(TINY).replace_train(
+        total_frames=1280, eval_every=640, eval_episodes=4, lr_decay_frames=960, lr_end=2e-4
+    )
+    whole, part = tmp_path / "whole", tmp_path / "part"
+    train(config, whole)
+    train(config.replace_train(total_frames=640), part)
+    state = torch.load(part / "resume.pt", weights_only=True)
+    # Learning from frame 256: 13 of the decay's 30 batches (of 32 frames) done by frame 640.
+    assert state["optimiser"]["param_groups"][0]["lr"] == pytest.approx(1e-3 - 13 / 30 * 8e-4)
+    train(config, part, resume=True)
+    state = torch.load(part / "resume.pt", weights_only=True)
+    assert state["optimiser"]["param_groups"][0]["lr"] == pytest.approx(2e-4)
+    a = load_checkpoint(whole / CHECKPOINT_FILE).state_dict
+    b = load_checkpoint(part / CHECKPOINT_FILE).state_dict
+    for key in a:
+        assert torch.equal(a[key], b[key]), key
+
+
 def test_bad_training_configs_name_the_field(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('env_id = "mrpp/PaperStatic-v0"\n[train]\nlearning_rate = 0.1\n')
@@ -82,6 +101,12 @@ def test_bad_training_configs_name_the_field(tmp_path):
         load_train_config(bad)
     bad.write_text("[train]\nbatch_size = 0\n")
     with pytest.raises(TrainConfigError, match="batch_size must be >= 1"):
+        load_train_config(bad)
+    bad.write_text("[train]\nlr_end = 1e-4\n")
+    with pytest.raises(TrainConfigError, match=r"lr_end=0\.0001 needs lr_decay_frames"):
+        load_train_config(bad)
+    bad.write_text("[train]\nlr = 1e-3\nlr_decay_frames = 100\nlr_end = 0.01\n")
+    with pytest.raises(TrainConfigError, match=r"lr_end must be in \(0, lr=0.001\]"):
         load_train_config(bad)
     bad.write_text("[network]\nchannels = [8, -1]\n")
     with pytest.raises(TrainConfigError, match="channels"):

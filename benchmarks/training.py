@@ -7,7 +7,9 @@ for (a) ``PettingZooWrapper`` worlds in a ``SerialEnv`` through a ``Collector``,
 (``benchmarks/training_collection.py`` has the details). Training: ``mrpp_bench.agents.dqn.train``
 on the shipped shared config, shortened to ``--frames`` frames, with ``backend = "pettingzoo"``
 or ``"batched"``: robot-transitions and gradient updates per second of collection plus learning
-(evaluation excluded). 16 worlds, one torch thread, both in the same run.
+(evaluation excluded). 16 worlds, one torch thread, both in the same run. Also the forward and
+backward pass of one update for the shared network and the per-robot one, evaluated robot by
+robot (as ``MultiRobotQNet`` does) and with ``torch.vmap`` (as ``MultiAgentNetBase`` does).
 
 Usage:
     python benchmarks/training.py [--frames 4096] [--worlds 16]
@@ -16,8 +18,10 @@ Usage:
 from __future__ import annotations
 
 import argparse
+import statistics
 import sys
 import tempfile
+import time
 import warnings
 from pathlib import Path
 
@@ -52,6 +56,40 @@ def training_rate(
     return result.robot_transitions / result.wall_s, result.updates / result.wall_s
 
 
+def update_ms(share_params: bool, vmap: bool = False, repeats: int = 20) -> float:
+    """Milliseconds of one forward and backward pass of the Q network over a batch of 32
+    frames of 4 robots (what one update of ``DQNLoss`` differentiates)."""
+    from torchrl.modules.models.multiagent import MultiAgentNetBase
+
+    from mrpp_bench.agents.qnet import GridQNet, MultiRobotQNet
+
+    class PlainGridQNet(GridQNet):
+        # The convolutions in the default memory format: vmap cannot query channels_last.
+        def forward(self, observation: torch.Tensor) -> torch.Tensor:
+            lead = observation.shape[:-3]
+            q = self.head(self.features(observation.reshape(-1, *self.in_shape).float()))
+            return q.reshape(*lead, q.shape[-1])
+
+    class VmapQNet(MultiRobotQNet):
+        # TorchRL's own per-robot evaluation (torch.vmap over the stacked parameters).
+        forward = MultiAgentNetBase.forward
+
+        def _build_single_net(self, *, device=None, **kwargs):
+            return PlainGridQNet(self.in_shape, self.num_actions, self.channels, self.hidden)
+
+    cls = VmapQNet if vmap else MultiRobotQNet
+    net = cls(4, share_params, (6, 32, 32), 5, (8, 16, 32), (128,))
+    x = (torch.rand(32, 4, 6, 32, 32, generator=torch.Generator().manual_seed(0)) < 0.2).to(
+        torch.uint8
+    )
+    times = []
+    for _ in range(repeats + 2):
+        start = time.perf_counter()
+        net(x).square().sum().backward()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times[2:]) * 1e3
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=4096, help="frames per training run")
@@ -74,6 +112,14 @@ def main() -> None:
         str(args.worlds),
     ]
     training_collection.main()
+    print()
+    print("one update's forward + backward, 32 frames x 4 robots (median of 20):")
+    for label, share, vmap in (
+        ("shared", True, False),
+        ("per robot, loop over robots (ours)", False, False),
+        ("per robot, torch.vmap (MultiAgentNetBase)", False, True),
+    ):
+        print(f"  {label:<44}{update_ms(share, vmap):>7.1f} ms")
     print()
     print(f"{'training':<12}{'updates/batch':>14}{'robot-transitions/s':>21}{'updates/s':>11}")
     for updates in args.updates_per_batch:

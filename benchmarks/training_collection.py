@@ -12,8 +12,9 @@ included), resets counted in the time, median of ``RUNS`` runs, ``torch.set_num_
 3. ``batched``: ``BatchedGridEnv`` with 16 worlds through the same ``Collector``;
 4. for reference, ``BatchedGridEnv`` alone: ``step_and_maybe_reset`` in a plain loop, random
    actions from one ``torch.randint`` a step (no policy module, nothing stored), to show what the
-   ``Collector`` itself costs (it stores observation and next observation of every row and
-   clones each batch).
+   ``Collector`` itself costs (it stores observation and next observation of every row).
+   Both collectors run with ``return_same_td=True``, as training does (each batch goes into the
+   replay buffer at once), which saves a clone of every batch.
 
 The cases run interleaved (one run of each, three times over) so that a change in the load of
 the machine hits them alike.
@@ -77,6 +78,7 @@ def run_collector(make_env: Callable[[], object], transitions: int, frames_per_b
         frames_per_batch=frames_per_batch,
         total_frames=frames,
         auto_register_policy_transforms=False,
+        return_same_td=True,  # as training uses it: each batch is copied out at once
     )
     live = rows = 0
     start = time.perf_counter()

@@ -374,6 +374,8 @@ def train(
             frames_per_batch=train_cfg.frames_per_batch,
             total_frames=segment_frames,
             auto_register_policy_transforms=False,
+            # The batch is copied into the replay buffer at once: no need for a fresh clone.
+            return_same_td=True,
         )
         tracker = EpisodeTracker(train_cfg.num_worlds, signature.num_robots)
         for batch in collector:

@@ -39,10 +39,24 @@ class ObservationBuilder:
             return (self.num_channels, k, k)
         return (self.num_channels, height, width)
 
-    def build(self, world: World, robots: np.ndarray) -> np.ndarray:
-        """Observations of the robots with indices ``robots``: ``float32 (len, C, h, w)``."""
+    def build(self, world: World, robots: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Observations of the robots with indices ``robots``: ``float32 (len, C, h, w)``.
+
+        Args:
+            world: The world to observe.
+            robots: Robot indices.
+            out: Optional array to write into instead (zeros on entry, C-contiguous, shape
+                ``(len(robots), C, h, w)``, ``float32`` or ``uint8``, which batched envs keep):
+                saves an allocation and a cast.
+        """
         c, h, w = self.shape(world.height, world.width)
-        out = np.zeros((len(robots), c, h, w), dtype=np.float32)
+        if out is None:
+            out = np.zeros((len(robots), c, h, w), dtype=np.float32)
+        elif out.shape != (len(robots), c, h, w) or not out.flags.c_contiguous:
+            raise ValueError(
+                f"out must be a C-contiguous array of shape {(len(robots), c, h, w)}, "
+                f"got shape {out.shape}"
+            )
         _fill(
             world.obstacles,
             world.moving_grid,

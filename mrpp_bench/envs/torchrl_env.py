@@ -317,7 +317,8 @@ class BatchedGridEnv(EnvBase):
                 out_of_time.append(i)
             # Observations of the robots live at the start of the step (as env.step gives).
             if len(agents) == n:
-                obs[i] = observer.build(world, everyone)
+                obs[i] = 0
+                observer.build(world, everyone, out=obs[i])  # straight into the uint8 buffer
             else:
                 robots = np.flatnonzero(outcome.active)
                 obs[i, robots] = observer.build(world, robots)

@@ -2,7 +2,8 @@
 
 ``envs`` lists the ids; ``play`` plays one seeded episode and prints per-robot metrics; ``eval``
 evaluates a method on many episodes (summary, Parquet rows); ``record`` and ``figure`` play one
-episode with several methods into a Rerun recording or a PNG figure.
+episode with several methods into a Rerun recording or a PNG figure; ``train`` trains a DQN
+from a TOML config; ``sweep`` runs an experiment file and ``report`` writes its tables.
 """
 
 from __future__ import annotations
@@ -143,11 +144,14 @@ def cold_cache(policies: Sequence[Any] = ()) -> bool:
     """True if numba has not cached a kernel module this run will use.
 
     Every module under ``core/`` that uses ``numba.njit`` (the env's kernels) and, for the
-    D* Lite policy, ``baselines/dstar_lite.py`` need a ``{module}.*.nbi`` index in their cache
+    D* Lite policy (an instance, or the method name ``"dstar_lite"``),
+    ``baselines/dstar_lite.py`` need a ``{module}.*.nbi`` index in their cache
     folder (``__pycache__``, or under ``NUMBA_CACHE_DIR``); a module without one compiles on
     its first use. (Kernels compile lazily: a module no method calls is never compiled.)
     """
-    uses_dstar = any(type(policy).__name__ == "DStarLitePolicy" for policy in policies)
+    uses_dstar = any(
+        policy == "dstar_lite" or type(policy).__name__ == "DStarLitePolicy" for policy in policies
+    )
     for module in _kernel_modules():
         if module.parent.name == "baselines" and not (uses_dstar and module.stem == "dstar_lite"):
             continue
@@ -523,7 +527,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     record = not args.no_record and experiment.record_episodes > 0
     if record:
         _require_record_extra()
-    _announce_compilation()
+    _announce_compilation([spec for _, spec in experiment.methods])
     try:
         outcome = sweep(
             experiment,

@@ -343,6 +343,8 @@ def test_a_cold_numba_cache_is_announced_once(tmp_path, monkeypatch, capsys):
     assert not cli.cold_cache([make_policy("astar")])
     # ... while D* Lite's kernels compile on their first use.
     assert cli.cold_cache([make_policy("dstar_lite")])
+    assert cli.cold_cache(["astar", "dstar_lite"])  # a sweep's method names
+    assert not cli.cold_cache(["astar", "dqn:x.pt"])
     index("baselines", "dstar_lite")
     assert not cli.cold_cache([make_policy("dstar_lite")])
     assert {p.stem for p in cli._kernel_modules()} == {

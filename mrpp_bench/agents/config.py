@@ -51,7 +51,8 @@ class TrainSettings:
         frames_per_batch: Frames per collector batch (a multiple of ``num_worlds``).
         updates_per_batch: Gradient updates after each batch.
         batch_size: Frames per update (each contributes one sample per robot alive when acting).
-        buffer_frames: Replay capacity in frames (observations stored as uint8).
+        buffer_frames: Replay capacity in frames (observations stored as uint8 with the
+            ``batched`` backend; ``PettingZooWrapper`` gives float32).
         learning_starts: Frames collected before the first update.
         gamma: Discount.
         lr: Learning rate (at the start, when it decays).
@@ -73,7 +74,8 @@ class TrainSettings:
         eval_seed: First evaluation seed.
         eval_epsilon: Exploration during evaluation (0 greedy; 0.05 the Atari protocol).
         threads: torch CPU threads (1 is fastest on a busy 2-core machine).
-        max_minutes: Wall-clock budget; training stops at the first evaluation past it (0: none).
+        max_minutes: Training-time budget (evaluations excluded); training stops at the first
+            evaluation past it (0: none).
     """
 
     recipe: str = "tuned"

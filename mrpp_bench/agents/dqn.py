@@ -1,9 +1,11 @@
 """DQN training from TorchRL's parts, one loop a reader can follow top to bottom.
 
-Data: a ``BatchedGridEnv`` (N worlds of one registered id, group ``robot``) feeds a
+Data: a ``BatchedGridEnv`` (N worlds of one registered id, group ``robot``; or, with
+``backend = "pettingzoo"``, N ``PettingZooWrapper`` worlds in a ``SerialEnv``) feeds a
 ``torchrl.collectors.Collector`` whose policy is the Q network (shared by the robots or one per
 robot) followed by an annealed ``EGreedyModule``. Frames (world steps) go to a
-``TensorDictReplayBuffer`` over a ``LazyTensorStorage`` (observations stay uint8). Learning:
+``TensorDictReplayBuffer`` over a ``LazyTensorStorage`` (observations stay uint8 from
+``BatchedGridEnv``). Learning:
 ``DQNLoss`` (target network, optional Double DQN) with ``("robot", "terminated")`` as the
 terminal flag, so an arrival ends the target and a truncation bootstraps, and the robot mask of
 the acting step as loss mask, so a finished robot's padding rows never count; ``HardUpdate``

@@ -28,7 +28,8 @@ def build_qnet(checkpoint_or_config: Any, signature: EnvSignature) -> MultiRobot
 
 
 class DQNPolicy(Policy):
-    """Acts with a Q network: all live robots of a step in one forward pass.
+    """Acts with a Q network: all live robots of a step in one forward pass (one per robot's
+    network for per-robot checkpoints).
 
     Build it from a checkpoint with ``DQNPolicy.load(path)``; training evaluates the network
     it is training by passing it directly.

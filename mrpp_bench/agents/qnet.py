@@ -32,8 +32,8 @@ class GridQNet(nn.Module):
         self,
         in_shape: Sequence[int],
         num_actions: int,
-        channels: Sequence[int] = (16, 32, 32),
-        hidden: Sequence[int] = (64,),
+        channels: Sequence[int] = (8, 16, 32),
+        hidden: Sequence[int] = (128,),
         device: torch.device | str | None = None,
     ) -> None:
         super().__init__()
@@ -90,8 +90,8 @@ class MultiRobotQNet(MultiAgentNetBase):
         share_params: bool,
         in_shape: Sequence[int],
         num_actions: int,
-        channels: Sequence[int] = (16, 32, 32),
-        hidden: Sequence[int] = (64,),
+        channels: Sequence[int] = (8, 16, 32),
+        hidden: Sequence[int] = (128,),
         device: torch.device | str | None = None,
     ) -> None:
         self.in_shape = tuple(int(v) for v in in_shape)

@@ -258,17 +258,31 @@ class _SingleRobotPlanner(_PlannerBase):
         return {agent: self._action(infos[agent], targets[agent]) for agent in agents}
 
 
+def _four_connected(connectivity: int) -> int:
+    if connectivity != 4:
+        raise ValueError(
+            f"connectivity={connectivity!r}: the world moves robots in 4 directions, so its "
+            "planners plan 4-connected; use connectivity=4 (mrpp_bench.baselines.search.astar "
+            "plans 8-connected paths on a map)"
+        )
+    return connectivity
+
+
 class AStarPolicy(_SingleRobotPlanner):
     """Each robot plans once with A* on the static map and follows its path, waiting while the
     next cell is held by a moving obstacle or another robot. A robot pushed off its path plans
     again on the static map; one that has made no progress for ``PATIENCE`` steps plans around what
-    blocks it (see ``_SingleRobotPlanner``)."""
+    blocks it (see ``_SingleRobotPlanner``).
+
+    Args:
+        connectivity: 4, the world's moves.
+    """
 
     name = "astar"
 
     def __init__(self, connectivity: int = 4) -> None:
         super().__init__()
-        self.connectivity = connectivity
+        self.connectivity = _four_connected(connectivity)
 
     def reset(
         self,
@@ -328,7 +342,8 @@ class DStarLitePolicy(_SingleRobotPlanner):
     obstacles around it to its map for ``HOLD`` steps (a recovery replan).
 
     Args:
-        connectivity: 4 or 8.
+        connectivity: 4, the world's moves (8-connected plans have diagonal steps no action
+            makes: use ``mrpp_bench.baselines.search.astar`` for those).
         sense_robots: Also treat every other robot as an obstacle in the map (the behaviour of
             mrpp-bench 0.1). Robots then replan whenever any robot moves, and two robots that
             meet head-on can swerve into each other's detour for ever; off by default.
@@ -341,7 +356,7 @@ class DStarLitePolicy(_SingleRobotPlanner):
 
     def __init__(self, connectivity: int = 4, sense_robots: bool = False) -> None:
         super().__init__()
-        self.connectivity = connectivity
+        self.connectivity = _four_connected(connectivity)
         self.sense_robots = sense_robots
 
     #: Cells of its path ahead a robot checks: it searches again only when one of them is

@@ -1,4 +1,4 @@
-"""The metrics of SPEC section 4, computed from an episode trace for any method.
+"""The metrics of ``docs/rules.md`` ("Metrics"), computed from an episode trace for any method.
 
 A trace is built from what every method produces the same way: the env's ``info`` dicts, plus,
 per step and robot, the cells the method searched (a planner's expanded cells; nothing for a
@@ -110,7 +110,7 @@ class EpisodeTrace:
 
 @dataclass(frozen=True)
 class RobotMetrics:
-    """Per-robot metrics of one episode (SPEC section 4)."""
+    """Per-robot metrics of one episode (``docs/rules.md``, "Metrics")."""
 
     agent: str
     reached: bool
@@ -135,7 +135,7 @@ class RobotMetrics:
 
 @dataclass(frozen=True)
 class EpisodeMetrics:
-    """Per-episode metrics (SPEC section 4).
+    """Per-episode metrics (``docs/rules.md``, "Metrics").
 
     ``search_range`` is the number of distinct cells in the union over robots of what the method
     searched and where the robots went; ``search_range_planner`` and ``search_range_visited`` are

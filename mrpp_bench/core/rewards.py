@@ -1,4 +1,4 @@
-"""The three rewards (``docs/rules.md``, SPEC section 3), computed per robot per step."""
+"""The three rewards (``docs/rules.md``), computed per robot per step."""
 
 from __future__ import annotations
 

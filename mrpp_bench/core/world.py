@@ -1,4 +1,4 @@
-"""The grid world and its step rules (``docs/rules.md``, SPEC section 2).
+"""The grid world and its step rules (``docs/rules.md``).
 
 One step, in this order:
 

@@ -181,7 +181,8 @@ class MultiRobotGridEnv(ParallelEnv):
           (mrpp-bench 0.3; a reset without the option is unchanged);
         - ``env.config`` of an ``ascii`` or ``movingai`` map carries the map's own
           ``height`` and ``width`` (was the unused 32x32 default), and setting ``height`` or
-          ``width`` there is an error, as is any other field the config does not read.
+          ``width`` there is an error, as is any other field the config does not read when set
+          to anything but its default.
     """
 
     metadata: ClassVar[dict[str, Any]] = {

@@ -26,17 +26,20 @@ from mrpp_bench.core.files import atomic_output
 from mrpp_bench.core.metrics import situation_classes
 from mrpp_bench.experiments.sweep import read_results
 
-#: The study's published numbers (SPEC section 1): (A* or D*, learned) per row.
+#: The 2019 study's published numbers (README, "The 2019 study"): (A* or D*, learned) per row.
 STUDY_TABLE1 = {1: (258, 155), 2: (83, 67), 3: (69, 69), 4: (120, 101)}
 STUDY_TABLE2 = {1: (35, 36), 2: (28, 30), 3: (30, 31), 4: (32, 32)}
 STUDY_TABLE3 = {1: 3262, 2: 1556, 3: 102, 4: 80}
 STUDY_TABLE4 = {1: (84, 65), 2: (126, 83)}
 STUDY_TABLE5 = {"min": (66, 66), "max": (294, 237), "mean": (188, 141)}
+#: The rule of each class (``core.metrics.situation_classes``), with the study's own description.
 SITUATIONS = {
-    1: "learned search range clearly smaller (< 90% of the planner's), path longer",
-    2: "search range similar, path longer",
+    1: "mean paths differ, learned search range < 90% of the planner's (study: clearly smaller, "
+    "path longer)",
+    2: "mean paths differ, learned search range >= 90% of the planner's (study: similar, path a "
+    "little longer)",
     3: "no obstacles",
-    4: "search range similar, same mean path",
+    4: "same mean path (study: search range similar, path the same)",
 }
 EPISODE_KEY = ("env_id", "config_hash", "map_seed", "run")
 #: The result columns a report reads (a full sweep has millions of rows: read no more).
@@ -361,7 +364,8 @@ def _method_section(table: dict[str, dict[str, Any]]) -> list[str]:
 def _static_section(tables: dict[int, dict[str, Any]], planner: str, learned: str) -> list[str]:
     lines = [
         "",
-        f"Situations of the paired episodes (`{learned}` against `{planner}`, SPEC section 4): "
+        f"Situations of the paired episodes (`{learned}` against `{planner}`, "
+        "docs/rules.md#metrics): "
         + "; ".join(f"{s}: {what}" for s, what in SITUATIONS.items())
         + ".",
         "",

@@ -11,7 +11,7 @@ Layout of a recording (application id ``mrpp-bench``, recording id ``"{env_id}@s
   its planner or visited by a robot), shown accumulated; ``/{method}/search/mask``: the
   accumulated search area as an image, at the steps where it grew;
 - ``/{method}/reward/robot_i`` and ``/{method}/return/robot_i``: scalars;
-- ``/{method}/q/robot_i/{action}``: for learned policies (``dqn:PATH``), the robot's Q value of
+- ``/{method}/q/robot_i/action_k``: for learned policies (``dqn:PATH``), the robot's Q value of
   each action at each decision (scalars);
 - ``/{method}/metrics`` (static): the episode metrics as a markdown document.
 

@@ -5,7 +5,7 @@ import pytest
 
 import mrpp_bench
 from mrpp_bench.baselines import make_policy
-from mrpp_bench.baselines.policies import move_to_action
+from mrpp_bench.baselines.policies import AStarPolicy, DStarLitePolicy, move_to_action
 from mrpp_bench.experiments.runner import run_episode
 
 
@@ -178,3 +178,9 @@ def test_dstar_lite_reports_its_reset_plan_in_the_first_step():
     policy.act(observations, infos)
     for agent in infos:
         assert len(policy.searched[agent]) >= at_reset[agent] > 0
+
+
+@pytest.mark.parametrize("cls", [AStarPolicy, DStarLitePolicy])
+def test_planner_policies_refuse_8_connected_plans_the_world_cannot_follow(cls):
+    with pytest.raises(ValueError, match="connectivity=8: the world moves robots in 4"):
+        cls(connectivity=8)

@@ -1,4 +1,4 @@
-"""Golden ASCII-map cases for the step rules (SPEC section 2, step 3 to 6)."""
+"""Golden ASCII-map cases for the step rules (docs/rules.md, "One step", steps 3 to 6)."""
 
 from __future__ import annotations
 

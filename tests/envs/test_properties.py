@@ -19,7 +19,7 @@ ACTION_TERM = {0: 0.1, 1: -0.1, 2: -0.1, 3: -0.2, 4: -0.2}
 
 
 def expected_reward(config, action, before, after):
-    """SPEC section 3, written again from the logged infos only."""
+    """The rewards of docs/rules.md, written again from the logged infos only."""
     if config.reward == "sparse":
         return 1.0 if after["reached"] else 0.0
     if after["collided"]:

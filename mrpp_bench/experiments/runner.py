@@ -447,6 +447,95 @@ def run_episode(
     return play.result(name, policy)
 
 
+#: Episodes a batched policy plays at once in ``play_lockstep``.
+LOCKSTEP_EPISODES = 64
+
+
+def plays_in_lockstep(policy: Any) -> bool:
+    """True for policies that can play many episodes with one call a step (``fork`` and
+    ``act_together``, as ``DQNPolicy``: one forward pass for every live robot of them all)."""
+    return callable(getattr(policy, "fork", None)) and callable(
+        getattr(policy, "act_together", None)
+    )
+
+
+def play_lockstep(
+    make_env: Callable[[], Any],
+    policy: Any,
+    episodes: Iterable[tuple[int, Mapping[str, Any] | None, int]],
+    env_id: str,
+    finish: Callable[[Any, EpisodeResult], Any] | None = None,
+    slots: int = LOCKSTEP_EPISODES,
+) -> list[Any]:
+    """Play ``episodes`` ``(seed, options, policy_seed)`` ``slots`` at a time with a batched
+    policy (``plays_in_lockstep``): each step, one ``act_together`` call for every episode in
+    play, each episode its own env and its own ``policy.fork()`` (with its own exploration
+    generator, so an episode's actions do not depend on its neighbours). Each episode's rows
+    are those ``run_episode`` gives for it, up to the last float bits of batched forward passes
+    (which could flip an exact tie between two actions); decision time is the call's wall time
+    shared equally among the robots it decided for.
+
+    Args:
+        make_env: Makes one env (one per slot).
+        policy: The batched policy.
+        episodes: What ``run_episode(env, policy, seed, options=..., policy_seed=...)`` takes.
+        env_id: The id for the rows.
+        finish: ``finish(env, result)`` is stored for an episode instead of its result, called
+            as it ends (before its env starts another episode).
+        slots: Episodes in play at once.
+
+    Returns:
+        One entry per episode, in the order of ``episodes``.
+    """
+    pending = iter(enumerate(episodes))
+    results: dict[int, Any] = {}
+    name = _policy_name(policy)
+    together = type(policy).act_together
+
+    def begin(slot: _Slot, entry: tuple[int, tuple[int, Mapping[str, Any] | None, int]]) -> None:
+        slot.index, (seed, options, reset_seed) = entry
+        slot.play = EpisodePlay(slot.env, env_id, seed, options)
+        slot.policy.reset(slot.env, slot.play.observations, slot.play.reset_infos, reset_seed)
+
+    in_play: list[_Slot] = []
+    for entry in pending:
+        slot = _Slot(make_env(), policy.fork())
+        begin(slot, entry)
+        in_play.append(slot)
+        if len(in_play) >= slots:
+            break
+    while in_play:
+        began = time.perf_counter()
+        actions = together([s.policy for s in in_play], [s.play.observations for s in in_play])
+        elapsed = time.perf_counter() - began
+        live = [len(s.play.live) for s in in_play]
+        total = sum(live)
+        still = []
+        for slot, action, n in zip(in_play, actions, live, strict=True):
+            slot.play.step(name, action, elapsed * n / total, _mapping(slot.policy, "searched"))
+            if slot.env.agents:
+                still.append(slot)
+                continue
+            result = slot.play.result(name, slot.policy)
+            results[slot.index] = result if finish is None else finish(slot.env, result)
+            entry = next(pending, None)
+            if entry is not None:
+                begin(slot, entry)
+                still.append(slot)
+        in_play = still
+    return [results[k] for k in range(len(results))]
+
+
+@dataclass
+class _Slot:
+    """One episode of ``play_lockstep`` in play: its env, its policy twin, its progress."""
+
+    env: Any
+    policy: Any
+    play: EpisodePlay | None = None
+    index: int = -1
+
+
 def check_episodes(episodes: int, seed: int, record_first: int = 0) -> None:
     """Raise ``ValueError`` unless ``episodes >= 1``, ``seed >= 0`` and ``record_first >= 0``."""
     for name, value, low in (
@@ -554,7 +643,9 @@ def run_episodes(
 
     ``method`` is a method name or ``package.module:Class`` (``load_method``), unless
     ``policy`` is given. The first ``record_first`` episodes keep their moving obstacles and
-    are handed, with the static map, to ``on_recorded`` (which writes recordings).
+    are handed, with the static map, to ``on_recorded`` (which writes recordings). A batched
+    policy (``plays_in_lockstep``: a DQN) plays the episodes in lockstep (``play_lockstep``)
+    when none is recorded.
 
     The table's schema metadata records the settings (``read_metadata``): env id, method, the
     resolved config, its hash (also the ``config_hash`` column), the overrides, the package
@@ -570,6 +661,17 @@ def run_episodes(
     if progress is not None:
         seeds = progress(seeds)
     rows: list[dict[str, Any]] = []
+    if plays_in_lockstep(policy) and not (record_first and on_recorded is not None):
+        # A batched policy (DQN) plays LOCKSTEP_EPISODES episodes at once.
+        results = play_lockstep(
+            lambda: make(env_id, **(overrides or {})),
+            policy,
+            ((s, None, s) for s in seeds),
+            env_id,
+        )
+        for result in results:
+            rows.extend(result.rows())
+        seeds = ()
     for k, s in enumerate(seeds):
         keep = k < record_first and on_recorded is not None
         result = run_episode(env, policy, s, env_id=env_id, keep_world=keep)

@@ -26,7 +26,7 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,17 +41,17 @@ from mrpp_bench.core.config import ConfigError
 from mrpp_bench.core.files import atomic_output
 from mrpp_bench.envs.registration import check_env_id, make
 from mrpp_bench.experiments.runner import (
-    EpisodePlay,
+    LOCKSTEP_EPISODES,
     EpisodeResult,
     git_commit,
     git_dirty,
     load_method,
+    play_lockstep,
+    plays_in_lockstep,
     run_episode,
 )
 from mrpp_bench.experiments.spec import Experiment, ExperimentError, _line_of
 
-#: Episodes a learned policy plays at once (one forward pass for all their live robots).
-LOCKSTEP_EPISODES = 64
 MANIFEST = "manifest.json"
 CHUNK_DIR = "chunks"
 BACKENDS = ("local", "ray")
@@ -259,7 +259,7 @@ def run_chunk(chunk: Chunk) -> pa.Table:
     policy = _cached(("method", chunk.spec), lambda: load_method(chunk.spec))
     _limit_threads()
     rows: list[dict[str, Any]] = []
-    if callable(getattr(policy, "fork", None)) and callable(getattr(policy, "act_together", None)):
+    if plays_in_lockstep(policy):
         for result, map_seed, run, cells in _lockstep(chunk, policy):
             rows.extend(_rows(chunk, result, map_seed, run, cells))
     else:
@@ -280,68 +280,18 @@ def run_chunk(chunk: Chunk) -> pa.Table:
     return pa.Table.from_pylist(rows)
 
 
-@dataclass
-class _Slot:
-    env: Any
-    policy: Any
-    play: EpisodePlay | None = None
-    index: int = -1
-    key: tuple[int, int] = (0, 0)
-
-
 def _lockstep(chunk: Chunk, policy: Any) -> list[tuple[EpisodeResult, int, int, int]]:
     """The chunk's episodes played ``LOCKSTEP_EPISODES`` at a time with one batched policy."""
     keys = list(chunk.episode_keys())
-    results: list[Any] = [None] * len(keys)
-    pending = iter(enumerate(keys))
-    name = getattr(policy, "name", chunk.spec)
-    slots = [
-        _Slot(make(chunk.env_id, **dict(chunk.overrides)), policy.fork())
-        for _ in range(min(LOCKSTEP_EPISODES, len(keys)))
-    ]
-
-    def start(slot: _Slot) -> bool:
-        nxt = next(pending, None)
-        if nxt is None:
-            slot.play = None
-            return False
-        slot.index, slot.key = nxt
-        map_seed, run = slot.key
-        slot.play = EpisodePlay(slot.env, chunk.env_id, run, {"map_seed": map_seed})
-        slot.policy.reset(
-            slot.env, slot.play.observations, slot.play.reset_infos, policy_seed(map_seed, run)
-        )
-        return True
-
-    active = [slot for slot in slots if start(slot)]
-    while active:
-        began = time.perf_counter()
-        actions = type(policy).act_together(
-            [s.policy for s in active], [s.play.observations for s in active]
-        )
-        elapsed = time.perf_counter() - began
-        live = [len(s.play.live) for s in active]
-        total = sum(live)
-        still = []
-        for slot, action, n in zip(active, actions, live, strict=True):
-            # The forward pass's time, shared equally among every robot it decided for.
-            searched = getattr(slot.policy, "searched", None)
-            searched = searched if isinstance(searched, Mapping) else None
-            slot.play.step(name, action, elapsed * n / total, searched)
-            if slot.env.agents:
-                still.append(slot)
-                continue
-            map_seed, run = slot.key
-            results[slot.index] = (
-                slot.play.result(name, slot.policy),
-                map_seed,
-                run,
-                _static_cells(slot.env),
-            )
-            if start(slot):
-                still.append(slot)
-        active = still
-    return results
+    played = play_lockstep(
+        lambda: make(chunk.env_id, **dict(chunk.overrides)),
+        policy,
+        ((run, {"map_seed": m}, policy_seed(m, run)) for m, run in keys),
+        chunk.env_id,
+        finish=lambda env, result: (result, _static_cells(env)),
+        slots=LOCKSTEP_EPISODES,
+    )
+    return [(result, m, run, cells) for (m, run), (result, cells) in zip(keys, played, strict=True)]
 
 
 def _init_worker(driver_pid: int) -> None:

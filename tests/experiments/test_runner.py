@@ -6,6 +6,7 @@ import re
 import shutil
 import subprocess
 import traceback
+from pathlib import Path
 from types import SimpleNamespace
 
 import pyarrow.parquet as pq
@@ -24,6 +25,8 @@ from mrpp_bench.experiments.runner import (
     write_parquet,
 )
 from tests.experiments.user_policy import PlainPolicy
+
+CHECKPOINTS = Path(__file__).resolve().parents[2] / "checkpoints"
 
 SPEC_COLUMNS = {
     "reached", "steps", "path_length", "optimal_length", "path_ratio", "collisions_wall",
@@ -285,3 +288,34 @@ def test_results_of_a_fixed_map_record_its_own_size(movingai_files):
     table = run_episodes("mrpp/MovingAI-v0", "astar", 1, 0, {"map_path": str(map_path)})
     meta = read_metadata(table)
     assert (meta["config"]["height"], meta["config"]["width"]) == (6, 9)
+
+
+@pytest.mark.parametrize("option", ["", "@eps=0.05"])
+def test_eval_plays_a_dqn_in_lockstep_as_one_episode_at_a_time(monkeypatch, option):
+    from mrpp_bench.agents.policy import DQNPolicy
+
+    checkpoint = f"dqn:{CHECKPOINTS / 'paper_static_shared.pt'}"
+    calls = []
+    together = DQNPolicy.act_together
+
+    def counting(policies, observations):
+        calls.append(len(policies))
+        return together(policies, observations)
+
+    monkeypatch.setattr(DQNPolicy, "act_together", staticmethod(counting))
+    table = run_episodes("mrpp/PaperStatic-v0", checkpoint + option, 5, seed=40)
+    monkeypatch.undo()
+    assert max(calls) == 5  # all five episodes were in play at once
+    env = mrpp_bench.make("mrpp/PaperStatic-v0")
+    expected = []
+    for seed in range(40, 45):
+        policy = runner.load_method(checkpoint + option)
+        expected.extend(run_episode(env, policy, seed).rows())
+    timing = {"decision_ms", "episode_decision_ms"}
+    got = table.to_pylist()
+    assert [r["seed"] for r in got] == [r["seed"] for r in expected]
+    for a, b in zip(got, expected, strict=True):
+        for key in b:
+            if key not in timing:
+                assert a[key] == b[key] or (a[key] != a[key] and b[key] != b[key]), key
+    assert len({(r["steps"], r["reached"]) for r in got}) > 1  # the episodes differ

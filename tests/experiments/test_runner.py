@@ -291,21 +291,10 @@ def test_results_of_a_fixed_map_record_its_own_size(movingai_files):
 
 
 @pytest.mark.parametrize("option", ["", "@eps=0.05"])
-def test_eval_plays_a_dqn_in_lockstep_as_one_episode_at_a_time(monkeypatch, option):
-    from mrpp_bench.agents.policy import DQNPolicy
-
+def test_eval_plays_a_dqn_in_lockstep_as_one_episode_at_a_time(dqn_batches, option):
     checkpoint = f"dqn:{CHECKPOINTS / 'paper_static_shared.pt'}"
-    calls = []
-    together = DQNPolicy.act_together
-
-    def counting(policies, observations):
-        calls.append(len(policies))
-        return together(policies, observations)
-
-    monkeypatch.setattr(DQNPolicy, "act_together", staticmethod(counting))
     table = run_episodes("mrpp/PaperStatic-v0", checkpoint + option, 5, seed=40)
-    monkeypatch.undo()
-    assert max(calls) == 5  # all five episodes were in play at once
+    assert max(dqn_batches) == 5  # all five episodes were in play at once
     env = mrpp_bench.make("mrpp/PaperStatic-v0")
     expected = []
     for seed in range(40, 45):

@@ -580,20 +580,13 @@ def test_the_sweep_command_loads_a_users_policy_from_the_current_folder(tmp_path
 
 @pytest.mark.parametrize("lockstep", [64, 4])
 @pytest.mark.parametrize("option", ["", "@eps=0.05"])
-def test_dqn_in_lockstep_plays_as_one_episode_at_a_time(tmp_path, monkeypatch, option, lockstep):
+def test_dqn_in_lockstep_plays_as_one_episode_at_a_time(
+    tmp_path, monkeypatch, dqn_batches, option, lockstep
+):
     monkeypatch.setattr(sweep_module, "LOCKSTEP_EPISODES", lockstep)
     experiment = static(tmp_path, option, chunk_episodes=6)  # one chunk of 6 episodes
-    calls = []
-    forward = DQNPolicy.act_together
-
-    def counting(policies, observations):
-        calls.append(len(policies))
-        return forward(policies, observations)
-
-    monkeypatch.setattr(DQNPolicy, "act_together", staticmethod(counting))
     run(experiment, tmp_path / "out")
-    monkeypatch.undo()
-    assert max(calls) == min(lockstep, 6)  # episodes were batched
+    assert max(dqn_batches) == min(lockstep, 6)  # episodes were batched
     rows, _ = read_results(tmp_path / "out")
     dqn = rows.filter(pc.equal(rows["method"], "dqn"))
     assert dqn.num_rows == 6 * 4

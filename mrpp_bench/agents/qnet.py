@@ -71,7 +71,7 @@ class MultiRobotQNet(MultiAgentNetBase):
 
     ``share_params=True`` applies one network to every robot (the study's shared Q); ``False``
     gives each robot its own parameters (stacked, as ``MultiAgentNetBase`` keeps them), each
-    applied to its robot's slice in a loop: 2.4x faster per update on CPU here than the base
+    applied to its robot's slice in a loop: 2x faster per update on CPU here than the base
     class's ``torch.vmap``, which turns the convolutions into slow grouped ones and cannot use
     ``channels_last``.
 

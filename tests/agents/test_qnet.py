@@ -8,7 +8,7 @@ import torch
 from mrpp_bench.agents.checkpoint import EnvSignature
 from mrpp_bench.agents.config import TrainConfig, build_config
 from mrpp_bench.agents.dqn import ACTION, ACTION_VALUE, MASK, OBS, make_learner
-from mrpp_bench.agents.qnet import MultiRobotQNet
+from mrpp_bench.agents.qnet import GridQNet, MultiRobotQNet
 from mrpp_bench.envs.registration import make
 from mrpp_bench.envs.torchrl_env import BatchedGridEnv
 
@@ -28,6 +28,42 @@ def test_shared_has_one_parameter_set_per_robot_has_one_each():
     assert q_shared.shape == q_apart.shape == (3, 4, 5)
     assert torch.allclose(q_shared[:, 0], q_shared[:, 1])
     assert not torch.allclose(q_apart[:, 0], q_apart[:, 1])
+
+
+def test_per_robot_loop_equals_torchrls_vmap_in_values_and_gradients():
+    from torchrl.modules.models.multiagent import MultiAgentNetBase
+
+    torch.manual_seed(0)
+    net = MultiRobotQNet(4, False, (6, 12, 10), 5, channels=(4, 8), hidden=(16,))
+    x = torch.randint(0, 2, (8, 3, 4, 6, 12, 10), dtype=torch.uint8)  # [batch, time, robot, ...]
+
+    def grads(forward):
+        net.zero_grad()
+        q = forward(x)
+        q.square().sum().backward()
+        return q.detach(), {k: p.grad.clone() for k, p in net.named_parameters()}
+
+    q_loop, g_loop = grads(net)
+    # The base class's own per-robot evaluation: torch.vmap, convolutions in the default layout.
+    plain = GridQNet.forward
+
+    def default_layout(self, o):
+        q = self.head(self.features(o.reshape(-1, *self.in_shape).float()))
+        return q.reshape(*o.shape[:-3], q.shape[-1])
+
+    def vmap_forward(t):
+        GridQNet.forward = default_layout
+        try:
+            return MultiAgentNetBase.forward(net, t)
+        finally:
+            GridQNet.forward = plain
+
+    q_vmap, g_vmap = grads(vmap_forward)
+    assert q_loop.shape == (8, 3, 4, 5)
+    assert torch.allclose(q_loop, q_vmap, atol=1e-5)
+    for key, grad in g_vmap.items():
+        assert grad.abs().max() > 0, key
+        assert torch.allclose(g_loop[key], grad, atol=1e-4, rtol=1e-4), key
 
 
 def test_bad_observation_shape_is_named():

@@ -238,7 +238,8 @@ def wilson(successes: float, n: int, z: float = 1.96) -> tuple[float, float]:
     p = successes / n
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return centre - half, centre + half
+    # Clamped: at 0% or 100% rounding leaves the bound a hair outside (a printed -0.0).
+    return max(centre - half, 0.0), min(centre + half, 1.0)
 
 
 def _pct(e: Estimate) -> str:

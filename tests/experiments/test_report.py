@@ -493,6 +493,8 @@ def test_wilson_interval_matches_its_formula_and_stays_in_bounds():
     assert high == pytest.approx(1.0, abs=1e-12) and low == pytest.approx(0.8389, abs=1e-4)
     low, high = wilson(45, 100)
     assert (low, high) == pytest.approx((0.3561, 0.5475), abs=1e-4)
+    for n in range(1, 200):  # never a hair outside [0, 1] (printed as -0.0 once)
+        assert wilson(0, n)[0] >= 0.0 and wilson(n, n)[1] <= 1.0
 
 
 def test_the_report_counts_only_the_chunk_files_it_could_read(static_sweep, tmp_path):

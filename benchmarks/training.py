@@ -59,33 +59,17 @@ def training_rate(
 def update_ms(share_params: bool, vmap: bool = False, repeats: int = 20) -> float:
     """Milliseconds of one forward and backward pass of the Q network over a batch of 32
     frames of 4 robots (what one update of ``DQNLoss`` differentiates)."""
-    from torchrl.modules.models.multiagent import MultiAgentNetBase
+    from mrpp_bench.agents.qnet import MultiRobotQNet, vmap_forward
 
-    from mrpp_bench.agents.qnet import GridQNet, MultiRobotQNet
-
-    class PlainGridQNet(GridQNet):
-        # The convolutions in the default memory format: vmap cannot query channels_last.
-        def forward(self, observation: torch.Tensor) -> torch.Tensor:
-            lead = observation.shape[:-3]
-            q = self.head(self.features(observation.reshape(-1, *self.in_shape).float()))
-            return q.reshape(*lead, q.shape[-1])
-
-    class VmapQNet(MultiRobotQNet):
-        # TorchRL's own per-robot evaluation (torch.vmap over the stacked parameters).
-        forward = MultiAgentNetBase.forward
-
-        def _build_single_net(self, *, device=None, **kwargs):
-            return PlainGridQNet(self.in_shape, self.num_actions, self.channels, self.hidden)
-
-    cls = VmapQNet if vmap else MultiRobotQNet
-    net = cls(4, share_params, (6, 32, 32), 5, (8, 16, 32), (128,))
+    net = MultiRobotQNet(4, share_params, (6, 32, 32), 5, (8, 16, 32), (128,))
+    forward = (lambda x: vmap_forward(net, x)) if vmap else net
     x = (torch.rand(32, 4, 6, 32, 32, generator=torch.Generator().manual_seed(0)) < 0.2).to(
         torch.uint8
     )
     times = []
     for _ in range(repeats + 2):
         start = time.perf_counter()
-        net(x).square().sum().backward()
+        forward(x).square().sum().backward()
         times.append(time.perf_counter() - start)
     return statistics.median(times[2:]) * 1e3
 

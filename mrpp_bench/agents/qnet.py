@@ -39,6 +39,8 @@ class GridQNet(nn.Module):
         super().__init__()
         c, h, w = (int(v) for v in in_shape)
         self.in_shape = (c, h, w)
+        #: Layout of the convolutions' input (``vmap_forward`` needs the default one).
+        self.memory_format = torch.channels_last
         layers: list[nn.Module] = []
         for out in channels:
             layers.append(nn.Conv2d(c, out, 3, padding=1, device=device))
@@ -61,7 +63,7 @@ class GridQNet(nn.Module):
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
         lead = observation.shape[:-3]
         x = observation.reshape(-1, *self.in_shape).to(torch.float32)
-        x = x.contiguous(memory_format=torch.channels_last)
+        x = x.contiguous(memory_format=self.memory_format)
         q = self.head(self.features(x))
         return q.reshape(*lead, q.shape[-1])
 
@@ -144,3 +146,15 @@ class MultiRobotQNet(MultiAgentNetBase):
         if inputs.shape[-4] != self.n_agents:
             raise ValueError(f"expected {self.n_agents} robots, got {inputs.shape[-4]}")
         return inputs
+
+
+def vmap_forward(net: MultiRobotQNet, observations: torch.Tensor) -> torch.Tensor:
+    """``net`` evaluated the way ``MultiAgentNetBase`` does it (``torch.vmap`` over the stacked
+    per-robot parameters, convolutions in the default layout): the reference that
+    ``MultiRobotQNet``'s loop over robots is tested and benchmarked against."""
+    single = net._empty_net
+    single.memory_format = torch.contiguous_format  # vmap cannot query channels_last
+    try:
+        return MultiAgentNetBase.forward(net, observations)
+    finally:
+        single.memory_format = torch.channels_last

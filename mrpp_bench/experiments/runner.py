@@ -9,6 +9,7 @@ atomically. ``load_method`` turns a method name or ``package.module:Class`` into
 from __future__ import annotations
 
 import difflib
+import functools
 import importlib
 import json
 import math
@@ -661,23 +662,19 @@ def run_episodes(
     if progress is not None:
         seeds = progress(seeds)
     rows: list[dict[str, Any]] = []
-    if plays_in_lockstep(policy) and not (record_first and on_recorded is not None):
+    recording = record_first > 0 and on_recorded is not None
+    if plays_in_lockstep(policy) and not recording:
         # A batched policy (DQN) plays LOCKSTEP_EPISODES episodes at once.
-        results = play_lockstep(
-            lambda: make(env_id, **(overrides or {})),
-            policy,
-            ((s, None, s) for s in seeds),
-            env_id,
-        )
-        for result in results:
+        make_env = functools.partial(make, env_id, **(overrides or {}))
+        for result in play_lockstep(make_env, policy, ((s, None, s) for s in seeds), env_id):
             rows.extend(result.rows())
-        seeds = ()
-    for k, s in enumerate(seeds):
-        keep = k < record_first and on_recorded is not None
-        result = run_episode(env, policy, s, env_id=env_id, keep_world=keep)
-        if keep:
-            on_recorded(result, env.state()[0] > 0)
-        rows.extend(result.rows())
+    else:
+        for k, s in enumerate(seeds):
+            keep = recording and k < record_first
+            result = run_episode(env, policy, s, env_id=env_id, keep_world=keep)
+            if keep:
+                on_recorded(result, env.state()[0] > 0)
+            rows.extend(result.rows())
     metadata = results_metadata(env, env_id, method, overrides)
     table = pa.Table.from_pylist(rows)
     encoded = {

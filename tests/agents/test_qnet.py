@@ -8,7 +8,7 @@ import torch
 from mrpp_bench.agents.checkpoint import EnvSignature
 from mrpp_bench.agents.config import TrainConfig, build_config
 from mrpp_bench.agents.dqn import ACTION, ACTION_VALUE, MASK, OBS, make_learner
-from mrpp_bench.agents.qnet import GridQNet, MultiRobotQNet
+from mrpp_bench.agents.qnet import MultiRobotQNet, vmap_forward
 from mrpp_bench.envs.registration import make
 from mrpp_bench.envs.torchrl_env import BatchedGridEnv
 
@@ -31,8 +31,6 @@ def test_shared_has_one_parameter_set_per_robot_has_one_each():
 
 
 def test_per_robot_loop_equals_torchrls_vmap_in_values_and_gradients():
-    from torchrl.modules.models.multiagent import MultiAgentNetBase
-
     torch.manual_seed(0)
     net = MultiRobotQNet(4, False, (6, 12, 10), 5, channels=(4, 8), hidden=(16,))
     x = torch.randint(0, 2, (8, 3, 4, 6, 12, 10), dtype=torch.uint8)  # [batch, time, robot, ...]
@@ -44,21 +42,7 @@ def test_per_robot_loop_equals_torchrls_vmap_in_values_and_gradients():
         return q.detach(), {k: p.grad.clone() for k, p in net.named_parameters()}
 
     q_loop, g_loop = grads(net)
-    # The base class's own per-robot evaluation: torch.vmap, convolutions in the default layout.
-    plain = GridQNet.forward
-
-    def default_layout(self, o):
-        q = self.head(self.features(o.reshape(-1, *self.in_shape).float()))
-        return q.reshape(*o.shape[:-3], q.shape[-1])
-
-    def vmap_forward(t):
-        GridQNet.forward = default_layout
-        try:
-            return MultiAgentNetBase.forward(net, t)
-        finally:
-            GridQNet.forward = plain
-
-    q_vmap, g_vmap = grads(vmap_forward)
+    q_vmap, g_vmap = grads(lambda t: vmap_forward(net, t))
     assert q_loop.shape == (8, 3, 4, 5)
     assert torch.allclose(q_loop, q_vmap, atol=1e-5)
     for key, grad in g_vmap.items():

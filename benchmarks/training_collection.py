@@ -7,8 +7,10 @@ included), resets counted in the time, median of ``RUNS`` runs, ``torch.set_num_
 1. ``raw``: the PettingZoo env in a plain Python loop, one numpy call for the random actions of
    a step, ``reset()`` when ``env.agents`` is empty;
 2. ``wrapper``: ``torchrl.envs.PettingZooWrapper`` (``use_mask=True``,
-   ``categorical_actions=True``, ``done_on_any=False``) through a ``Collector`` with
-   ``policy=None`` (random actions from the action spec);
+   ``categorical_actions=True``, ``done_on_any=False``) through a ``Collector`` whose policy
+   draws the random actions with one ``torch.randint`` a step (``RandomActions``; the
+   ``Collector``'s own ``policy=None`` draws them from the action spec, which costs about as
+   much as the batched env's step);
 3. ``batched``: ``BatchedGridEnv`` with 16 worlds through the same ``Collector``;
 4. for reference, ``BatchedGridEnv`` alone: ``step_and_maybe_reset`` in a plain loop, random
    actions from one ``torch.randint`` a step (no policy module, nothing stored), to show what the
@@ -63,8 +65,24 @@ def run_raw(transitions: int, seed: int) -> tuple[float, int, int]:
     return elapsed, live, transitions // n * n
 
 
-def run_collector(make_env: Callable[[], object], transitions: int, frames_per_batch: int):
-    """Seconds, live transitions and rows of one run of a ``Collector`` with ``policy=None``."""
+class RandomActions(torch.nn.Module):
+    """Uniform random actions for every robot row, one ``torch.randint`` call (the raw loop
+    also draws a step's actions with one call)."""
+
+    def __init__(self, seed: int) -> None:
+        super().__init__()
+        self.generator = torch.Generator().manual_seed(seed)
+
+    def forward(self, mask: torch.Tensor) -> torch.Tensor:
+        return torch.randint(0, 5, mask.shape, generator=self.generator)
+
+
+def run_collector(
+    make_env: Callable[[], object], transitions: int, frames_per_batch: int, seed: int
+) -> tuple[float, int, int]:
+    """Seconds, live transitions and rows of one run of a ``Collector`` with random actions."""
+    from tensordict.nn import TensorDictModule
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # torchrl's deprecations and the PettingZoo version
         from torchrl.collectors import Collector
@@ -74,11 +92,14 @@ def run_collector(make_env: Callable[[], object], transitions: int, frames_per_b
     frames = transitions // n  # a frame is one world step of n robot rows
     collector = Collector(
         env,
-        policy=None,
+        policy=TensorDictModule(
+            RandomActions(seed), in_keys=[("robot", "mask")], out_keys=[("robot", "action")]
+        ),
         frames_per_batch=frames_per_batch,
         total_frames=frames,
         auto_register_policy_transforms=False,
         return_same_td=True,  # as training uses it: each batch is copied out at once
+        track_traj_ids=False,  # as training uses it
     )
     live = rows = 0
     start = time.perf_counter()
@@ -136,12 +157,13 @@ def main() -> None:
     cases = {
         "raw PettingZoo loop": lambda seed: run_raw(transitions, seed),
         "PettingZooWrapper + Collector": lambda seed: run_collector(
-            lambda: wrapper(seed), transitions, per_batch * 4
+            lambda: wrapper(seed), transitions, per_batch * 4, seed
         ),
         f"BatchedGridEnv({worlds}) + Collector": lambda seed: run_collector(
             lambda: BatchedGridEnv(ENV_ID, num_worlds=worlds, seed=seed),
             transitions,
             per_batch * worlds,
+            seed,
         ),
         f"BatchedGridEnv({worlds}), no Collector": lambda seed: run_batched_loop(
             lambda: BatchedGridEnv(ENV_ID, num_worlds=worlds, seed=seed), transitions, seed

@@ -22,6 +22,7 @@ bit for bit where the last checkpoint left off.
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import math
 import pickle
@@ -74,6 +75,8 @@ CHECKPOINT_FILE = "checkpoint.pt"
 #: The checkpoint with the best evaluation so far (validation seeds ``eval_seed ..``; report
 #: final figures on other seeds).
 BEST_FILE = "best.pt"
+#: One checkpoint per evaluation, ``snapshots/frames_NNNNNNNN.pt``.
+SNAPSHOT_DIR = "snapshots"
 EPISODE_LOG = "episodes.csv"
 EVAL_LOG = "eval.csv"
 
@@ -200,16 +203,17 @@ def evaluate(
     config: TrainConfig, qnet: torch.nn.Module, signature: EnvSignature
 ) -> dict[str, float]:
     """Greedy (or ``eval_epsilon``) episodes on the held-out seeds, scored like ``eval``."""
-    from mrpp_bench.experiments.runner import run_episode
+    from mrpp_bench.experiments.runner import play_lockstep
 
     train = config.train
-    env = make(config.env_id, **config.env)
     policy = DQNPolicy(qnet, signature, train.eval_epsilon)
+    seeds = range(train.eval_seed, train.eval_seed + train.eval_episodes)
     reached = robots = 0
     ratios: list[float] = []
     successes = 0
-    for k in range(train.eval_episodes):
-        result = run_episode(env, policy, train.eval_seed + k, config.env_id)
+    # All episodes in lockstep: one forward pass a step for every live robot of them all.
+    make_env = functools.partial(make, config.env_id, **config.env)
+    for result in play_lockstep(make_env, policy, ((s, None, s) for s in seeds), config.env_id):
         successes += int(result.episode.success)
         for row in result.robots:
             robots += 1
@@ -309,7 +313,8 @@ def train(
         config: The run.
         out_dir: Folder for ``checkpoint.pt`` (weights + config, what ``dqn:PATH`` loads; the
             latest), ``best.pt`` (the best evaluation so far, see ``selection_score``),
-            ``resume.pt`` (everything ``--resume`` needs), ``episodes.csv``, ``eval.csv``.
+            ``resume.pt`` (everything ``--resume`` needs), ``snapshots/frames_N.pt`` (the
+            network of every evaluation), ``episodes.csv``, ``eval.csv``.
         resume: Continue from ``out_dir/resume.pt``.
         on_progress: Called after every batch with frames, epsilon, recent goal rate, fps.
     """
@@ -378,6 +383,7 @@ def train(
             auto_register_policy_transforms=False,
             # The batch is copied into the replay buffer at once: no need for a fresh clone.
             return_same_td=True,
+            track_traj_ids=False,  # nothing here reads trajectory ids
         )
         tracker = EpisodeTracker(train_cfg.num_worlds, signature.num_robots)
         for batch in collector:
@@ -424,6 +430,9 @@ def train(
         )
         meta = {"frames": frames, "updates": updates, "wall_s": wall_s, "eval": scores}
         save_checkpoint(out / CHECKPOINT_FILE, config, signature, qnet.state_dict(), meta)
+        # Every evaluated network, so a run can be re-selected on more validation episodes.
+        snapshot = out / SNAPSHOT_DIR / f"frames_{frames:08d}.pt"
+        save_checkpoint(snapshot, config, signature, qnet.state_dict(), meta)
         if selection_score(scores) > best_score:
             best_score = selection_score(scores)
             save_checkpoint(out / BEST_FILE, config, signature, qnet.state_dict(), meta)

@@ -84,13 +84,15 @@ def _fill(
     the global view."""
     height, width = obstacles.shape
     size_r, size_c = out.shape[2], out.shape[3]
+    if radius < 0:
+        _fill_global(obstacles, moving_grid, robot_grid, robots, out)
     for k in range(robots.shape[0]):
         i = robots[k]
         r, c = positions[i, 0], positions[i, 1]
         # Crop origin in map coordinates: the global view starts at (0, 0).
         r0 = r - radius if radius >= 0 else 0
         c0 = c - radius if radius >= 0 else 0
-        for a in range(size_r):
+        for a in range(size_r if radius >= 0 else 0):  # the global view is filled above
             rr = r0 + a
             for b in range(size_c):
                 cc = c0 + b
@@ -113,6 +115,27 @@ def _fill(
             ar, ac = r - r0 + _DR[headings[i]], c - c0 + _DC[headings[i]]
             if 0 <= ar < size_r and 0 <= ac < size_c:
                 out[k, 5, ar, ac] = 1.0
+
+
+@numba.njit(cache=True, nogil=True)
+def _fill_global(obstacles, moving_grid, robot_grid, robots, out):
+    """Channels 0-2 of global views: the map is read once for all ``robots`` (the per-robot
+    loop of ``_fill`` reads it once per robot)."""
+    height, width = obstacles.shape
+    count = robots.shape[0]
+    for rr in range(height):
+        for cc in range(width):
+            if obstacles[rr, cc]:
+                for k in range(count):
+                    out[k, 0, rr, cc] = 1.0
+            if moving_grid[rr, cc]:
+                for k in range(count):
+                    out[k, 1, rr, cc] = 1.0
+            j = robot_grid[rr, cc]
+            if j >= 0:
+                for k in range(count):
+                    if j != robots[k]:
+                        out[k, 2, rr, cc] = 1.0
 
 
 def build_state(world: World) -> np.ndarray:

@@ -362,6 +362,12 @@ class BatchedGridEnv(EnvBase):
         self._mask[:] = live
         return self._output(reward=reward)
 
+    def _step_proc_data(self, next_tensordict_out: TensorDictBase) -> TensorDictBase:
+        # EnvBase.step reshapes rewards and fills missing done keys here; ``_step`` already
+        # returns the reward at its spec shape and every done key, so there is nothing to do
+        # (and skipping the generic walk over the specs saves about a tenth of a collector step).
+        return next_tensordict_out
+
     # -- output -------------------------------------------------------------------------------
     def _output(self, reward: np.ndarray | None) -> TensorDictBase:
         """A new TensorDict of the current state (copies: later steps do not change it)."""

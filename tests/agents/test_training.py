@@ -7,7 +7,7 @@ import torch
 
 from mrpp_bench.agents.checkpoint import CheckpointError, load_checkpoint
 from mrpp_bench.agents.config import TrainConfigError, load_train_config
-from mrpp_bench.agents.dqn import CHECKPOINT_FILE, train
+from mrpp_bench.agents.dqn import CHECKPOINT_FILE, SNAPSHOT_DIR, train
 from mrpp_bench.agents.policy import DQNPolicy
 from mrpp_bench.baselines import make_policy
 from mrpp_bench.envs.registration import make
@@ -30,6 +30,19 @@ def test_a_short_seeded_run_beats_random_by_a_wide_margin(trained):
     random = reached_share(env, make_policy("random"), seeds)
     assert learned >= random + 0.3, (learned, random)
     assert result.evaluations and result.frames == config.train.total_frames
+
+
+def test_every_evaluation_leaves_a_snapshot_of_its_network(trained):
+    config, out, result = trained
+    snapshots = sorted((out / SNAPSHOT_DIR).glob("frames_*.pt"))
+    frames = [int(row["frame"]) for row in result.evaluations]
+    assert [int(path.stem.split("_")[1]) for path in snapshots] == frames
+    for path, row in zip(snapshots, result.evaluations, strict=True):
+        assert load_checkpoint(path).meta["frames"] == row["frame"]
+    # The last snapshot is the final network.
+    last = load_checkpoint(snapshots[-1]).state_dict
+    final = load_checkpoint(out / CHECKPOINT_FILE).state_dict
+    assert all(torch.equal(last[key], final[key]) for key in final)
 
 
 def test_checkpoint_for_another_env_names_both(trained):

@@ -33,7 +33,7 @@ def test_a_short_seeded_run_beats_random_by_a_wide_margin(trained):
 
 
 def test_every_evaluation_leaves_a_snapshot_of_its_network(trained):
-    config, out, result = trained
+    _, out, result = trained
     snapshots = sorted((out / SNAPSHOT_DIR).glob("frames_*.pt"))
     frames = [int(row["frame"]) for row in result.evaluations]
     assert [int(path.stem.split("_")[1]) for path in snapshots] == frames

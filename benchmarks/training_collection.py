@@ -40,6 +40,8 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
+from mrpp_bench.envs.mrpp_env import NUM_ACTIONS
+
 ENV_ID = "mrpp/PaperStatic-v0"
 RUNS = 3
 
@@ -74,7 +76,7 @@ class RandomActions(torch.nn.Module):
         self.generator = torch.Generator().manual_seed(seed)
 
     def forward(self, mask: torch.Tensor) -> torch.Tensor:
-        return torch.randint(0, 5, mask.shape, generator=self.generator)
+        return torch.randint(0, NUM_ACTIONS, mask.shape, generator=self.generator)
 
 
 def run_collector(

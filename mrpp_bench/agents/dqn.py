@@ -202,7 +202,12 @@ def world_seed_base(config: TrainConfig, segment: int) -> int:
 def evaluate(
     config: TrainConfig, qnet: torch.nn.Module, signature: EnvSignature
 ) -> dict[str, float]:
-    """Greedy (or ``eval_epsilon``) episodes on the held-out seeds, scored like ``eval``."""
+    """Greedy (or ``eval_epsilon``) episodes on the held-out seeds, scored like ``eval``.
+
+    The episodes play in lockstep (``play_lockstep``), as ``mrpp-bench eval`` plays them; batched
+    forward passes round differently from one episode at a time in the last float bits, so
+    runs from before 0.3 (one at a time) may differ where two actions tied exactly.
+    """
     from mrpp_bench.experiments.runner import play_lockstep
 
     train = config.train
@@ -313,8 +318,9 @@ def train(
         config: The run.
         out_dir: Folder for ``checkpoint.pt`` (weights + config, what ``dqn:PATH`` loads; the
             latest), ``best.pt`` (the best evaluation so far, see ``selection_score``),
-            ``resume.pt`` (everything ``--resume`` needs), ``snapshots/frames_N.pt`` (the
-            network of every evaluation), ``episodes.csv``, ``eval.csv``.
+            ``resume.pt`` (everything ``--resume`` needs), ``snapshots/frames_NNNNNNNN.pt``
+            (the network of every evaluation, frames zero-padded to 8 digits),
+            ``episodes.csv``, ``eval.csv``.
         resume: Continue from ``out_dir/resume.pt``.
         on_progress: Called after every batch with frames, epsilon, recent goal rate, fps.
     """

@@ -365,7 +365,10 @@ class BatchedGridEnv(EnvBase):
     def _step_proc_data(self, next_tensordict_out: TensorDictBase) -> TensorDictBase:
         # EnvBase.step reshapes rewards and fills missing done keys here; ``_step`` already
         # returns the reward at its spec shape and every done key, so there is nothing to do
-        # (and skipping the generic walk over the specs saves about a tenth of a collector step).
+        # (and skipping the generic walk over the specs saves about a tenth of a collector step)
+        # unless type checks were asked for.
+        if self.run_type_checks:
+            return super()._step_proc_data(next_tensordict_out)
         return next_tensordict_out
 
     # -- output -------------------------------------------------------------------------------

@@ -7,8 +7,15 @@ import torch
 
 from mrpp_bench.agents.checkpoint import CheckpointError, load_checkpoint
 from mrpp_bench.agents.config import TrainConfigError, load_train_config
-from mrpp_bench.agents.dqn import CHECKPOINT_FILE, SNAPSHOT_DIR, train
-from mrpp_bench.agents.policy import DQNPolicy
+from mrpp_bench.agents.dqn import (
+    BEST_FILE,
+    CHECKPOINT_FILE,
+    SNAPSHOT_DIR,
+    evaluate,
+    selection_score,
+    train,
+)
+from mrpp_bench.agents.policy import DQNPolicy, build_qnet
 from mrpp_bench.baselines import make_policy
 from mrpp_bench.envs.registration import make
 from mrpp_bench.experiments.runner import run_episode
@@ -33,16 +40,24 @@ def test_a_short_seeded_run_beats_random_by_a_wide_margin(trained):
 
 
 def test_every_evaluation_leaves_a_snapshot_of_its_network(trained):
-    _, out, result = trained
+    config, out, result = trained
     snapshots = sorted((out / SNAPSHOT_DIR).glob("frames_*.pt"))
-    frames = [int(row["frame"]) for row in result.evaluations]
-    assert [int(path.stem.split("_")[1]) for path in snapshots] == frames
-    for path, row in zip(snapshots, result.evaluations, strict=True):
-        assert load_checkpoint(path).meta["frames"] == row["frame"]
-    # The last snapshot is the final network.
-    last = load_checkpoint(snapshots[-1]).state_dict
-    final = load_checkpoint(out / CHECKPOINT_FILE).state_dict
-    assert all(torch.equal(last[key], final[key]) for key in final)
+    rows = result.evaluations
+    assert [int(path.stem.split("_")[1]) for path in snapshots] == [row["frame"] for row in rows]
+    assert len(rows) >= 2
+    loaded = [load_checkpoint(path) for path in snapshots]
+    # Each snapshot holds the network its evaluation scored: evaluating it again gives the row.
+    for checkpoint, row in zip(loaded, rows, strict=True):
+        qnet = build_qnet(checkpoint.config, checkpoint.signature)
+        qnet.load_state_dict(checkpoint.state_dict)
+        again = evaluate(config, qnet, checkpoint.signature)
+        assert again["reached"] == row["reached"] and again["success"] == row["success"]
+    first, last = loaded[0].state_dict, loaded[-1].state_dict
+    assert any(not torch.equal(first[key], last[key]) for key in first)
+    # best.pt is the snapshot with the best selection score.
+    best = max(range(len(rows)), key=lambda k: selection_score(rows[k]))
+    best_state = load_checkpoint(out / BEST_FILE).state_dict
+    assert all(torch.equal(best_state[key], loaded[best].state_dict[key]) for key in best_state)
 
 
 def test_checkpoint_for_another_env_names_both(trained):

@@ -220,3 +220,23 @@ def test_import_mrpp_bench_does_not_import_torch():
     from mrpp_bench.envs import BatchedGridEnv as lazy
 
     assert lazy is BatchedGridEnv
+
+
+def test_type_checks_on_request_give_the_same_steps():
+    # `_step_proc_data` is skipped for speed; with `run_type_checks` TorchRL's own runs and
+    # its checks pass on every step.
+    fast = BatchedGridEnv("mrpp/PaperStatic-v0", num_worlds=3, seed=5, max_steps=12)
+    checked = BatchedGridEnv("mrpp/PaperStatic-v0", num_worlds=3, seed=5, max_steps=12)
+    checked.run_type_checks = True
+    generator = torch.Generator().manual_seed(0)
+    actions = [torch.randint(0, 5, (3, 4), generator=generator) for _ in range(30)]
+    runs = []
+    for env in (fast, checked):
+        td, steps = env.reset(), []
+        for action in actions:
+            td[GROUP, "action"] = action
+            stepped, td = env.step_and_maybe_reset(td)
+            steps.append(stepped["next"].clone())
+        runs.append(steps)
+    for step_fast, step_checked in zip(*runs, strict=True):
+        assert (step_fast == step_checked).all()

@@ -13,8 +13,8 @@ included), resets counted in the time, median of ``RUNS`` runs, ``torch.set_num_
    much as the batched env's step);
 3. ``batched``: ``BatchedGridEnv`` with 16 worlds through the same ``Collector``;
 4. for reference, ``BatchedGridEnv`` alone: ``step_and_maybe_reset`` in a plain loop, random
-   actions from one ``torch.randint`` a step (no policy module, nothing stored), to show what the
-   ``Collector`` itself costs (it stores observation and next observation of every row).
+   actions from ``RandomActions`` called directly (no policy module, nothing stored), to show
+   what the ``Collector`` itself costs (it stores observation and next observation of every row).
    Both collectors run with ``return_same_td=True``, as training does (each batch goes into the
    replay buffer at once), which saves a clone of every batch.
 
@@ -118,14 +118,14 @@ def run_batched_loop(make_env: Callable[[], object], transitions: int, seed: int
     """Seconds, live transitions and rows of ``step_and_maybe_reset`` in a plain loop."""
     env = make_env()
     worlds, n = env.batch_size[0], env.num_robots
-    generator = torch.Generator().manual_seed(seed)
+    random_actions = RandomActions(seed)
     td = env.reset()
     live = rows = 0
     start = time.perf_counter()
     for _ in range(transitions // (worlds * n)):
         live += int(td["robot", "mask"].sum())
         rows += worlds * n
-        td["robot", "action"] = torch.randint(0, 5, (worlds, n), generator=generator)
+        td["robot", "action"] = random_actions(td["robot", "mask"])
         _, td = env.step_and_maybe_reset(td)
     return time.perf_counter() - start, live, rows
 

@@ -204,11 +204,11 @@ def evaluate(
 ) -> dict[str, float]:
     """Greedy (or ``eval_epsilon``) episodes on the held-out seeds, scored like ``eval``.
 
-    The episodes play in lockstep (``play_lockstep``), as ``mrpp-bench eval`` plays them; batched
+    The episodes play in lockstep (``play_seeded``), as ``mrpp-bench eval`` plays them; batched
     forward passes round differently from one episode at a time in the last float bits, so
     runs from before 0.3 (one at a time) may differ where two actions tied exactly.
     """
-    from mrpp_bench.experiments.runner import play_lockstep
+    from mrpp_bench.experiments.runner import play_seeded
 
     train = config.train
     policy = DQNPolicy(qnet, signature, train.eval_epsilon)
@@ -218,7 +218,7 @@ def evaluate(
     successes = 0
     # All episodes in lockstep: one forward pass a step for every live robot of them all.
     make_env = functools.partial(make, config.env_id, **config.env)
-    for result in play_lockstep(make_env, policy, ((s, None, s) for s in seeds), config.env_id):
+    for result in play_seeded(make_env, policy, seeds, config.env_id):
         successes += int(result.episode.success)
         for row in result.robots:
             robots += 1

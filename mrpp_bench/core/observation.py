@@ -92,20 +92,21 @@ def _fill(
         # Crop origin in map coordinates: the global view starts at (0, 0).
         r0 = r - radius if radius >= 0 else 0
         c0 = c - radius if radius >= 0 else 0
-        for a in range(size_r if radius >= 0 else 0):  # the global view is filled above
-            rr = r0 + a
-            for b in range(size_c):
-                cc = c0 + b
-                if rr < 0 or rr >= height or cc < 0 or cc >= width:
-                    out[k, 0, a, b] = 1.0  # outside the map reads as obstacle
-                    continue
-                if obstacles[rr, cc]:
-                    out[k, 0, a, b] = 1.0
-                if moving_grid[rr, cc]:
-                    out[k, 1, a, b] = 1.0
-                j = robot_grid[rr, cc]
-                if j >= 0 and j != i:
-                    out[k, 2, a, b] = 1.0
+        if radius >= 0:  # a local crop reads the map per robot (the global view: above)
+            for a in range(size_r):
+                rr = r0 + a
+                for b in range(size_c):
+                    cc = c0 + b
+                    if rr < 0 or rr >= height or cc < 0 or cc >= width:
+                        out[k, 0, a, b] = 1.0  # outside the map reads as obstacle
+                        continue
+                    if obstacles[rr, cc]:
+                        out[k, 0, a, b] = 1.0
+                    if moving_grid[rr, cc]:
+                        out[k, 1, a, b] = 1.0
+                    j = robot_grid[rr, cc]
+                    if j >= 0 and j != i:
+                        out[k, 2, a, b] = 1.0
         out[k, 3, r - r0, c - c0] = 1.0
         # A goal outside a local crop is drawn on the nearest border cell.
         gr = min(max(goals[i, 0] - r0, 0), size_r - 1)

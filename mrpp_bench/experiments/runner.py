@@ -527,6 +527,22 @@ def play_lockstep(
     return [results[k] for k in range(len(results))]
 
 
+def play_seeded(
+    make_env: Callable[[], Any],
+    policy: Any,
+    seeds: Iterable[int],
+    env_id: str,
+    env: Any | None = None,
+) -> list[EpisodeResult]:
+    """One episode per seed ``s``, reset with ``s`` and the policy seeded ``s``: a batched
+    policy (``plays_in_lockstep``: a DQN) plays ``LOCKSTEP_EPISODES`` at once
+    (``play_lockstep``), any other one episode at a time on ``env`` (``make_env()`` if None)."""
+    if plays_in_lockstep(policy):
+        return play_lockstep(make_env, policy, ((s, None, s) for s in seeds), env_id)
+    env = env if env is not None else make_env()
+    return [run_episode(env, policy, s, env_id=env_id) for s in seeds]
+
+
 @dataclass
 class _Slot:
     """One episode of ``play_lockstep`` in play: its env, its policy twin, its progress."""
@@ -663,17 +679,16 @@ def run_episodes(
         seeds = progress(seeds)
     rows: list[dict[str, Any]] = []
     recording = record_first > 0 and on_recorded is not None
-    if plays_in_lockstep(policy) and not recording:
-        # A batched policy (DQN) plays LOCKSTEP_EPISODES episodes at once.
-        make_env = functools.partial(make, env_id, **(overrides or {}))
-        for result in play_lockstep(make_env, policy, ((s, None, s) for s in seeds), env_id):
-            rows.extend(result.rows())
-    else:
+    if recording:
         for k, s in enumerate(seeds):
-            keep = recording and k < record_first
+            keep = k < record_first
             result = run_episode(env, policy, s, env_id=env_id, keep_world=keep)
             if keep:
                 on_recorded(result, env.state()[0] > 0)
+            rows.extend(result.rows())
+    else:
+        make_env = functools.partial(make, env_id, **(overrides or {}))
+        for result in play_seeded(make_env, policy, seeds, env_id, env=env):
             rows.extend(result.rows())
     metadata = results_metadata(env, env_id, method, overrides)
     table = pa.Table.from_pylist(rows)

@@ -64,7 +64,11 @@ class TrainSettings:
         optimizer: ``rmsprop`` or ``adam``.
         loss: ``l2`` (squared, the study) or ``smooth_l1`` (Huber).
         double_dqn: Double DQN targets.
-        target_update_interval: Updates between hard copies of the online network to the target.
+        target_update_interval: Updates between hard copies of the online network to the target
+            (``HardUpdate``; unused when ``target_tau > 0``).
+        target_tau: 0 for hard copies; above 0, the target moves ``target_tau`` of the way to
+            the online network after every update instead (Polyak averaging, TorchRL's
+            ``SoftUpdate``).
         eps_start: Exploration at the start.
         eps_end: Exploration after annealing.
         eps_frames: Frames over which epsilon anneals linearly.
@@ -96,6 +100,7 @@ class TrainSettings:
     loss: str = "smooth_l1"
     double_dqn: bool = True
     target_update_interval: int = 500
+    target_tau: float = 0.0
     eps_start: float = 1.0
     eps_end: float = 0.05
     eps_frames: int = 100_000
@@ -278,6 +283,11 @@ def _validate(train: TrainSettings, where: str) -> None:
     for name in ("eps_start", "eps_end", "eval_epsilon"):
         if not 0.0 <= getattr(train, name) <= 1.0:
             raise TrainConfigError(f"{where}: {name} must be in [0, 1], got {getattr(train, name)}")
+    if not 0.0 <= train.target_tau < 1.0:
+        raise TrainConfigError(
+            f"{where}: target_tau must be in [0, 1) (0: hard copies every "
+            f"target_update_interval updates), got {train.target_tau}"
+        )
     if train.grad_clip < 0 or train.max_minutes < 0:
         raise TrainConfigError(f"{where}: grad_clip and max_minutes must be >= 0")
 

@@ -9,7 +9,8 @@ robot) followed by an annealed ``EGreedyModule``. Frames (world steps) go to a
 ``DQNLoss`` (target network, optional Double DQN) with ``("robot", "terminated")`` as the
 terminal flag, so an arrival ends the target and a truncation bootstraps, and the robot mask of
 the acting step as loss mask, so a finished robot's padding rows never count; ``HardUpdate``
-copies the online network to the target every ``target_update_interval`` updates.
+copies the online network to the target every ``target_update_interval`` updates (or, with
+``target_tau > 0``, ``SoftUpdate`` moves it a little after every update).
 
 Training runs in segments of ``eval_every`` frames. Each segment starts a fresh collector on
 freshly seeded worlds (world ``i`` of segment ``k`` of run seed ``s`` is reset first with seed
@@ -41,7 +42,7 @@ from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import EnvBase
 from torchrl.modules import EGreedyModule, QValueModule
-from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
+from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate, ValueEstimators
 
 from mrpp_bench.agents.checkpoint import CheckpointError, EnvSignature, save_checkpoint
 from mrpp_bench.agents.config import TrainConfig
@@ -125,7 +126,7 @@ class Learner:
     greedy: EGreedyModule  # annealed exploration on top of the actor
     explore: TensorDictSequential  # actor + exploration: the collector's policy
     loss: DQNLoss
-    target: HardUpdate
+    target: HardUpdate | SoftUpdate
     optimiser: torch.optim.Optimizer
     schedule: torch.optim.lr_scheduler.LRScheduler | None  # stepped after a batch's updates
 
@@ -170,7 +171,10 @@ def make_learner(config: TrainConfig, env: EnvBase, signature: EnvSignature) -> 
     # The mask of the acting step: the arrival transition counts, later padding does not.
     loss.loss_mask_key = MASK
     loss.make_value_estimator(ValueEstimators.TD0, gamma=train.gamma)
-    target = HardUpdate(loss, value_network_update_interval=train.target_update_interval)
+    if train.target_tau:
+        target = SoftUpdate(loss, tau=train.target_tau)
+    else:
+        target = HardUpdate(loss, value_network_update_interval=train.target_update_interval)
     params = list(loss.parameters())
     if train.optimizer == "rmsprop":
         optimiser = torch.optim.RMSprop(params, lr=train.lr)
@@ -364,7 +368,8 @@ def train(
         if learner.schedule is not None:
             learner.schedule.load_state_dict(state["schedule"])
         greedy.load_state_dict(state["greedy"])
-        learner.target.counter = state["target_counter"]
+        if isinstance(learner.target, HardUpdate):
+            learner.target.counter = state["target_counter"]
         buffer.load_state_dict(state["buffer"])
         frames, segment, updates = state["frames"], state["segment"], state["updates"]
         transitions = state["robot_transitions"]
@@ -448,7 +453,8 @@ def train(
             "optimiser": optimiser.state_dict(),
             "schedule": None if learner.schedule is None else learner.schedule.state_dict(),
             "greedy": greedy.state_dict(),
-            "target_counter": learner.target.counter,  # updates since the last hard copy
+            # Updates since the last hard copy (soft updates keep no count).
+            "target_counter": getattr(learner.target, "counter", 0),
             "buffer": buffer.state_dict(),
             "frames": frames,
             "segment": segment,

@@ -91,6 +91,23 @@ def test_target_stays_fixed_between_hard_updates_and_equals_online_after():
             before = target.clone()
 
 
+def test_soft_target_moves_tau_of_the_way_to_online_after_each_update():
+    tau = 0.25
+    _, env, learner = tiny_learner(target_tau=tau)
+    online = learner.loss.value_network_params
+    target = learner.loss.target_value_network_params
+    frames = env.rollout(6, learner.explore, break_when_any_done=False).reshape(-1)
+    for _ in range(3):
+        before = target.clone()
+        learner.optimiser.zero_grad()
+        learner.loss(frames)["loss"].backward()
+        learner.optimiser.step()
+        learner.target.step()
+        expected = before.apply(lambda old, new: old + tau * (new - old), online)
+        assert not (target == before).all()
+        assert ((target - expected).abs() < 1e-6).all()
+
+
 def test_optimiser_holds_no_target_parameters():
     _, _, learner = tiny_learner()
     in_optimiser = {id(p) for group in learner.optimiser.param_groups for p in group["params"]}

@@ -100,9 +100,14 @@ def test_resume_after_an_interruption_gives_the_same_weights(trained, tmp_path):
     assert (first / "episodes.csv").read_text() == (out / "episodes.csv").read_text()
 
 
-def test_learning_rate_decays_to_its_end_and_resumes_exactly(tmp_path):
+def test_learning_rate_decays_to_its_end_and_resumes_exactly_with_soft_targets(tmp_path):
     config = load_train_config(TINY).replace_train(
-        total_frames=1280, eval_every=640, eval_episodes=4, lr_decay_frames=960, lr_end=2e-4
+        total_frames=1280,
+        eval_every=640,
+        eval_episodes=4,
+        lr_decay_frames=960,
+        lr_end=2e-4,
+        target_tau=0.05,
     )
     whole, part = tmp_path / "whole", tmp_path / "part"
     train(config, whole)
@@ -117,6 +122,16 @@ def test_learning_rate_decays_to_its_end_and_resumes_exactly(tmp_path):
     b = load_checkpoint(part / CHECKPOINT_FILE).state_dict
     for key in a:
         assert torch.equal(a[key], b[key]), key
+    # The soft-updated target network resumes exactly too (and moved off the online one).
+    whole_loss = torch.load(whole / "resume.pt", weights_only=True)["loss"]
+    targets = [k for k in whole_loss if k.startswith("target_")]
+    assert targets
+    for key in targets:
+        assert torch.equal(whole_loss[key], state["loss"][key]), key
+    online = [k for k in whole_loss if k.startswith("value_network_params")]
+    assert any(not torch.equal(whole_loss[k], whole_loss["target_" + k]) for k in online), (
+        "soft targets should lag the online network"
+    )
 
 
 def test_bad_training_configs_name_the_field(tmp_path):
@@ -135,6 +150,9 @@ def test_bad_training_configs_name_the_field(tmp_path):
         load_train_config(bad)
     bad.write_text("[train]\nlr = 1e-3\nlr_decay_frames = 100\nlr_end = 0.01\n")
     with pytest.raises(TrainConfigError, match=r"lr_end must be in \(0, lr=0.001\]"):
+        load_train_config(bad)
+    bad.write_text("[train]\ntarget_tau = 1.5\n")
+    with pytest.raises(TrainConfigError, match=r"target_tau must be in \[0, 1\)"):
         load_train_config(bad)
     bad.write_text("[network]\nchannels = [8, -1]\n")
     with pytest.raises(TrainConfigError, match="channels"):

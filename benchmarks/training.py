@@ -84,7 +84,7 @@ def main() -> None:
         type=int,
         nargs="+",
         default=[None],
-        help="gradient updates per 64-frame batch (default: the config's, 4)",
+        help="gradient updates per 64-frame batch, one or more values (default: the config's, 8)",
     )
     args = parser.parse_args()
     torch.set_num_threads(1)

@@ -77,6 +77,11 @@ class TrainSettings:
         eval_episodes: Episodes per evaluation, on seeds ``eval_seed ..``, never used in training.
         eval_seed: First evaluation seed.
         eval_epsilon: Exploration during evaluation (0 greedy; 0.05 the Atari protocol).
+        average_last: The network evaluated (and written to ``checkpoint.pt`` and ``best.pt``)
+            is the mean of the online network's weights at the last ``average_last``
+            evaluations, this one included (weight averaging over snapshots, as in stochastic
+            weight averaging: a smoother policy than any one of them); 1 evaluates the online
+            network itself. Learning is the same either way.
         threads: torch CPU threads (1 is fastest on a busy 2-core machine).
         max_minutes: Training-time budget (evaluations excluded); training stops at the first
             evaluation past it (0: none).
@@ -109,6 +114,7 @@ class TrainSettings:
     eval_episodes: int = 40
     eval_seed: int = 1_000_000
     eval_epsilon: float = 0.0
+    average_last: int = 1
     threads: int = 1
     max_minutes: float = 0.0
 
@@ -249,6 +255,7 @@ def _validate(train: TrainSettings, where: str) -> None:
         "eval_every",
         "eval_episodes",
         "threads",
+        "average_last",
     )
     for name in positive:
         if getattr(train, name) < 1:

@@ -15,9 +15,11 @@ copies the online network to the target every ``target_update_interval`` updates
 Training runs in segments of ``eval_every`` frames. Each segment starts a fresh collector on
 freshly seeded worlds (world ``i`` of segment ``k`` of run seed ``s`` is reset first with seed
 ``(s * 1000 + k) * num_worlds + i``), and ends with a greedy evaluation on the held-out seeds
-``eval_seed ..`` and a checkpoint. Because a segment depends only on what the checkpoint holds
-(weights, target, optimiser, replay buffer, exploration, RNG states), ``--resume`` continues
-bit for bit where the last checkpoint left off.
+``eval_seed ..`` and a checkpoint (with ``average_last > 1`` the evaluated network is the mean
+of the online weights at the last evaluations; learning goes on from the online ones).
+Because a segment depends only on what the checkpoint holds (weights, target, optimiser, replay
+buffer, exploration, RNG states), ``--resume`` continues bit for bit where the last checkpoint
+left off.
 """
 
 from __future__ import annotations
@@ -236,6 +238,29 @@ def evaluate(
     }
 
 
+def average_weights(states: list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
+    """The element-wise mean of state dicts of one network (the last one's non-float entries)."""
+    if len(states) == 1:
+        return states[0]
+    return {
+        key: torch.stack([state[key] for state in states]).mean(0)
+        if value.is_floating_point()
+        else value
+        for key, value in states[-1].items()
+    }
+
+
+def _network_with(
+    config: TrainConfig, signature: EnvSignature, state: dict[str, torch.Tensor]
+) -> torch.nn.Module:
+    # Building initialises weights from torch's global generator: leave it as it was, so an
+    # evaluation does not change what training draws next (exploration, replay sampling).
+    with torch.random.fork_rng(devices=[]):
+        qnet = build_qnet(config.network, signature)
+    qnet.load_state_dict(state)
+    return qnet
+
+
 def selection_score(scores: dict[str, float]) -> float:
     """How ``best.pt`` is chosen: the share of robots home, discounted by how far the mean path
     ratio of those robots exceeds 1 (so a policy that arrives by wandering does not win)."""
@@ -321,9 +346,11 @@ def train(
     Args:
         config: The run.
         out_dir: Folder for ``checkpoint.pt`` (weights + config, what ``dqn:PATH`` loads; the
-            latest), ``best.pt`` (the best evaluation so far, see ``selection_score``),
+            latest evaluated network: the online one, or with ``average_last > 1`` the mean of
+            the last online ones), ``best.pt`` (the best evaluation so far, see
+            ``selection_score``),
             ``resume.pt`` (everything ``--resume`` needs), ``snapshots/frames_NNNNNNNN.pt``
-            (the network of every evaluation, frames zero-padded to 8 digits),
+            (the online network at every evaluation, frames zero-padded to 8 digits),
             ``episodes.csv``, ``eval.csv``.
         resume: Continue from ``out_dir/resume.pt``.
         on_progress: Called after every batch with frames, epsilon, recent goal rate, fps.
@@ -345,6 +372,8 @@ def train(
     )
     frames, segment, updates, wall_s, transitions = 0, 0, 0, 0.0, 0
     best_score = -math.inf
+    # The online weights at the last ``average_last`` evaluations (the evaluated mean's parts).
+    recent_weights: list[dict[str, torch.Tensor]] = []
     episode_rows: list[dict[str, Any]] = []
     eval_rows: list[dict[str, Any]] = []
     if resume:
@@ -374,6 +403,7 @@ def train(
         frames, segment, updates = state["frames"], state["segment"], state["updates"]
         transitions = state["robot_transitions"]
         best_score = state["best_score"]
+        recent_weights = state.get("recent_weights", [])  # absent before average_last
         wall_s = state["wall_s"]
         episode_rows, eval_rows = state["episode_rows"], state["eval_rows"]
         _set_rng_states(state["rng"])
@@ -435,18 +465,27 @@ def train(
         collector.shutdown(close_env=False)  # the next segment steps the same worlds
         segment += 1
         wall_s += time.perf_counter() - started
-        scores = evaluate(config, qnet, signature)
+        online = {key: value.detach().clone() for key, value in qnet.state_dict().items()}
+        recent_weights = [*recent_weights, online][-train_cfg.average_last :]
+        evaluated = average_weights(recent_weights)
+        scores = evaluate(config, _network_with(config, signature, evaluated), signature)
         eval_rows.append(
             {"frame": frames, "updates": updates, "wall_s": round(wall_s, 1), **scores}
         )
-        meta = {"frames": frames, "updates": updates, "wall_s": wall_s, "eval": scores}
-        save_checkpoint(out / CHECKPOINT_FILE, config, signature, qnet.state_dict(), meta)
-        # Every evaluated network, so a run can be re-selected on more validation episodes.
+        meta = {
+            "frames": frames,
+            "updates": updates,
+            "wall_s": wall_s,
+            "eval": scores,
+            "averaged_evaluations": len(recent_weights),
+        }
+        save_checkpoint(out / CHECKPOINT_FILE, config, signature, evaluated, meta)
+        # Every online network, so a run can be re-selected (or re-averaged) on more episodes.
         snapshot = out / SNAPSHOT_DIR / f"frames_{frames:08d}.pt"
-        save_checkpoint(snapshot, config, signature, qnet.state_dict(), meta)
+        save_checkpoint(snapshot, config, signature, online, meta)
         if selection_score(scores) > best_score:
             best_score = selection_score(scores)
-            save_checkpoint(out / BEST_FILE, config, signature, qnet.state_dict(), meta)
+            save_checkpoint(out / BEST_FILE, config, signature, evaluated, meta)
         state = {
             "config": config.to_json(),
             "loss": loss.state_dict(),
@@ -461,6 +500,7 @@ def train(
             "updates": updates,
             "robot_transitions": transitions,
             "best_score": best_score,
+            "recent_weights": recent_weights,
             "wall_s": wall_s,
             "episode_rows": episode_rows,
             "eval_rows": eval_rows,

@@ -11,6 +11,7 @@ from mrpp_bench.agents.dqn import (
     BEST_FILE,
     CHECKPOINT_FILE,
     SNAPSHOT_DIR,
+    _network_with,
     evaluate,
     selection_score,
     train,
@@ -60,6 +61,42 @@ def test_every_evaluation_leaves_a_snapshot_of_its_network(trained):
     assert all(torch.equal(best_state[key], loaded[best].state_dict[key]) for key in best_state)
 
 
+def test_averaged_evaluation_scores_the_mean_of_the_last_snapshots(tmp_path):
+    config = load_train_config(TINY).replace_train(
+        total_frames=1920, eval_every=640, eval_episodes=4, average_last=2
+    )
+    result = train(config, tmp_path / "averaged")
+    snapshots = [
+        load_checkpoint(p) for p in sorted((tmp_path / "averaged" / SNAPSHOT_DIR).glob("*.pt"))
+    ]
+    assert len(snapshots) == 3
+    latest = load_checkpoint(tmp_path / "averaged" / CHECKPOINT_FILE)
+    for key, value in latest.state_dict.items():
+        parts = [snapshot.state_dict[key] for snapshot in snapshots[-2:]]
+        if value.is_floating_point():
+            assert torch.allclose(value, (parts[0] + parts[1]) / 2), key
+            assert not torch.equal(value, parts[1]) or torch.equal(parts[0], parts[1]), key
+    # The logged score is the averaged network's, as dqn:checkpoint.pt plays it.
+    qnet = build_qnet(latest.config, latest.signature)
+    qnet.load_state_dict(latest.state_dict)
+    again = evaluate(config, qnet, latest.signature)
+    row = result.evaluations[-1]
+    assert (again["reached"], again["success"]) == (row["reached"], row["success"])
+    assert latest.meta["averaged_evaluations"] == 2
+    # Building the evaluated network leaves torch's global generator alone (training draws
+    # exploration and replay samples from it).
+    before = torch.get_rng_state()
+    _network_with(config, latest.signature, latest.state_dict)
+    assert torch.equal(before, torch.get_rng_state())
+    # Averaging changes what is evaluated, not what is learned: the online snapshots equal a
+    # run without it, bit for bit.
+    plain = tmp_path / "plain"
+    train(config.replace_train(average_last=1), plain)
+    for mine, theirs in zip(snapshots, sorted((plain / SNAPSHOT_DIR).glob("*.pt")), strict=True):
+        other = load_checkpoint(theirs).state_dict
+        assert all(torch.equal(mine.state_dict[k], other[k]) for k in other)
+
+
 def test_checkpoint_for_another_env_names_both(trained):
     _, out, _ = trained
     policy = DQNPolicy.load(out / CHECKPOINT_FILE)
@@ -100,7 +137,9 @@ def test_resume_after_an_interruption_gives_the_same_weights(trained, tmp_path):
     assert (first / "episodes.csv").read_text() == (out / "episodes.csv").read_text()
 
 
-def test_learning_rate_decays_to_its_end_and_resumes_exactly_with_soft_targets(tmp_path):
+def test_learning_rate_decays_to_its_end_and_resumes_exactly_with_soft_targets_and_averaging(
+    tmp_path,
+):
     config = load_train_config(TINY).replace_train(
         total_frames=1280,
         eval_every=640,
@@ -108,6 +147,7 @@ def test_learning_rate_decays_to_its_end_and_resumes_exactly_with_soft_targets(t
         lr_decay_frames=960,
         lr_end=2e-4,
         target_tau=0.05,
+        average_last=2,
     )
     whole, part = tmp_path / "whole", tmp_path / "part"
     train(config, whole)
@@ -150,6 +190,9 @@ def test_bad_training_configs_name_the_field(tmp_path):
         load_train_config(bad)
     bad.write_text("[train]\nlr = 1e-3\nlr_decay_frames = 100\nlr_end = 0.01\n")
     with pytest.raises(TrainConfigError, match=r"lr_end must be in \(0, lr=0.001\]"):
+        load_train_config(bad)
+    bad.write_text("[train]\naverage_last = 0\n")
+    with pytest.raises(TrainConfigError, match="average_last must be >= 1"):
         load_train_config(bad)
     bad.write_text("[train]\ntarget_tau = 1.5\n")
     with pytest.raises(TrainConfigError, match=r"target_tau must be in \[0, 1\)"):

@@ -25,6 +25,8 @@ left off.
 from __future__ import annotations
 
 import csv
+import ctypes
+import ctypes.util
 import functools
 import io
 import math
@@ -98,6 +100,35 @@ class TrainResult:
     evaluations: list[dict[str, float]]
     robot_transitions: int = 0
     updates: int = 0
+
+
+#: glibc ``mallopt`` parameters (malloc.h): M_TRIM_THRESHOLD, M_MMAP_THRESHOLD.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+
+
+def reuse_freed_memory() -> bool:
+    """Let glibc keep freed tensor memory for reuse instead of handing it back to the OS.
+
+    Every update allocates and frees the same few-megabyte tensors (a batch of float
+    observations, the activations). By default glibc serves blocks that size with ``mmap`` and
+    unmaps them when freed, so each update page-faults its memory in again: 2.6 million faults
+    and 18% of the time in the kernel in a 3072-frame training run here. With the mmap threshold
+    at 32 MB and the trim threshold at 1 GB they come from the heap and stay there; training
+    ran 1.4x faster (``benchmarks/RESULTS.md``). Numbers are unchanged: only where memory comes
+    from. Does nothing where the C library has no ``mallopt`` (macOS, Windows, musl).
+
+    Returns:
+        Whether the settings were applied.
+    """
+    name = ctypes.util.find_library("c")
+    if name is None:
+        return False
+    try:
+        libc = ctypes.CDLL(name)
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    return bool(mallopt(_M_MMAP_THRESHOLD, 32 << 20)) and bool(mallopt(_M_TRIM_THRESHOLD, 1 << 30))
 
 
 def make_training_env(config: TrainConfig) -> EnvBase:
@@ -359,6 +390,7 @@ def train(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(train_cfg.threads)
+    reuse_freed_memory()
     torch.manual_seed(train_cfg.seed)
     np.random.seed(train_cfg.seed)
     random.seed(train_cfg.seed)

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import platform
+import sys
+
 import pytest
 import torch
 
@@ -13,6 +16,7 @@ from mrpp_bench.agents.dqn import (
     SNAPSHOT_DIR,
     _network_with,
     evaluate,
+    reuse_freed_memory,
     selection_score,
     train,
 )
@@ -95,6 +99,13 @@ def test_averaged_evaluation_scores_the_mean_of_the_last_snapshots(tmp_path):
     for mine, theirs in zip(snapshots, sorted((plain / SNAPSHOT_DIR).glob("*.pt")), strict=True):
         other = load_checkpoint(theirs).state_dict
         assert all(torch.equal(mine.state_dict[k], other[k]) for k in other)
+
+
+@pytest.mark.skipif(
+    sys.platform != "linux" or platform.libc_ver()[0] != "glibc", reason="glibc's mallopt only"
+)
+def test_freed_memory_is_kept_for_reuse_on_glibc():
+    assert reuse_freed_memory() is True
 
 
 def test_checkpoint_for_another_env_names_both(trained):

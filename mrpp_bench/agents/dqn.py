@@ -111,11 +111,11 @@ def reuse_freed_memory() -> bool:
 
     Every update allocates and frees the same few-megabyte tensors (a batch of float
     observations, the activations). By default glibc serves blocks that size with ``mmap`` and
-    unmaps them when freed, so each update page-faults its memory in again: 2.6 million faults
-    and 18% of the time in the kernel in a 3072-frame training run here. With the mmap threshold
-    at 32 MB and the trim threshold at 1 GB they come from the heap and stay there; training
-    ran 1.4x faster (``benchmarks/RESULTS.md``). Numbers are unchanged: only where memory comes
-    from. Does nothing where the C library has no ``mallopt`` (macOS, Windows, musl).
+    unmaps them when freed, so each update page-faults its memory in again (3.5 million faults
+    in a 3072-frame run here). With the mmap threshold at 32 MB and the trim threshold at 1 GB
+    they come from the heap and stay there: 1.2-1.5x the training speed here
+    (``benchmarks/RESULTS.md``). Numbers are unchanged: only where memory comes from. Does
+    nothing where the C library has no ``mallopt`` (macOS, Windows, musl).
 
     Returns:
         Whether the settings were applied.

@@ -185,31 +185,26 @@ def test_learning_rate_decays_to_its_end_and_resumes_exactly_with_soft_targets_a
     )
 
 
-def test_bad_training_configs_name_the_field(tmp_path):
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ('env_id = "mrpp/PaperStatic-v0"\n[train]\nlearning_rate = 0.1\n', "learning_rate"),
+        ('[train]\nrecipe = "fast"\n', "recipe='fast'"),
+        ("[train]\nbatch_size = 0\n", "batch_size must be >= 1"),
+        ("[train]\nlr_end = 1e-4\n", r"lr_end=0\.0001 needs lr_decay_frames"),
+        (
+            "[train]\nlr = 1e-3\nlr_decay_frames = 100\nlr_end = 0.01\n",
+            r"lr_end must be in \(0, lr=0.001\]",
+        ),
+        ("[train]\naverage_last = 0\n", "average_last must be >= 1"),
+        ("[train]\ntarget_tau = 1.5\n", r"target_tau must be in \[0, 1\)"),
+        ("[network]\nchannels = [8, -1]\n", "channels"),
+    ],
+)
+def test_bad_training_configs_name_the_field(tmp_path, text, message):
     bad = tmp_path / "bad.toml"
-    bad.write_text('env_id = "mrpp/PaperStatic-v0"\n[train]\nlearning_rate = 0.1\n')
-    with pytest.raises(TrainConfigError, match="learning_rate"):
-        load_train_config(bad)
-    bad.write_text('[train]\nrecipe = "fast"\n')
-    with pytest.raises(TrainConfigError, match="recipe='fast'"):
-        load_train_config(bad)
-    bad.write_text("[train]\nbatch_size = 0\n")
-    with pytest.raises(TrainConfigError, match="batch_size must be >= 1"):
-        load_train_config(bad)
-    bad.write_text("[train]\nlr_end = 1e-4\n")
-    with pytest.raises(TrainConfigError, match=r"lr_end=0\.0001 needs lr_decay_frames"):
-        load_train_config(bad)
-    bad.write_text("[train]\nlr = 1e-3\nlr_decay_frames = 100\nlr_end = 0.01\n")
-    with pytest.raises(TrainConfigError, match=r"lr_end must be in \(0, lr=0.001\]"):
-        load_train_config(bad)
-    bad.write_text("[train]\naverage_last = 0\n")
-    with pytest.raises(TrainConfigError, match="average_last must be >= 1"):
-        load_train_config(bad)
-    bad.write_text("[train]\ntarget_tau = 1.5\n")
-    with pytest.raises(TrainConfigError, match=r"target_tau must be in \[0, 1\)"):
-        load_train_config(bad)
-    bad.write_text("[network]\nchannels = [8, -1]\n")
-    with pytest.raises(TrainConfigError, match="channels"):
+    bad.write_text(text)
+    with pytest.raises(TrainConfigError, match=message):
         load_train_config(bad)
 
 

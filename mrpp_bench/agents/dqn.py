@@ -25,8 +25,6 @@ left off.
 from __future__ import annotations
 
 import csv
-import ctypes
-import ctypes.util
 import functools
 import io
 import math
@@ -52,6 +50,7 @@ from mrpp_bench.agents.checkpoint import CheckpointError, EnvSignature, save_che
 from mrpp_bench.agents.config import TrainConfig
 from mrpp_bench.agents.policy import DQNPolicy, build_qnet
 from mrpp_bench.core.files import atomic_output
+from mrpp_bench.core.libc import c_library
 from mrpp_bench.envs.registration import make
 from mrpp_bench.envs.torchrl_env import BatchedGridEnv
 
@@ -120,13 +119,8 @@ def reuse_freed_memory() -> bool:
     Returns:
         Whether the settings were applied.
     """
-    name = ctypes.util.find_library("c")
-    if name is None:
-        return False
-    try:
-        libc = ctypes.CDLL(name)
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):
+    mallopt = getattr(c_library(), "mallopt", None)
+    if mallopt is None:
         return False
     return bool(mallopt(_M_MMAP_THRESHOLD, 32 << 20)) and bool(mallopt(_M_TRIM_THRESHOLD, 1 << 30))
 

@@ -17,8 +17,6 @@ robot of ``LOCKSTEP_EPISODES`` episodes.
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
 import hashlib
 import json
 import multiprocessing
@@ -39,6 +37,7 @@ import pyarrow.parquet as pq
 import mrpp_bench
 from mrpp_bench.core.config import ConfigError
 from mrpp_bench.core.files import atomic_output
+from mrpp_bench.core.libc import c_library
 from mrpp_bench.envs.registration import check_env_id, make
 from mrpp_bench.experiments.runner import (
     LOCKSTEP_EPISODES,
@@ -298,8 +297,9 @@ def _init_worker(driver_pid: int) -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     if sys.platform.startswith("linux"):
         # Die with the driver (killed, even by SIGKILL) instead of playing on orphaned.
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        libc = c_library()
+        if libc is not None:
+            libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
     if os.getppid() != driver_pid:
         os._exit(1)  # the driver died before the line above took effect
 

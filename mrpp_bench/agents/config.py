@@ -51,8 +51,8 @@ class TrainSettings:
         frames_per_batch: Frames per collector batch (a multiple of ``num_worlds``).
         updates_per_batch: Gradient updates after each batch.
         batch_size: Frames per update (each contributes one sample per robot alive when acting).
-        buffer_frames: Replay capacity in frames (observations stored as uint8 with the
-            ``batched`` backend; ``PettingZooWrapper`` gives float32).
+        buffer_frames: Replay capacity in frames (the 0/1 observation images stored one bit
+            a cell: about 6.6 KB a frame on the Paper ids).
         learning_starts: Frames collected before the first update.
         gamma: Discount.
         lr: Learning rate (at the start, when it decays).

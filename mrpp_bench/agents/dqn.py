@@ -4,8 +4,8 @@ Data: a ``BatchedGridEnv`` (N worlds of one registered id, group ``robot``; or, 
 ``backend = "pettingzoo"``, N ``PettingZooWrapper`` worlds in a ``SerialEnv``) feeds a
 ``torchrl.collectors.Collector`` whose policy is the Q network (shared by the robots or one per
 robot) followed by an annealed ``EGreedyModule``. Frames (world steps) go to a
-``TensorDictReplayBuffer`` over a ``LazyTensorStorage`` (observations stay uint8 from
-``BatchedGridEnv``). Learning:
+``TensorDictReplayBuffer`` over a ``LazyTensorStorage`` (the 0/1 observation images stored one
+bit a cell: ``agents/replay.py``). Learning:
 ``DQNLoss`` (target network, optional Double DQN) with ``("robot", "terminated")`` as the
 terminal flag, so an arrival ends the target and a truncation bootstraps, and the robot mask of
 the acting step as loss mask, so a finished robot's padding rows never count; ``HardUpdate``
@@ -41,7 +41,6 @@ import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.collectors import Collector
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import EnvBase
 from torchrl.modules import EGreedyModule, QValueModule
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate, ValueEstimators
@@ -49,6 +48,7 @@ from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate, ValueEstimators
 from mrpp_bench.agents.checkpoint import CheckpointError, EnvSignature, save_checkpoint
 from mrpp_bench.agents.config import TrainConfig
 from mrpp_bench.agents.policy import DQNPolicy, build_qnet
+from mrpp_bench.agents.replay import REPLAY_FORMAT, make_replay_buffer
 from mrpp_bench.core.files import atomic_output
 from mrpp_bench.core.libc import c_library
 from mrpp_bench.envs.registration import make
@@ -393,8 +393,11 @@ def train(
     signature = EnvSignature.of(make(config.env_id, **config.env), config.env_id)
     learner = make_learner(config, env, signature)
     qnet, greedy, loss, optimiser = learner.qnet, learner.greedy, learner.loss, learner.optimiser
-    buffer = TensorDictReplayBuffer(
-        storage=LazyTensorStorage(train_cfg.buffer_frames), batch_size=train_cfg.batch_size
+    buffer = make_replay_buffer(
+        train_cfg.buffer_frames,
+        train_cfg.batch_size,
+        image_keys=[OBS, ("next", *OBS)],
+        image_shape=signature.observation_shape,
     )
     frames, segment, updates, wall_s, transitions = 0, 0, 0, 0.0, 0
     best_score = -math.inf
@@ -413,6 +416,11 @@ def train(
                 f"--resume: {state_path} cannot be read ({type(err).__name__}); it is truncated "
                 "or was written by another version: start again without --resume"
             ) from err
+        if state.get("replay_format") != REPLAY_FORMAT:
+            raise CheckpointError(
+                f"--resume: {state_path} holds its replay buffer in an older layout (before "
+                "observations were stored one bit a cell); start again without --resume"
+            )
         if _resumable(state["config"]) != _resumable(config.to_json()):
             raise CheckpointError(
                 f"--resume: {state_path} was written by another config; resume with the same "
@@ -521,6 +529,7 @@ def train(
             # Updates since the last hard copy (soft updates keep no count).
             "target_counter": getattr(learner.target, "counter", 0),
             "buffer": buffer.state_dict(),
+            "replay_format": REPLAY_FORMAT,
             "frames": frames,
             "segment": segment,
             "updates": updates,

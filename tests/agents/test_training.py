@@ -245,3 +245,12 @@ def test_a_truncated_resume_file_fails_clearly(trained, tmp_path):
         train(config, tmp_path, resume=True)
     # The whole file is plain data: it loads without unpickling code.
     assert torch.load(out / "resume.pt", weights_only=True)["frames"] == config.train.total_frames
+
+
+def test_a_resume_file_with_the_old_replay_layout_is_refused(trained, tmp_path):
+    config, out, _ = trained
+    state = torch.load(out / "resume.pt", weights_only=True)
+    del state["replay_format"]  # as written before observations were bit-packed
+    torch.save(state, tmp_path / "resume.pt")
+    with pytest.raises(CheckpointError, match="older layout"):
+        train(config, tmp_path, resume=True)

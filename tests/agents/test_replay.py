@@ -1,0 +1,84 @@
+"""The replay buffer stores 0/1 observation images one bit a cell and gives back the same bytes."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+from mrpp_bench.agents.replay import PackedBinaryImages, make_replay_buffer
+
+SHAPE = (3, 5, 7)  # non-square, and 105 cells: not a multiple of 8, so the last byte is partial
+KEYS = [("robot", "observation"), ("next", "robot", "observation")]
+
+
+def frames(n: int, dtype: torch.dtype, seed: int) -> TensorDict:
+    generator = torch.Generator().manual_seed(seed)
+
+    def images() -> torch.Tensor:
+        return (torch.rand(n, 2, *SHAPE, generator=generator) < 0.3).to(dtype)
+
+    return TensorDict(
+        {
+            "robot": {"observation": images(), "action": torch.arange(n * 2).reshape(n, 2)},
+            "next": {"robot": {"observation": images()}},
+        },
+        batch_size=[n],
+    )
+
+
+@pytest.mark.parametrize("dtype", [torch.uint8, torch.float32])
+def test_samples_equal_an_unpacked_buffer_under_the_same_seed(dtype):
+    packed = make_replay_buffer(50, 8, KEYS, SHAPE)
+    plain = TensorDictReplayBuffer(storage=LazyTensorStorage(50), batch_size=8)
+    for seed in range(4):  # 80 frames into 50 slots: the oldest are overwritten
+        data = frames(20, dtype, seed)
+        packed.extend(data)
+        plain.extend(data)
+    for draw in range(5):
+        torch.manual_seed(draw)
+        a = packed.sample()
+        torch.manual_seed(draw)
+        b = plain.sample()
+        for key in KEYS:
+            assert a[key].dtype == torch.uint8
+            assert a[key].shape == b[key].shape == (8, 2, *SHAPE)
+            assert torch.equal(a[key], b[key].to(torch.uint8)), key
+        assert torch.equal(a["robot", "action"], b["robot", "action"])
+
+
+def test_the_storage_holds_one_bit_a_cell():
+    buffer = make_replay_buffer(10, 4, KEYS, SHAPE)
+    buffer.extend(frames(10, torch.uint8, 0))
+    stored = buffer.storage._storage
+    for key in KEYS:
+        assert stored[key].dtype == torch.uint8
+        assert stored[key].shape == (10, 2, 14)  # ceil(105 / 8) bytes an image
+
+
+def test_state_dict_round_trip_samples_the_same():
+    buffer = make_replay_buffer(30, 6, KEYS, SHAPE)
+    buffer.extend(frames(25, torch.uint8, 1))
+    again = make_replay_buffer(30, 6, KEYS, SHAPE)
+    again.load_state_dict(buffer.state_dict())
+    torch.manual_seed(3)
+    a = buffer.sample()
+    torch.manual_seed(3)
+    b = again.sample()
+    assert (a == b).all()
+
+
+@pytest.mark.parametrize("value", [2, 0.5, -1])
+def test_images_that_are_not_0_1_are_refused(value):
+    data = frames(4, torch.float32 if isinstance(value, float) or value < 0 else torch.uint8, 2)
+    data["robot", "observation"][1, 0, 2, 3, 4] = value
+    buffer = make_replay_buffer(10, 2, KEYS, SHAPE)
+    with pytest.raises(ValueError, match="0/1 images"):
+        buffer.extend(data)
+
+
+def test_images_of_another_shape_are_refused():
+    transform = PackedBinaryImages(KEYS, (3, 7, 5))  # the axes swapped
+    with pytest.raises(ValueError, match=r"do not end in \(3, 7, 5\)"):
+        transform.inv(frames(2, torch.uint8, 0))

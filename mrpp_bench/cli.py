@@ -58,6 +58,7 @@ COMMANDS = {
     "record": "record one seeded episode of several methods to a Rerun .rrd",
     "figure": "draw paths and search areas of several methods to a PNG",
     "train": "train a DQN (TorchRL) from a TOML config: checkpoints, logs, learning curves",
+    "select": "re-score a training run's snapshots on more validation episodes; keep the best",
     "sweep": "run an experiment file (experiments/*.toml): chunked Parquet results, a report",
     "report": "write report.md and figures (the study's tables) from a sweep's results folder",
 }
@@ -484,6 +485,32 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--seed", type=_seed, default=None, help="replace the config's seed")
     tr.set_defaults(func=_cmd_train)
 
+    sl = sub.add_parser("select", help=COMMANDS["select"], description=COMMANDS["select"])
+    sl.add_argument("run", metavar="RUN_DIR", help="a training run's folder (train --out)")
+    sl.add_argument(
+        "--average",
+        type=_positive,
+        default=None,
+        help="snapshots in each mean (default: the run's average_last)",
+    )
+    sl.add_argument(
+        "--episodes", type=_positive, default=500, help="validation episodes a point (default 500)"
+    )
+    sl.add_argument(
+        "--seed", type=_seed, default=None, help="first episode seed (default: the run's eval_seed)"
+    )
+    sl.add_argument(
+        "--last", type=_positive, default=None, help="score only the last N points (default all)"
+    )
+    sl.add_argument(
+        "--epsilon",
+        type=float,
+        default=None,
+        help="exploration while playing (default: the run's eval_epsilon; 0 greedy)",
+    )
+    sl.add_argument("--out", default=None, help="the chosen network (default RUN_DIR/selected.pt)")
+    sl.set_defaults(func=_cmd_select)
+
     sw = sub.add_parser("sweep", help=COMMANDS["sweep"], description=COMMANDS["sweep"])
     sw.add_argument("file", metavar="FILE.toml", help="an experiment file (experiments/)")
     sw.add_argument(
@@ -624,6 +651,52 @@ def _cmd_train(args: argparse.Namespace) -> int:
     print(
         f"{result.frames} frames in {result.wall_s / 60:.1f} min; checkpoint "
         f"{out / 'checkpoint.pt'} (use it as --method dqn:{out / 'checkpoint.pt'})"
+    )
+    return 0
+
+
+def _cmd_select(args: argparse.Namespace) -> int:
+    try:
+        from mrpp_bench.agents.selection import reselect
+    except ImportError as err:
+        raise ValueError(
+            f'select needs the learn extra ({err.name} is missing): pip install "mrpp-bench[learn]"'
+        ) from err
+    run = Path(args.run)
+    if not run.is_dir():
+        raise ValueError(
+            f"run folder {run} does not exist: give the --out folder of a training run"
+        )
+    if args.epsilon is not None and not 0.0 <= args.epsilon <= 1.0:
+        raise ValueError(f"--epsilon must be within [0, 1], got {args.epsilon}")
+    if args.out is not None:
+        _require_writable(Path(args.out).parent, "the selected checkpoint into")
+    selection = reselect(
+        run,
+        average=args.average,
+        episodes=args.episodes,
+        seed=args.seed,
+        last=args.last,
+        epsilon=args.epsilon,
+        out=args.out,
+    )
+    header = ("frame", "averaged", "reached", "success", "path ratio", "score")
+    print(
+        " ".join(
+            f"{name:>{width}}" for name, width in zip(header, (9, 8, 8, 8, 10, 7), strict=True)
+        )
+    )
+    for row in selection.rows:
+        print(
+            f"{row['frame']:>9} {row['averaged']:>8} {row['reached']:>8.4f} {row['success']:>8.3f}"
+            f" {row['path_ratio_arrived']:>10.3f} {row['score']:>7.4f}"
+        )
+    best = selection.best
+    print(
+        f"best: frame {best['frame']} (mean of {best['averaged']} snapshots), reached "
+        f"{best['reached']:.4f} at path ratio {best['path_ratio_arrived']:.3f}; wrote "
+        f"{selection.out} (use it as --method dqn:{selection.out}) and "
+        f"{selection.out.with_suffix('.csv')}"
     )
     return 0
 

@@ -1,0 +1,154 @@
+"""Re-select a finished run's network on more validation episodes (``mrpp-bench select``).
+
+Training keeps the online network of every evaluation (``snapshots/``) and chooses ``best.pt``
+on the config's ``eval_episodes`` validation episodes (100 for the shipped static run). A choice
+on 100 episodes is noisy to a point or two; ``reselect`` scores, at every evaluation point (or
+the last few), the mean of the last ``average`` snapshots on as many episodes as asked, exactly
+as training's ``evaluate`` does, and writes the best one as a checkpoint that ``dqn:PATH`` loads.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mrpp_bench.agents.checkpoint import (
+    Checkpoint,
+    CheckpointError,
+    load_checkpoint,
+    save_checkpoint,
+)
+from mrpp_bench.agents.dqn import (
+    SNAPSHOT_DIR,
+    _network_with,
+    _write_csv,
+    average_weights,
+    evaluate,
+    selection_score,
+)
+
+_SNAPSHOT_NAME = re.compile(r"frames_(\d+)\.pt")
+
+
+@dataclass(frozen=True)
+class Selection:
+    """What ``reselect`` scored and chose.
+
+    ``rows`` hold, per evaluation point scored: ``frame``, ``averaged`` (snapshots in the mean),
+    ``reached``, ``success``, ``path_ratio_arrived`` and ``score`` (``selection_score``).
+    ``best`` is the row with the highest score (the earliest on a tie).
+    """
+
+    rows: list[dict[str, Any]]
+    best: dict[str, Any]
+    out: Path
+
+
+def load_snapshots(run_dir: str | Path) -> list[tuple[int, Checkpoint]]:
+    """A run's snapshots as ``(frames, checkpoint)``, oldest first.
+
+    Raises:
+        CheckpointError: If the folder has no snapshots or they come from different runs.
+    """
+    folder = Path(run_dir) / SNAPSHOT_DIR
+    paths = sorted(p for p in folder.glob("frames_*.pt") if _SNAPSHOT_NAME.fullmatch(p.name))
+    if not paths:
+        raise CheckpointError(
+            f"{folder} holds no frames_NNNNNNNN.pt snapshots: give the folder of a run made by "
+            "mrpp-bench train 0.3 or later (it keeps one snapshot per evaluation)"
+        )
+    snapshots = [
+        (int(_SNAPSHOT_NAME.fullmatch(p.name).group(1)), load_checkpoint(p)) for p in paths
+    ]
+    first = snapshots[0][1]
+    for frames, snapshot in snapshots[1:]:
+        if snapshot.config != first.config or snapshot.signature != first.signature:
+            raise CheckpointError(
+                f"{folder}: the snapshot at {frames} frames comes from another config than "
+                f"{paths[0].name}; keep one run's snapshots in a folder"
+            )
+    return snapshots
+
+
+def reselect(
+    run_dir: str | Path,
+    *,
+    average: int | None = None,
+    episodes: int = 500,
+    seed: int | None = None,
+    last: int | None = None,
+    epsilon: float | None = None,
+    out: str | Path | None = None,
+) -> Selection:
+    """Score the mean of the last ``average`` snapshots at each evaluation point; keep the best.
+
+    Args:
+        run_dir: A training run's folder (``mrpp-bench train --out``).
+        average: Snapshots in each mean (default: the run's ``average_last``); fewer at the
+            first points, as in training.
+        episodes: Validation episodes per point.
+        seed: First episode seed (default: the run's ``eval_seed``, the validation seeds).
+            Seeds below ``eval_seed`` are refused: training drew its worlds from them.
+        last: Score only the last ``last`` evaluation points (default: all).
+        epsilon: Exploration while playing (default: the run's ``eval_epsilon``).
+        out: Where to write the best network (default ``run_dir/selected.pt``); the scores
+            of every point go beside it (``selected.csv``).
+
+    Raises:
+        CheckpointError: For a folder without snapshots.
+        ValueError: For a bad ``average``, ``episodes``, ``last`` or ``seed``.
+    """
+    snapshots = load_snapshots(run_dir)
+    config, signature = snapshots[0][1].config, snapshots[0][1].signature
+    train = config.train
+    average = train.average_last if average is None else average
+    seed = train.eval_seed if seed is None else seed
+    for name, value in (("average", average), ("episodes", episodes), ("last", last or 1)):
+        if value < 1:
+            raise ValueError(f"{name} must be at least 1, got {value}")
+    if seed < train.eval_seed:
+        raise ValueError(
+            f"seed {seed} is below the run's eval_seed {train.eval_seed}: training drew its "
+            f"worlds from seeds below it; use {train.eval_seed} or higher"
+        )
+    scoring = config.replace_train(
+        eval_episodes=episodes,
+        eval_seed=seed,
+        eval_epsilon=train.eval_epsilon if epsilon is None else epsilon,
+    )
+    start = 0 if last is None else max(len(snapshots) - last, 0)
+    rows: list[dict[str, Any]] = []
+    best, best_state = None, None
+    for index in range(start, len(snapshots)):
+        parts = [
+            snapshot.state_dict
+            for _, snapshot in snapshots[max(index - average + 1, 0) : index + 1]
+        ]
+        state = average_weights(parts)
+        scores = evaluate(scoring, _network_with(config, signature, state), signature)
+        row = {
+            "frame": snapshots[index][0],
+            "averaged": len(parts),
+            **scores,
+            "score": selection_score(scores),
+        }
+        rows.append(row)
+        if best is None or row["score"] > best["score"]:  # the earliest of equal scores
+            best, best_state = row, state
+    target = Path(out) if out is not None else Path(run_dir) / "selected.pt"
+    meta = {
+        "frames": best["frame"],
+        "eval": {k: best[k] for k in ("reached", "success", "path_ratio_arrived")},
+        "averaged_evaluations": best["averaged"],
+        "selected_on": {
+            "episodes": episodes,
+            "seed": seed,
+            "epsilon": scoring.train.eval_epsilon,
+            "points": len(rows),
+        },
+    }
+    save_checkpoint(target, config, signature, best_state, meta)
+    _write_csv(target.with_suffix(".csv"), rows)
+    return Selection(rows, best, target)

@@ -1,0 +1,84 @@
+"""``reselect`` / ``mrpp-bench select``: a run's snapshots scored again, the best one kept."""
+
+from __future__ import annotations
+
+import csv
+import shutil
+
+import pytest
+import torch
+
+from mrpp_bench.agents.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from mrpp_bench.agents.dqn import SNAPSHOT_DIR
+from mrpp_bench.agents.selection import reselect
+from mrpp_bench.cli import main
+
+pytestmark = pytest.mark.filterwarnings("ignore:PettingZoo in TorchRL is tested")
+
+
+def test_scoring_as_training_did_reproduces_its_evaluations(trained, tmp_path):
+    config, out, result = trained
+    train = config.train
+    selection = reselect(out, episodes=train.eval_episodes, out=tmp_path / "sel.pt")
+    assert len(selection.rows) == len(result.evaluations) >= 2
+    for row, logged in zip(selection.rows, result.evaluations, strict=True):
+        assert row["frame"] == logged["frame"]
+        assert (row["reached"], row["success"]) == (logged["reached"], logged["success"])
+    assert selection.best["score"] == max(row["score"] for row in selection.rows)
+    with open(tmp_path / "sel.csv") as handle:
+        assert [int(r["frame"]) for r in csv.DictReader(handle)] == [
+            row["frame"] for row in selection.rows
+        ]
+
+
+def test_the_kept_network_is_the_mean_of_the_last_snapshots(trained, tmp_path):
+    _, out, _ = trained
+    selection = reselect(out, average=2, episodes=3, last=1, out=tmp_path / "mean.pt")
+    assert [row["averaged"] for row in selection.rows] == [2]
+    snapshots = [load_checkpoint(p) for p in sorted((out / SNAPSHOT_DIR).glob("*.pt"))][-2:]
+    kept = load_checkpoint(tmp_path / "mean.pt")
+    for key, value in kept.state_dict.items():
+        if value.is_floating_point():
+            expected = (snapshots[0].state_dict[key] + snapshots[1].state_dict[key]) / 2
+            assert torch.allclose(value, expected), key
+    assert kept.meta["selected_on"] == {
+        "episodes": 3,
+        "seed": 1_000_000,
+        "epsilon": 0.0,
+        "points": 1,
+    }
+    assert kept.meta["eval"]["reached"] == selection.best["reached"]
+
+
+def test_bad_requests_name_the_problem(trained, tmp_path):
+    config, out, _ = trained
+    with pytest.raises(ValueError, match="below the run's eval_seed"):
+        reselect(out, seed=config.train.eval_seed - 1, episodes=2)
+    with pytest.raises(ValueError, match="average must be at least 1"):
+        reselect(out, average=0, episodes=2)
+    with pytest.raises(CheckpointError, match="holds no frames_NNNNNNNN"):
+        reselect(tmp_path, episodes=2)
+    # Snapshots of two runs in one folder are refused.
+    mixed = tmp_path / "mixed"
+    shutil.copytree(out / SNAPSHOT_DIR, mixed / SNAPSHOT_DIR)
+    other = load_checkpoint(next((out / SNAPSHOT_DIR).glob("*.pt")))
+    save_checkpoint(
+        mixed / SNAPSHOT_DIR / "frames_99999999.pt",
+        other.config.replace_train(seed=7),
+        other.signature,
+        other.state_dict,
+    )
+    with pytest.raises(CheckpointError, match="comes from another config"):
+        reselect(mixed, episodes=2)
+
+
+def test_select_command(trained, tmp_path, capsys):
+    _, out, _ = trained
+    target = tmp_path / "picked.pt"
+    status = main(["select", str(out), "--episodes", "3", "--last", "1", "--out", str(target)])
+    printed = capsys.readouterr().out
+    assert status == 0
+    assert f"dqn:{target}" in printed and printed.count("\n") == 3  # header, one row, best
+    assert load_checkpoint(target).meta["selected_on"]["episodes"] == 3
+    assert main(["select", str(tmp_path / "missing"), "--episodes", "3"]) == 2
+    assert "does not exist" in capsys.readouterr().err

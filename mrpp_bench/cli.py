@@ -692,8 +692,9 @@ def _cmd_select(args: argparse.Namespace) -> int:
             f" {row['path_ratio_arrived']:>10.3f} {row['score']:>7.4f}"
         )
     best = selection.best
+    parts = "one snapshot" if best["averaged"] == 1 else f"mean of {best['averaged']} snapshots"
     print(
-        f"best: frame {best['frame']} (mean of {best['averaged']} snapshots), reached "
+        f"best: frame {best['frame']} ({parts}), reached "
         f"{best['reached']:.4f} at path ratio {best['path_ratio_arrived']:.3f}; wrote "
         f"{selection.out} (use it as --method dqn:{selection.out}) and "
         f"{selection.out.with_suffix('.csv')}"

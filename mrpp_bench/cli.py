@@ -657,7 +657,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 def _cmd_select(args: argparse.Namespace) -> int:
     try:
-        from mrpp_bench.agents.selection import reselect
+        from mrpp_bench.agents.selection import reselect, selection_target
     except ImportError as err:
         raise ValueError(
             f'select needs the learn extra ({err.name} is missing): pip install "mrpp-bench[learn]"'
@@ -667,10 +667,22 @@ def _cmd_select(args: argparse.Namespace) -> int:
         raise ValueError(
             f"run folder {run} does not exist: give the --out folder of a training run"
         )
-    if args.epsilon is not None and not 0.0 <= args.epsilon <= 1.0:
-        raise ValueError(f"--epsilon must be within [0, 1], got {args.epsilon}")
-    if args.out is not None:
-        _require_writable(Path(args.out).parent, "the selected checkpoint into")
+    target = selection_target(run, args.out)
+    _require_writable(target.parent, "the selected checkpoint into")
+    header = ("frame", "averaged", "reached", "success", "path ratio", "score")
+    print(
+        " ".join(
+            f"{name:>{width}}" for name, width in zip(header, (9, 8, 8, 8, 10, 7), strict=True)
+        )
+    )
+
+    def show(row: dict[str, Any]) -> None:
+        print(
+            f"{row['frame']:>9} {row['averaged']:>8} {row['reached']:>8.4f} {row['success']:>8.3f}"
+            f" {row['path_ratio_arrived']:>10.3f} {row['score']:>7.4f}",
+            flush=True,  # one row a minute or so at 500 episodes: show each as it comes
+        )
+
     selection = reselect(
         run,
         average=args.average,
@@ -678,19 +690,9 @@ def _cmd_select(args: argparse.Namespace) -> int:
         seed=args.seed,
         last=args.last,
         epsilon=args.epsilon,
-        out=args.out,
+        out=target,
+        on_row=show,
     )
-    header = ("frame", "averaged", "reached", "success", "path ratio", "score")
-    print(
-        " ".join(
-            f"{name:>{width}}" for name, width in zip(header, (9, 8, 8, 8, 10, 7), strict=True)
-        )
-    )
-    for row in selection.rows:
-        print(
-            f"{row['frame']:>9} {row['averaged']:>8} {row['reached']:>8.4f} {row['success']:>8.3f}"
-            f" {row['path_ratio_arrived']:>10.3f} {row['score']:>7.4f}"
-        )
     best = selection.best
     parts = "one snapshot" if best["averaged"] == 1 else f"mean of {best['averaged']} snapshots"
     print(

@@ -52,7 +52,7 @@ class TrainSettings:
         updates_per_batch: Gradient updates after each batch.
         batch_size: Frames per update (each contributes one sample per robot alive when acting).
         buffer_frames: Replay capacity in frames (the 0/1 observation images stored one bit
-            a cell: about 6.6 KB a frame on the Paper ids).
+            a cell: about 6.2 KB a frame on the Paper ids, allocated whole at the start).
         learning_starts: Frames collected before the first update.
         gamma: Discount.
         lr: Learning rate (at the start, when it decays).

@@ -327,7 +327,7 @@ class EpisodeTracker:
         return rows
 
 
-def _resumable(config_json: str) -> str:
+def resumable_part(config_json: str) -> str:
     """A config without the fields a resumed run may change (how long it runs)."""
     config = TrainConfig.from_json(config_json)
     return config.replace_train(total_frames=1, max_minutes=0.0).to_json()
@@ -377,11 +377,20 @@ def train(
             ``resume.pt`` (everything ``--resume`` needs), ``snapshots/frames_NNNNNNNN.pt``
             (the online network at every evaluation, frames zero-padded to 8 digits),
             ``episodes.csv``, ``eval.csv``.
-        resume: Continue from ``out_dir/resume.pt``.
+        resume: Continue from ``out_dir/resume.pt``. Without it, ``out_dir`` must not hold
+            a run already (``resume.pt`` or snapshots): that raises ``CheckpointError``.
         on_progress: Called after every batch with frames, epsilon, recent goal rate, fps.
     """
     train_cfg = config.train
     out = Path(out_dir)
+    if not resume and (
+        (out / RESUME_FILE).exists() or any((out / SNAPSHOT_DIR).glob("frames_*.pt"))
+    ):
+        # A fresh start would overwrite its logs and leave stale snapshots among the new ones.
+        raise CheckpointError(
+            f"{out} already holds a training run ({RESUME_FILE}, {SNAPSHOT_DIR}/): continue it "
+            "with --resume, or give another --out (or delete the folder) to start again"
+        )
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(train_cfg.threads)
     reuse_freed_memory()
@@ -418,10 +427,12 @@ def train(
             ) from err
         if state.get("replay_format") != REPLAY_FORMAT:
             raise CheckpointError(
-                f"--resume: {state_path} holds its replay buffer in an older layout (before "
-                "observations were stored one bit a cell); start again without --resume"
+                f"--resume: {state_path} holds its replay buffer in layout "
+                f"{state.get('replay_format', 'bytes (mrpp-bench 0.3.0 and before)')!r}, this "
+                f"version reads {REPLAY_FORMAT!r}; finish the run with the version that wrote it "
+                "(0.3.0: observations stored as bytes) or start again without --resume"
             )
-        if _resumable(state["config"]) != _resumable(config.to_json()):
+        if resumable_part(state["config"]) != resumable_part(config.to_json()):
             raise CheckpointError(
                 f"--resume: {state_path} was written by another config; resume with the same "
                 "file and seed (only total_frames and max_minutes may change) or use another --out"

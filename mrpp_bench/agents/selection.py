@@ -10,6 +10,7 @@ as training's ``evaluate`` does, and writes the best one as a checkpoint that ``
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,6 +27,7 @@ from mrpp_bench.agents.dqn import (
     _write_csv,
     average_weights,
     evaluate,
+    resumable_part,
     selection_score,
 )
 
@@ -53,7 +55,10 @@ def load_snapshots(run_dir: str | Path) -> list[tuple[int, Checkpoint]]:
         CheckpointError: If the folder has no snapshots or they come from different runs.
     """
     folder = Path(run_dir) / SNAPSHOT_DIR
-    paths = sorted(p for p in folder.glob("frames_*.pt") if _SNAPSHOT_NAME.fullmatch(p.name))
+    if Path(run_dir).name == SNAPSHOT_DIR and not folder.is_dir():
+        raise CheckpointError(f"{run_dir} is a run's snapshot folder: give the run folder above it")
+    numbered = [(_SNAPSHOT_NAME.fullmatch(p.name), p) for p in folder.glob("frames_*.pt")]
+    paths = [p for _, p in sorted((int(m.group(1)), p) for m, p in numbered if m)]
     if not paths:
         raise CheckpointError(
             f"{folder} holds no frames_NNNNNNNN.pt snapshots: give the folder of a run made by "
@@ -63,13 +68,34 @@ def load_snapshots(run_dir: str | Path) -> list[tuple[int, Checkpoint]]:
         (int(_SNAPSHOT_NAME.fullmatch(p.name).group(1)), load_checkpoint(p)) for p in paths
     ]
     first = snapshots[0][1]
+    # A resumed run may have changed how long it runs (total_frames, max_minutes): no more.
+    same_run = resumable_part(first.config.to_json())
     for frames, snapshot in snapshots[1:]:
-        if snapshot.config != first.config or snapshot.signature != first.signature:
+        if (
+            resumable_part(snapshot.config.to_json()) != same_run
+            or snapshot.signature != first.signature
+        ):
             raise CheckpointError(
                 f"{folder}: the snapshot at {frames} frames comes from another config than "
                 f"{paths[0].name}; keep one run's snapshots in a folder"
             )
     return snapshots
+
+
+def selection_target(run_dir: str | Path, out: str | Path | None = None) -> Path:
+    """Where ``reselect`` writes the chosen checkpoint: ``out``, or ``run_dir/selected.pt``.
+
+    Raises:
+        ValueError: If ``out`` is not a ``.pt`` file path (a folder, or the ``.csv`` the
+            scores go to).
+    """
+    target = Path(out) if out is not None else Path(run_dir) / "selected.pt"
+    if target.suffix != ".pt" or target.is_dir():
+        raise ValueError(
+            f"out {target} must be a .pt file path (the chosen checkpoint; the scores go beside "
+            f"it as {target.stem}.csv), e.g. {Path(run_dir) / 'selected.pt'}"
+        )
+    return target
 
 
 def reselect(
@@ -81,6 +107,7 @@ def reselect(
     last: int | None = None,
     epsilon: float | None = None,
     out: str | Path | None = None,
+    on_row: Callable[[dict[str, Any]], None] | None = None,
 ) -> Selection:
     """Score the mean of the last ``average`` snapshots at each evaluation point; keep the best.
 
@@ -93,21 +120,27 @@ def reselect(
             Seeds below ``eval_seed`` are refused: training drew its worlds from them.
         last: Score only the last ``last`` evaluation points (default: all).
         epsilon: Exploration while playing (default: the run's ``eval_epsilon``).
-        out: Where to write the best network (default ``run_dir/selected.pt``); the scores
-            of every point go beside it (``selected.csv``).
+        out: Where to write the best network, a ``.pt`` file (default
+            ``run_dir/selected.pt``); the scores of every point go beside it, with ``.csv``.
+        on_row: Called with each row as soon as it is scored (500 episodes take about a
+            minute on one core here).
 
     Raises:
         CheckpointError: For a folder without snapshots.
-        ValueError: For a bad ``average``, ``episodes``, ``last`` or ``seed``.
+        ValueError: For a bad ``average``, ``episodes``, ``last``, ``seed``, ``epsilon`` or
+            ``out``.
     """
+    target = selection_target(run_dir, out)
     snapshots = load_snapshots(run_dir)
     config, signature = snapshots[0][1].config, snapshots[0][1].signature
     train = config.train
     average = train.average_last if average is None else average
     seed = train.eval_seed if seed is None else seed
-    for name, value in (("average", average), ("episodes", episodes), ("last", last or 1)):
-        if value < 1:
+    for name, value in (("average", average), ("episodes", episodes), ("last", last)):
+        if value is not None and value < 1:
             raise ValueError(f"{name} must be at least 1, got {value}")
+    if epsilon is not None and not 0.0 <= epsilon <= 1.0:
+        raise ValueError(f"epsilon must be within [0, 1], got {epsilon}")
     if seed < train.eval_seed:
         raise ValueError(
             f"seed {seed} is below the run's eval_seed {train.eval_seed}: training drew its "
@@ -135,9 +168,10 @@ def reselect(
             "score": selection_score(scores),
         }
         rows.append(row)
+        if on_row is not None:
+            on_row(row)
         if best is None or row["score"] > best["score"]:  # the earliest of equal scores
             best, best_state = row, state
-    target = Path(out) if out is not None else Path(run_dir) / "selected.pt"
     meta = {
         "frames": best["frame"],
         "eval": {k: best[k] for k in ("reached", "success", "path_ratio_arrived")},

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
@@ -82,3 +83,38 @@ def test_images_of_another_shape_are_refused():
     transform = PackedBinaryImages(KEYS, (3, 7, 5))  # the axes swapped
     with pytest.raises(ValueError, match=r"do not end in \(3, 7, 5\)"):
         transform.inv(frames(2, torch.uint8, 0))
+
+
+@pytest.mark.filterwarnings("ignore:PettingZoo in TorchRL is tested")
+def test_pettingzoo_backend_frames_are_stored_and_learned_from():
+    # PettingZooWrapper gives float32 0/1 images: stored one bit a cell, sampled as uint8.
+    from torchrl.collectors import Collector
+
+    from mrpp_bench.agents.checkpoint import EnvSignature
+    from mrpp_bench.agents.config import load_train_config
+    from mrpp_bench.agents.dqn import OBS, STORED_KEYS, make_learner, make_training_env
+    from mrpp_bench.envs.registration import make
+    from tests.agents.conftest import TINY
+
+    config = load_train_config(TINY).replace_train(backend="pettingzoo", num_worlds=2)
+    env = make_training_env(config)
+    signature = EnvSignature.of(make(config.env_id, **config.env), config.env_id)
+    learner = make_learner(config, env, signature)
+    collector = Collector(
+        env,
+        learner.explore,
+        frames_per_batch=32,
+        total_frames=32,
+        auto_register_policy_transforms=False,
+    )
+    batch = next(iter(collector)).reshape(-1).select(*STORED_KEYS).clone()
+    collector.shutdown()
+    assert batch[OBS].dtype == torch.float32
+    buffer = make_replay_buffer(64, 32, [OBS, ("next", *OBS)], signature.observation_shape)
+    buffer.extend(batch)
+    stored = buffer.storage._storage
+    assert stored[OBS].shape[-1] == -(-int(np.prod(signature.observation_shape)) // 8)
+    sample = buffer.sample()
+    index = sample["index"]
+    assert torch.equal(sample[OBS], batch[OBS][index].to(torch.uint8))
+    assert torch.isfinite(learner.loss(sample)["loss"])

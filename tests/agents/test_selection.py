@@ -9,9 +9,14 @@ import pytest
 import torch
 
 from mrpp_bench.agents.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from mrpp_bench.agents.dqn import SNAPSHOT_DIR
+from mrpp_bench.agents.config import load_train_config
+from mrpp_bench.agents.dqn import SNAPSHOT_DIR, train
+from mrpp_bench.agents.policy import DQNPolicy
 from mrpp_bench.agents.selection import reselect
 from mrpp_bench.cli import main
+from mrpp_bench.envs.registration import make
+from mrpp_bench.experiments.runner import run_episode
+from tests.agents.conftest import TINY
 
 pytestmark = pytest.mark.filterwarnings("ignore:PettingZoo in TorchRL is tested")
 
@@ -29,6 +34,23 @@ def test_scoring_as_training_did_reproduces_its_evaluations(trained, tmp_path):
         assert [int(r["frame"]) for r in csv.DictReader(handle)] == [
             row["frame"] for row in selection.rows
         ]
+
+
+def test_an_averaged_resumed_run_is_scored_as_training_scored_it(tmp_path):
+    config = load_train_config(TINY).replace_train(
+        total_frames=1920, eval_every=640, eval_episodes=4, average_last=2
+    )
+    run = tmp_path / "run"
+    # Interrupted after one evaluation and resumed: its snapshots hold two total_frames values.
+    train(config.replace_train(total_frames=640), run)
+    result = train(config, run, resume=True)
+    assert load_checkpoint(next((run / SNAPSHOT_DIR).glob("*.pt"))).config.train.total_frames == 640
+    selection = reselect(run, episodes=4)  # average: the run's average_last
+    assert [row["averaged"] for row in selection.rows] == [1, 2, 2]
+    for row, logged in zip(selection.rows, result.evaluations, strict=True):
+        assert row["frame"] == logged["frame"]
+        assert (row["reached"], row["success"]) == (logged["reached"], logged["success"])
+    assert (run / "selected.pt").is_file() and (run / "selected.csv").is_file()
 
 
 def test_the_kept_network_is_the_mean_of_the_last_snapshots(trained, tmp_path):
@@ -56,6 +78,16 @@ def test_bad_requests_name_the_problem(trained, tmp_path):
         reselect(out, seed=config.train.eval_seed - 1, episodes=2)
     with pytest.raises(ValueError, match="average must be at least 1"):
         reselect(out, average=0, episodes=2)
+    with pytest.raises(ValueError, match="last must be at least 1"):
+        reselect(out, last=0, episodes=2)
+    with pytest.raises(ValueError, match=r"epsilon must be within \[0, 1\]"):
+        reselect(out, epsilon=2.0, episodes=2)
+    # The checkpoint path is a .pt file: not the .csv its scores go to, not a folder.
+    for out_path in (tmp_path / "scores.csv", tmp_path):
+        with pytest.raises(ValueError, match=r"must be a \.pt file path"):
+            reselect(out, episodes=2, out=out_path)
+    with pytest.raises(CheckpointError, match="give the run folder above it"):
+        reselect(tmp_path / SNAPSHOT_DIR, episodes=2)
     with pytest.raises(CheckpointError, match="holds no frames_NNNNNNNN"):
         reselect(tmp_path, episodes=2)
     # Snapshots of two runs in one folder are refused.
@@ -82,3 +114,13 @@ def test_select_command(trained, tmp_path, capsys):
     assert load_checkpoint(target).meta["selected_on"]["episodes"] == 3
     assert main(["select", str(tmp_path / "missing"), "--episodes", "3"]) == 2
     assert "does not exist" in capsys.readouterr().err
+    assert main(["select", str(out), "--episodes", "3", "--out", str(tmp_path / "x.csv")]) == 2
+    assert "must be a .pt file path" in capsys.readouterr().err
+    # The kept network plays as a method, as well as the run's own best evaluation says.
+    config = load_checkpoint(target).config
+    policy = DQNPolicy.load(target)
+    env = make(config.env_id, **config.env)
+    seeds = range(config.train.eval_seed, config.train.eval_seed + 3)
+    rows = [row for seed in seeds for row in run_episode(env, policy, seed).robots]
+    kept = load_checkpoint(target).meta["eval"]["reached"]
+    assert sum(row.reached for row in rows) / len(rows) == kept

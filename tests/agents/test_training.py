@@ -252,5 +252,13 @@ def test_a_resume_file_with_the_old_replay_layout_is_refused(trained, tmp_path):
     state = torch.load(out / "resume.pt", weights_only=True)
     del state["replay_format"]  # as written before observations were bit-packed
     torch.save(state, tmp_path / "resume.pt")
-    with pytest.raises(CheckpointError, match="older layout"):
+    with pytest.raises(CheckpointError, match=r"layout .bytes.*reads .packbits-1"):
         train(config, tmp_path, resume=True)
+
+
+def test_a_fresh_start_into_a_finished_run_is_refused(trained):
+    config, out, _ = trained
+    before = (out / "eval.csv").read_text()
+    with pytest.raises(CheckpointError, match="already holds a training run"):
+        train(config, out)
+    assert (out / "eval.csv").read_text() == before

@@ -62,6 +62,9 @@ class TrainSettings:
             keeps ``lr`` throughout.
         lr_end: The learning rate after the decay (only with ``lr_decay_frames > 0``).
         optimizer: ``rmsprop`` or ``adam``.
+        optimizer_eps: The optimiser's ``eps`` (added to the root of its running mean of
+            squared gradients; torch's default 1e-8. Rainbow and Dopamine use 1.5e-4 with Adam
+            for DQN: weights whose gradients are tiny then take smaller steps).
         loss: ``l2`` (squared, the study) or ``smooth_l1`` (Huber).
         double_dqn: Double DQN targets.
         target_update_interval: Updates between hard copies of the online network to the target
@@ -102,6 +105,7 @@ class TrainSettings:
     lr_decay_frames: int = 0
     lr_end: float = 0.0
     optimizer: str = "adam"
+    optimizer_eps: float = 1e-8
     loss: str = "smooth_l1"
     double_dqn: bool = True
     target_update_interval: int = 500
@@ -277,6 +281,8 @@ def _validate(train: TrainSettings, where: str) -> None:
         raise TrainConfigError(f"{where}: gamma must be in (0, 1], got {train.gamma}")
     if train.lr <= 0:
         raise TrainConfigError(f"{where}: lr must be > 0, got {train.lr}")
+    if train.optimizer_eps <= 0:
+        raise TrainConfigError(f"{where}: optimizer_eps must be > 0, got {train.optimizer_eps}")
     if train.lr_decay_frames and not 0.0 < train.lr_end <= train.lr:
         raise TrainConfigError(
             f"{where}: lr_end must be in (0, lr={train.lr}] when lr_decay_frames > 0, got "

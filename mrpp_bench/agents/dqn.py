@@ -204,9 +204,9 @@ def make_learner(config: TrainConfig, env: EnvBase, signature: EnvSignature) -> 
         target = HardUpdate(loss, value_network_update_interval=train.target_update_interval)
     params = list(loss.parameters())
     if train.optimizer == "rmsprop":
-        optimiser = torch.optim.RMSprop(params, lr=train.lr)
+        optimiser = torch.optim.RMSprop(params, lr=train.lr, eps=train.optimizer_eps)
     else:
-        optimiser = torch.optim.Adam(params, lr=train.lr)
+        optimiser = torch.optim.Adam(params, lr=train.lr, eps=train.optimizer_eps)
     schedule = None
     if train.lr_decay_frames:
         schedule = torch.optim.lr_scheduler.LinearLR(

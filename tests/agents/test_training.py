@@ -198,6 +198,7 @@ def test_learning_rate_decays_to_its_end_and_resumes_exactly_with_soft_targets_a
         ),
         ("[train]\naverage_last = 0\n", "average_last must be >= 1"),
         ("[train]\ntarget_tau = 1.5\n", r"target_tau must be in \[0, 1\)"),
+        ("[train]\noptimizer_eps = 0.0\n", "optimizer_eps must be > 0"),
         ("[network]\nchannels = [8, -1]\n", "channels"),
     ],
 )
@@ -262,3 +263,16 @@ def test_a_fresh_start_into_a_finished_run_is_refused(trained):
     with pytest.raises(CheckpointError, match="already holds a training run"):
         train(config, out)
     assert (out / "eval.csv").read_text() == before
+
+
+@pytest.mark.parametrize("optimizer", ["adam", "rmsprop"])
+def test_the_optimiser_takes_its_eps_from_the_config(optimizer):
+    from mrpp_bench.agents.checkpoint import EnvSignature
+    from mrpp_bench.agents.dqn import make_learner, make_training_env
+
+    config = load_train_config(TINY).replace_train(optimizer=optimizer, optimizer_eps=1.5e-4)
+    env = make_training_env(config)
+    signature = EnvSignature.of(make(config.env_id, **config.env), config.env_id)
+    optimiser = make_learner(config, env, signature).optimiser
+    assert [group["eps"] for group in optimiser.param_groups] == [1.5e-4]
+    env.close()

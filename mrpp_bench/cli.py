@@ -601,14 +601,18 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _missing_learn_extra(command: str, err: ImportError) -> ValueError:
+    return ValueError(
+        f'{command} needs the learn extra ({err.name} is missing): pip install "mrpp-bench[learn]"'
+    )
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     try:
         from mrpp_bench.agents.config import load_train_config
         from mrpp_bench.agents.dqn import train
     except ImportError as err:
-        raise ValueError(
-            f'train needs the learn extra ({err.name} is missing): pip install "mrpp-bench[learn]"'
-        ) from err
+        raise _missing_learn_extra("train", err) from err
     from tqdm import tqdm
 
     config = load_train_config(args.config)
@@ -659,9 +663,7 @@ def _cmd_select(args: argparse.Namespace) -> int:
     try:
         from mrpp_bench.agents.selection import reselect, selection_target
     except ImportError as err:
-        raise ValueError(
-            f'select needs the learn extra ({err.name} is missing): pip install "mrpp-bench[learn]"'
-        ) from err
+        raise _missing_learn_extra("select", err) from err
     run = Path(args.run)
     if not run.is_dir():
         raise ValueError(

@@ -57,16 +57,16 @@ def load_snapshots(run_dir: str | Path) -> list[tuple[int, Checkpoint]]:
     folder = Path(run_dir) / SNAPSHOT_DIR
     if Path(run_dir).name == SNAPSHOT_DIR and not folder.is_dir():
         raise CheckpointError(f"{run_dir} is a run's snapshot folder: give the run folder above it")
-    numbered = [(_SNAPSHOT_NAME.fullmatch(p.name), p) for p in folder.glob("frames_*.pt")]
-    paths = [p for _, p in sorted((int(m.group(1)), p) for m, p in numbered if m)]
+    matches = ((_SNAPSHOT_NAME.fullmatch(p.name), p) for p in folder.glob("frames_*.pt"))
+    # By frame count, not by name (names sort wrongly past 8 digits).
+    numbered = sorted((int(m.group(1)), p) for m, p in matches if m)
+    paths = [p for _, p in numbered]
     if not paths:
         raise CheckpointError(
             f"{folder} holds no frames_NNNNNNNN.pt snapshots: give the folder of a run made by "
             "mrpp-bench train 0.3 or later (it keeps one snapshot per evaluation)"
         )
-    snapshots = [
-        (int(_SNAPSHOT_NAME.fullmatch(p.name).group(1)), load_checkpoint(p)) for p in paths
-    ]
+    snapshots = [(frames, load_checkpoint(p)) for frames, p in numbered]
     first = snapshots[0][1]
     # A resumed run may have changed how long it runs (total_frames, max_minutes): no more.
     same_run = resumable_part(first.config.to_json())

@@ -51,6 +51,12 @@ class TrainSettings:
         frames_per_batch: Frames per collector batch (a multiple of ``num_worlds``).
         updates_per_batch: Gradient updates after each batch.
         batch_size: Frames per update (each contributes one sample per robot alive when acting).
+        skip_padding: Run an update's forward and backward passes on the robot rows that were
+            live when acting only, gathered from the sampled frames (shared network only). The
+            loss is the same (the loss mask drops padding rows either way), up to float
+            rounding; the update costs about the live share of the full one (late in training
+            half or more of the rows are finished robots' padding). Off by default: it changes
+            the rounding, so a run with it follows another trajectory than one without.
         buffer_frames: Replay capacity in frames (the 0/1 observation images stored one bit
             a cell: about 6.2 KB a frame on the Paper ids, allocated whole at the start).
         learning_starts: Frames collected before the first update.
@@ -98,6 +104,7 @@ class TrainSettings:
     frames_per_batch: int = 64
     updates_per_batch: int = 2
     batch_size: int = 32
+    skip_padding: bool = False
     buffer_frames: int = 20_000
     learning_starts: int = 2_000
     gamma: float = 0.99
@@ -239,6 +246,12 @@ def build_config(data: dict[str, Any], where: str) -> TrainConfig:
         },
     )
     _validate(train, f"{where} [train]")
+    if train.skip_padding and not network.share_params:
+        raise TrainConfigError(
+            f"{where} [train]: skip_padding = true needs [network] share_params = true (rows of "
+            "different robots are gathered into one batch for the one shared network); remove "
+            "skip_padding for per-robot networks"
+        )
     return TrainConfig(env_id=env_id, env=dict(env), network=network, train=train)
 
 

@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from tensordict import TensorDict
+from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.collectors import Collector
 from torchrl.envs import EnvBase
@@ -216,6 +216,28 @@ def make_learner(config: TrainConfig, env: EnvBase, signature: EnvSignature) -> 
             total_iters=max(train.lr_decay_frames // train.frames_per_batch, 1),
         )
     return Learner(qnet, actor, greedy, explore, loss, target, optimiser, schedule)
+
+
+def live_robot_rows(sample: TensorDictBase) -> TensorDictBase:
+    """The robot rows of sampled frames that were live when acting, each as a frame of one
+    robot: ``[B]`` frames of ``n`` robots become ``[L]`` frames of 1 (``skip_padding``).
+
+    The loss over them equals the masked loss over the frames (its mask drops the padding
+    rows) up to float rounding, for a network shared by the robots; it skips the padding rows'
+    forward and backward passes.
+    """
+    mask = sample.get(MASK)
+    rows = TensorDict(
+        {
+            GROUP: sample.get(GROUP)[mask].unsqueeze(1),
+            "next": TensorDict(
+                {GROUP: sample.get(("next", GROUP))[mask].unsqueeze(1)}, batch_size=[]
+            ),
+        },
+        batch_size=[int(mask.sum())],
+    )
+    rows.get("next").batch_size = rows.batch_size
+    return rows
 
 
 def world_seed_base(config: TrainConfig, segment: int) -> int:
@@ -482,6 +504,8 @@ def train(
             if frames >= train_cfg.learning_starts:
                 for _ in range(train_cfg.updates_per_batch):
                     sample = buffer.sample()
+                    if train_cfg.skip_padding:
+                        sample = live_robot_rows(sample)
                     loss_value = loss(sample)["loss"]
                     optimiser.zero_grad()
                     loss_value.backward()

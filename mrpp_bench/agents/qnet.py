@@ -109,9 +109,14 @@ class MultiRobotQNet(MultiAgentNetBase):
         )
 
     def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
-        if self.share_params or len(inputs) != 1:
+        if len(inputs) != 1:
             return super().forward(*inputs)
         x = self._pre_forward_check(inputs[0])
+        if self.share_params:
+            # What the base class does for shared parameters, without its check that the
+            # output holds n_agents robots: any number of robot rows goes (skip_padding).
+            with self.params.to_module(self._empty_net, preserve_module_state=False):
+                return self._empty_net(x)
         robot_dim = x.ndim - 4
         outputs = []
         for k in range(self.n_agents):
@@ -143,7 +148,9 @@ class MultiRobotQNet(MultiAgentNetBase):
                 f"observations must be [..., {self.n_agents}, {', '.join(map(str, self.in_shape))}]"
                 f", got {tuple(inputs.shape)}"
             )
-        if inputs.shape[-4] != self.n_agents:
+        # A shared network is the same for every robot, so any number of rows goes (training
+        # with skip_padding feeds it the live robots only, one per frame).
+        if inputs.shape[-4] != self.n_agents and not self.share_params:
             raise ValueError(f"expected {self.n_agents} robots, got {inputs.shape[-4]}")
         return inputs
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from mrpp_bench.core.world import DIRECTIONS, World
+from mrpp_bench.core.world import DIRECTIONS, StackedWorlds, World
 
 CHANNELS = ("static_obstacles", "moving_obstacles", "other_robots", "self", "goal", "ahead")
 STATE_CHANNELS = ("static_obstacles", "moving_obstacles", "robots", "goals")
@@ -70,6 +70,61 @@ class ObservationBuilder:
             out,
         )
         return out
+
+    def build_stacked(self, stack: StackedWorlds, robots: np.ndarray, out: np.ndarray) -> None:
+        """Observations of the ``robots`` (``bool (W, N)``) of every world of ``stack``,
+        written over their rows of ``out`` (``(W, N, C, h, w)``, ``float32`` or ``uint8``;
+        other rows are left as they are): what ``build`` gives world by world, in one call."""
+        w, n = robots.shape
+        c, h, wd = self.shape(*stack.shape)
+        if out.shape != (w, n, c, h, wd) or not out.flags.c_contiguous:
+            raise ValueError(
+                f"out must be a C-contiguous array of shape {(w, n, c, h, wd)}, got {out.shape}"
+            )
+        _fill_stacked(
+            stack.obstacles,
+            stack.moving_grid,
+            stack.robot_grid,
+            stack.positions,
+            stack.goals,
+            stack.headings,
+            np.ascontiguousarray(robots, dtype=np.bool_),
+            self.radius if self.local else -1,
+            self.with_ahead,
+            out,
+        )
+
+
+@numba.njit(cache=True, nogil=True)
+def _fill_stacked(
+    obstacles, moving_grid, robot_grid, positions, goals, headings, robots, radius, with_ahead, out
+):
+    worlds, n = robots.shape
+    for w in range(worlds):
+        chosen = np.flatnonzero(robots[w])
+        if chosen.shape[0] == 0:
+            continue
+        everyone = chosen.shape[0] == n
+        if everyone:  # straight into the world's rows
+            target = out[w]
+            target[...] = 0
+        else:  # into a scratch block, then to the chosen robots' rows
+            target = np.zeros_like(out[w, : chosen.shape[0]])
+        _fill(
+            obstacles[w],
+            moving_grid[w],
+            robot_grid[w],
+            positions[w],
+            goals[w],
+            headings[w],
+            chosen,
+            radius,
+            with_ahead,
+            target,
+        )
+        if not everyone:
+            for k in range(chosen.shape[0]):
+                out[w, chosen[k]] = target[k]
 
 
 _DR = DIRECTIONS[:, 0].copy()

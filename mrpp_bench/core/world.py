@@ -368,3 +368,214 @@ def _step_kernel(
                 on_grid[i] = False
         elif terminate_on_collision and collision[i] > 0:
             live[i] = False
+
+
+#: The config fields the step rules read (``StackedWorlds`` steps worlds that agree on them).
+_STEP_RULES = ("moving_model", "on_goal", "collision")
+
+
+class StackedWorlds:
+    """The state of several worlds on maps of one size, in stacked arrays, stepped in one call.
+
+    ``bind(i, world)`` copies a world's state into row ``i`` and makes the world's arrays
+    views of that row, so the ``World`` (its ``step``, observations, renderers) and the stack
+    always agree. ``step`` then runs ``World.step``'s rules for every chosen world in one
+    compiled loop: the same kernel, the same random draws in the same order, so the same
+    outcome, bit for bit, as calling ``World.step`` world by world (without its per-call
+    Python and allocations, which cost more than the rules on 32x32 maps).
+
+    Args:
+        config: The rules of every world (``on_goal``, ``collision``, ``moving_model``).
+        num_worlds: Rows of the stack.
+        height: Map rows of every world.
+        width: Map columns of every world.
+        num_robots: Robots of every world.
+    """
+
+    def __init__(
+        self, config: EnvConfig, num_worlds: int, height: int, width: int, num_robots: int
+    ) -> None:
+        w, h, wd, n = num_worlds, height, width, num_robots
+        self.config = config
+        self.num_worlds, self.shape, self.num_robots = w, (h, wd), n
+        self.worlds: list[World | None] = [None] * w
+        self.obstacles = np.zeros((w, h, wd), dtype=bool)
+        self.robot_grid = np.full((w, h, wd), -1, dtype=np.int64)
+        self.moving_grid = np.zeros((w, h, wd), dtype=bool)
+        self.target_count = np.zeros((w, h, wd), dtype=np.int64)
+        self.positions = np.zeros((w, n, 2), dtype=np.int64)
+        self.goals = np.zeros((w, n, 2), dtype=np.int64)
+        self.headings = np.zeros((w, n), dtype=np.int64)
+        self.live = np.zeros((w, n), dtype=bool)
+        self.on_grid = np.zeros((w, n), dtype=bool)
+        self.reached = np.zeros((w, n), dtype=bool)
+        self.steps = np.zeros((w, n), dtype=np.int64)
+        self.moving_counts = np.zeros(w, dtype=np.int64)
+        self._allocate_moving(0)
+        # Per-step outcome, over every world (zero for worlds not stepped).
+        self.collision = np.zeros((w, n), dtype=np.int64)
+        self.moved = np.zeros((w, n), dtype=bool)
+        self.step_reached = np.zeros((w, n), dtype=bool)
+
+    def _allocate_moving(self, capacity: int) -> None:
+        self.moving_positions = np.zeros((self.num_worlds, capacity, 2), dtype=np.int64)
+        self.moving_dirs = np.zeros((self.num_worlds, capacity), dtype=np.int64)
+        self.draws = np.zeros((self.num_worlds, capacity), dtype=np.float64)
+
+    def bind(self, i: int, world: World) -> None:
+        """Put ``world`` in row ``i`` (its arrays become views of the row)."""
+        if (world.height, world.width) != self.shape or world.num_robots != self.num_robots:
+            raise ValueError(
+                f"world {i} is {world.height}x{world.width} with {world.num_robots} robots; "
+                f"the stack holds {self.shape[0]}x{self.shape[1]} maps with {self.num_robots} "
+                "robots: stack only worlds of one map size and robot count"
+            )
+        differ = [
+            f"{name}={getattr(world.config, name)!r} (the stack's: {getattr(self.config, name)!r})"
+            for name in _STEP_RULES
+            if getattr(world.config, name) != getattr(self.config, name)
+        ]
+        if differ:
+            raise ValueError(
+                f"world {i} follows other rules than the stack: {', '.join(differ)}; stack "
+                "only worlds of one config"
+            )
+        m = len(world.moving_positions)
+        if m > self.moving_positions.shape[1]:
+            # Room for more moving obstacles: copy every bound world over, then re-view them.
+            old_positions, old_dirs = self.moving_positions, self.moving_dirs
+            self._allocate_moving(m)
+            held = old_positions.shape[1]
+            self.moving_positions[:, :held] = old_positions
+            self.moving_dirs[:, :held] = old_dirs
+            for k, other in enumerate(self.worlds):
+                if other is not None and k != i:
+                    count = self.moving_counts[k]
+                    other.moving_positions = self.moving_positions[k, :count]
+                    other.moving_dirs = self.moving_dirs[k, :count]
+        self.worlds[i] = world
+        self.moving_counts[i] = m
+        for name in (
+            "obstacles",
+            "robot_grid",
+            "moving_grid",
+            "positions",
+            "goals",
+            "headings",
+            "live",
+            "on_grid",
+            "reached",
+            "steps",
+        ):
+            row = getattr(self, name)[i]
+            row[...] = getattr(world, name)
+            setattr(world, name, row)
+        self.target_count[i] = 0
+        world._target_count = self.target_count[i]
+        self.moving_positions[i, :m] = world.moving_positions
+        self.moving_dirs[i, :m] = world.moving_dirs
+        world.moving_positions = self.moving_positions[i, :m]
+        world.moving_dirs = self.moving_dirs[i, :m]
+
+    def step(self, directions: np.ndarray, stepping: np.ndarray) -> None:
+        """``World.step(directions[i])`` for every world ``i`` where ``stepping[i]``, in order.
+
+        Args:
+            directions: ``int64 (W, N)`` moves as ``World.step`` takes them.
+            stepping: ``bool (W,)`` the worlds to step.
+
+        The outcome is in ``collision``, ``moved`` and ``step_reached`` (``(W, N)``, zero for
+        worlds not stepped); each stepped world's ``t`` and ``reached`` advance as its ``step``
+        would advance them.
+        """
+        random_walk = self.config.moving_model == "random_walk"
+        for i in np.flatnonzero(stepping).tolist():
+            world = self.worlds[i]
+            if world is None:
+                raise ValueError(f"world {i} is not bound: bind(i, world) before stepping it")
+            m = self.moving_counts[i]
+            if random_walk and m:
+                # The draws World.step would take, from each world's generator in world order.
+                self.draws[i, :m] = world.rng.random(m)
+            world.t += 1
+        self.collision[...] = 0
+        self.moved[...] = False
+        self.step_reached[...] = False
+        _step_worlds(
+            np.asarray(stepping, dtype=np.bool_),
+            self.obstacles,
+            self.robot_grid,
+            self.moving_grid,
+            self.target_count,
+            self.positions,
+            self.goals,
+            self.headings,
+            self.live,
+            self.on_grid,
+            self.steps,
+            np.ascontiguousarray(directions, dtype=np.int64),
+            self.moving_positions,
+            self.moving_dirs,
+            self.moving_counts,
+            self.draws,
+            random_walk,
+            self.config.on_goal == "remove",
+            self.config.collision == "terminate",
+            self.collision,
+            self.moved,
+            self.step_reached,
+        )
+        self.reached |= self.step_reached
+
+
+@numba.njit(cache=True, nogil=True)
+def _step_worlds(
+    stepping,
+    obstacles,
+    robot_grid,
+    moving_grid,
+    target_count,
+    positions,
+    goals,
+    headings,
+    live,
+    on_grid,
+    steps,
+    directions,
+    moving_positions,
+    moving_dirs,
+    moving_counts,
+    draws,
+    random_walk,
+    remove_on_goal,
+    terminate_on_collision,
+    collision,
+    moved,
+    reached,
+):
+    for w in range(stepping.shape[0]):
+        if not stepping[w]:
+            continue
+        m = moving_counts[w]
+        _step_kernel(
+            obstacles[w],
+            robot_grid[w],
+            moving_grid[w],
+            target_count[w],
+            positions[w],
+            goals[w],
+            headings[w],
+            live[w],
+            on_grid[w],
+            steps[w],
+            directions[w],
+            moving_positions[w, :m],
+            moving_dirs[w, :m],
+            draws[w, :m],
+            random_walk,
+            remove_on_goal,
+            terminate_on_collision,
+            collision[w],
+            moved[w],
+            reached[w],
+        )

@@ -19,7 +19,12 @@ from torchrl.envs import EnvBase
 
 from mrpp_bench.core.observation import ObservationBuilder
 from mrpp_bench.core.rewards import compute_rewards
-from mrpp_bench.core.world import STAY, direction_to_relative, relative_to_direction
+from mrpp_bench.core.world import (
+    STAY,
+    StackedWorlds,
+    direction_to_relative,
+    relative_to_direction,
+)
 from mrpp_bench.envs.mrpp_env import NUM_ACTIONS, MultiRobotGridEnv
 from mrpp_bench.envs.registration import make
 
@@ -34,8 +39,10 @@ class BatchedGridEnv(EnvBase):
     """``num_worlds`` worlds of one registered id, stepped together, as one TorchRL env.
 
     Each world is a ``MultiRobotGridEnv`` (``mrpp_bench.make(env_id, **overrides)``, in
-    ``self.envs``) driven through the same core rules as its ``step`` (``World.step``, the
-    reward functions, the observation builder), without the per-robot dicts and infos. Batch
+    ``self.envs``) driven through the same core rules as its ``step`` (``World.step``'s kernel,
+    the reward functions, the observation builder), without the per-robot dicts and infos: the
+    worlds' state lives in one ``StackedWorlds`` (each ``envs[i].world`` views its row), so a
+    step runs the rules and builds the observations of every world in one compiled call each. Batch
     size ``[W]`` (``W = num_worlds``); ``n`` robots per world; the transitions of world ``i`` are
     those of ``PettingZooWrapper(mrpp_bench.make(env_id, **overrides), use_mask=True,
     categorical_actions=True, done_on_any=False, seed=seed + i)`` with its default group map,
@@ -135,18 +142,12 @@ class BatchedGridEnv(EnvBase):
         self._done = np.zeros((w, n), dtype=bool)
         self._terminated = np.zeros((w, n), dtype=bool)
         self._truncated = np.zeros((w, n), dtype=bool)
-        # Per-step scratch gathered from the worlds, for vectorised action and reward calls.
-        self._headings = np.zeros((w, n), dtype=np.int64)
+        # Per-step scratch for the vectorised reward call.
         self._prev_positions = np.zeros((w, n, 2), dtype=np.int64)
-        self._positions = np.zeros((w, n, 2), dtype=np.int64)
         self._goals = np.zeros((w, n, 2), dtype=np.int64)
-        self._steps = np.zeros((w, n), dtype=np.int64)
-        self._active = np.zeros((w, n), dtype=bool)
-        self._reached = np.zeros((w, n), dtype=bool)
-        self._collision = np.zeros((w, n), dtype=np.int64)
         self._live_now = np.zeros((w, n), dtype=bool)
-        self._everyone = np.arange(n, dtype=np.int64)
         self._optimal: np.ndarray | None = None  # dtype taken from the first scenario
+        self._stack: StackedWorlds | None = None  # made at the first reset (the map's size)
         self._seed = seed
         self._seed_worlds(seed)
 
@@ -247,6 +248,11 @@ class BatchedGridEnv(EnvBase):
         self._terminated[i] = False
         self._truncated[i] = False
         world = env.world
+        if self._stack is None:
+            self._stack = StackedWorlds(
+                env.config, self.num_worlds, world.height, world.width, self.num_robots
+            )
+        self._stack.bind(i, world)  # the world's arrays become views of the stack's row i
         self._goals[i] = world.goals
         optimal = world.scenario.optimal_lengths
         if self._optimal is None:
@@ -268,13 +274,11 @@ class BatchedGridEnv(EnvBase):
                 f"action for robot_{k} of world {w} is {int(actions[w, k])}, outside "
                 f"Discrete({NUM_ACTIONS}): use 0..{NUM_ACTIONS - 1}"
             )
-        # MultiRobotGridEnv.step, vectorised over the worlds where it is elementwise (action
-        # conversion, rewards) and per world where it is not (World.step, observations).
+        # MultiRobotGridEnv.step over all worlds at once: the rules of World.step in one
+        # compiled loop over the stacked worlds (StackedWorlds), the rest vectorised.
         chosen = np.where(acting, actions, -1)
-        envs = self.envs
-        headings = self._headings
-        for i, env in enumerate(envs):
-            headings[i] = env.world.headings
+        stack, envs = self._stack, self.envs
+        headings = stack.headings  # the worlds' own (views)
         if self._relative:
             directions = relative_to_direction(np.maximum(chosen, 0), headings)
             relative_actions = chosen
@@ -288,40 +292,19 @@ class BatchedGridEnv(EnvBase):
                 else None
             )
 
-        prev_positions, positions = self._prev_positions, self._positions
-        active, reached, collision = self._active, self._reached, self._collision
-        steps, live = self._steps, self._live_now
-        obs, everyone, n = self._obs, self._everyone, self.num_robots
-        observer, max_steps, names = self._observer, self._max_steps, self._names
-        out_of_time = []
-        for i, env in enumerate(envs):
-            world = env.world
-            agents = env.agents
-            if not agents:
-                # The episode is over and the world not reset: the env answers empty dicts, the
-                # wrapper pads every robot.
-                active[i] = False
-                reached[i] = False
-                collision[i] = 0
-                live[i] = False
-                continue
-            prev_positions[i] = world.positions
-            outcome = world.step(directions[i])
-            positions[i] = world.positions
-            steps[i] = world.steps
-            active[i] = outcome.active
-            reached[i] = outcome.reached
-            collision[i] = outcome.collision
-            live[i] = world.live
-            if world.t >= max_steps:
-                out_of_time.append(i)
-            # Observations of the robots live at the start of the step (as env.step gives).
-            if len(agents) == n:
-                obs[i] = 0
-                observer.build(world, everyone, out=obs[i])  # straight into the uint8 buffer
-            else:
-                robots = np.flatnonzero(outcome.active)
-                obs[i, robots] = observer.build(world, robots)
+        prev_positions, live, obs = self._prev_positions, self._live_now, self._obs
+        active = acting.copy()  # robots live at the start of the step
+        stepping = active.any(axis=1)  # a world whose episode is over is not stepped
+        prev_positions[...] = stack.positions
+        stack.step(directions, stepping)
+        positions, steps = stack.positions, stack.steps
+        reached, collision = stack.step_reached, stack.collision
+        live[...] = stack.live
+        max_steps, names = self._max_steps, self._names
+        stepped = np.flatnonzero(stepping).tolist()
+        out_of_time = [i for i in stepped if envs[i].world.t >= max_steps]
+        # Observations of the robots live at the start of the step (as env.step gives).
+        self._observer.build_stacked(stack, active, obs)
 
         # The end of MultiRobotGridEnv.step, over all worlds at once.
         terminated = reached | (active & ~live)
@@ -329,7 +312,7 @@ class BatchedGridEnv(EnvBase):
         for i in out_of_time:
             truncated[i] = active[i] & ~terminated[i]
             live[i] = False
-            envs[i].world.live[:] = False
+            stack.live[i] = False  # the world's own live flags (a view)
         finished = terminated | truncated
         for i in np.flatnonzero(finished.any(axis=1)).tolist():
             envs[i].agents = [names[k] for k in np.flatnonzero(live[i]).tolist()]

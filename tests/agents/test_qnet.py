@@ -7,7 +7,15 @@ import torch
 
 from mrpp_bench.agents.checkpoint import EnvSignature
 from mrpp_bench.agents.config import TrainConfig, build_config
-from mrpp_bench.agents.dqn import ACTION, ACTION_VALUE, MASK, OBS, make_learner
+from mrpp_bench.agents.dqn import (
+    ACTION,
+    ACTION_VALUE,
+    MASK,
+    OBS,
+    STORED_KEYS,
+    live_robot_rows,
+    make_learner,
+)
 from mrpp_bench.agents.qnet import MultiRobotQNet, vmap_forward
 from mrpp_bench.envs.registration import make
 from mrpp_bench.envs.torchrl_env import BatchedGridEnv
@@ -146,3 +154,50 @@ def test_masked_loss_is_the_hand_computed_loss_over_live_robots():
     td["next", "robot", "reward"][0, 1] = 1e6
     assert torch.allclose(learner.loss(td.clone())["loss"], loss)
     assert isinstance(config, TrainConfig)
+
+
+def test_live_rows_give_the_masked_loss_and_its_gradients():
+    """skip_padding: the update on the gathered live rows is the masked update on the frames
+    (loss and every gradient, up to rounding), and a padding row's content never reaches it."""
+    _, env, learner = tiny_learner(loss="smooth_l1", double_dqn=True, gamma=0.9)
+    torch.manual_seed(0)
+    frames = env.rollout(6, learner.explore, break_when_any_done=False)
+    frames = frames.reshape(-1).select(*STORED_KEYS).clone()  # as the replay buffer holds them
+    mask = frames[MASK]
+    mask[::3, 1] = False
+    mask[1, :] = True
+    assert 0 < int(mask.sum()) < mask.numel()
+    params = learner.loss.value_network_params
+
+    def loss_and_grads(batch):
+        learner.optimiser.zero_grad()
+        loss = learner.loss(batch)["loss"]
+        loss.backward()
+        return loss.detach(), {k: v.grad.clone() for k, v in params.items(True, True)}
+
+    rows = live_robot_rows(frames)
+    assert rows.batch_size == (int(mask.sum()),)
+    assert rows[MASK].shape == (int(mask.sum()), 1) and rows[MASK].all()
+    assert torch.equal(rows[OBS][:, 0], frames[OBS][mask])
+    assert torch.equal(rows["next", *OBS][:, 0], frames["next", *OBS][mask])
+    full_loss, full_grads = loss_and_grads(frames.clone())
+    rows_loss, rows_grads = loss_and_grads(rows)
+    assert torch.allclose(full_loss, rows_loss, atol=1e-6)
+    for key, grad in full_grads.items():
+        assert grad.abs().max() > 0, key
+        assert torch.allclose(rows_grads[key], grad, atol=1e-6, rtol=1e-5), key
+    # Garbage in a padding row (its observation and reward) changes nothing.
+    frames[OBS][0, 1] = 1
+    frames["next", "robot", "reward"][0, 1] = 1e6
+    assert torch.equal(live_robot_rows(frames)[OBS], rows[OBS])
+
+
+def test_a_shared_network_takes_any_number_of_robot_rows_a_per_robot_one_does_not():
+    shared = MultiRobotQNet(4, True, (6, 12, 10), 5, channels=(4, 8), hidden=(16,))
+    apart = MultiRobotQNet(4, False, (6, 12, 10), 5, channels=(4, 8), hidden=(16,))
+    x = torch.randint(0, 2, (3, 4, 6, 12, 10), dtype=torch.uint8)
+    # One robot row at a time gives the rows of the four-robot call.
+    single = torch.cat([shared(x[:, k : k + 1]) for k in range(4)], dim=1)
+    assert torch.allclose(single, shared(x), atol=1e-6)
+    with pytest.raises(ValueError, match="expected 4 robots, got 1"):
+        apart(x[:, :1])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import platform
 import sys
 
@@ -13,6 +14,7 @@ from mrpp_bench.agents.config import TrainConfigError, load_train_config
 from mrpp_bench.agents.dqn import (
     BEST_FILE,
     CHECKPOINT_FILE,
+    MASK,
     SNAPSHOT_DIR,
     _network_with,
     evaluate,
@@ -200,6 +202,10 @@ def test_learning_rate_decays_to_its_end_and_resumes_exactly_with_soft_targets_a
         ("[train]\ntarget_tau = 1.5\n", r"target_tau must be in \[0, 1\)"),
         ("[train]\noptimizer_eps = 0.0\n", "optimizer_eps must be > 0"),
         ("[network]\nchannels = [8, -1]\n", "channels"),
+        (
+            "[network]\nshare_params = false\n[train]\nskip_padding = true\n",
+            "skip_padding = true needs .network. share_params = true",
+        ),
     ],
 )
 def test_bad_training_configs_name_the_field(tmp_path, text, message):
@@ -276,3 +282,31 @@ def test_the_optimiser_takes_its_eps_from_the_config(optimizer):
     optimiser = make_learner(config, env, signature).optimiser
     assert [group["eps"] for group in optimiser.param_groups] == [1.5e-4]
     env.close()
+
+
+def test_skip_padding_trains_on_live_rows_only(tmp_path, monkeypatch):
+    """With skip_padding every batch the loss sees is live robot rows, one robot a frame."""
+    from torchrl.objectives import DQNLoss
+
+    config = load_train_config(TINY)
+    config = dataclasses.replace(
+        config,
+        env={**config.env, "num_robots": 2},
+        train=dataclasses.replace(
+            config.train, skip_padding=True, total_frames=640, eval_every=320, eval_episodes=2
+        ),
+    )
+    seen = []
+    forward = DQNLoss.forward
+
+    def spy(self, tensordict):
+        seen.append((tuple(tensordict.batch_size), tuple(tensordict[MASK].shape)))
+        assert tensordict[MASK].all()
+        return forward(self, tensordict)
+
+    monkeypatch.setattr(DQNLoss, "forward", spy)
+    result = train(config, tmp_path)
+    assert result.updates == len(seen) > 0
+    assert all(mask == (rows, 1) for (rows,), mask in seen)
+    # Fewer rows than the 32 frames x 2 robots of a full batch: finished robots were dropped.
+    assert min(rows for (rows,), _ in seen) < 64

@@ -84,6 +84,20 @@ def assert_same_state(b: TensorDictBase, a: list, keys, where: str) -> None:
 EQUIVALENCE_CASES = [
     ("mrpp/Random-16x16-4r-v0", {"height": 8, "width": 8, "max_steps": 16}, 80),
     ("mrpp/PaperDynamic-v0", {"height": 6, "width": 6, "max_blocks": 2, "max_steps": 16}, 80),
+    # Random-walk obstacles (their draws), a varying count of them, arrived robots staying as
+    # obstacles and collisions ending a robot, on a non-square map.
+    (
+        "mrpp/Moving-16x16-4r-v0",
+        {
+            "height": 7,
+            "width": 9,
+            "num_moving": (1, 3),
+            "on_goal": "stay",
+            "collision": "terminate",
+            "max_steps": 16,
+        },
+        120,
+    ),
 ]
 
 
@@ -136,7 +150,8 @@ def test_transitions_identical_to_pettingzoo_wrapper(env_id, overrides, steps):
     assert arrival_among_live > 0, "no robot finished while another was live"
     assert truncation > 0, "no robot was truncated"
     assert world_resets > num_worlds, "too few world resets"
-    assert quirk > 0, "no episode ended with an arrival and a truncation at once"
+    if overrides.get("collision") != "terminate":  # there, few robots live to the time limit
+        assert quirk > 0, "no episode ended with an arrival and a truncation at once"
 
 
 def test_set_seed_rebases_like_the_wrapper():

@@ -246,13 +246,18 @@ def build_config(data: dict[str, Any], where: str) -> TrainConfig:
         },
     )
     _validate(train, f"{where} [train]")
+    check_skip_padding(network, train, where)
+    return TrainConfig(env_id=env_id, env=dict(env), network=network, train=train)
+
+
+def check_skip_padding(network: NetworkConfig, train: TrainSettings, where: str) -> None:
+    """``skip_padding`` needs a shared network (also checked where configs are built in code)."""
     if train.skip_padding and not network.share_params:
         raise TrainConfigError(
             f"{where} [train]: skip_padding = true needs [network] share_params = true (rows of "
             "different robots are gathered into one batch for the one shared network); remove "
             "skip_padding for per-robot networks"
         )
-    return TrainConfig(env_id=env_id, env=dict(env), network=network, train=train)
 
 
 def _validate(train: TrainSettings, where: str) -> None:

@@ -27,6 +27,7 @@ from __future__ import annotations
 import csv
 import functools
 import io
+import json
 import math
 import pickle
 import random
@@ -46,7 +47,7 @@ from torchrl.modules import EGreedyModule, QValueModule
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate, ValueEstimators
 
 from mrpp_bench.agents.checkpoint import CheckpointError, EnvSignature, save_checkpoint
-from mrpp_bench.agents.config import TrainConfig
+from mrpp_bench.agents.config import TrainConfig, check_skip_padding
 from mrpp_bench.agents.policy import DQNPolicy, build_qnet
 from mrpp_bench.agents.replay import REPLAY_FORMAT, make_replay_buffer
 from mrpp_bench.core.files import atomic_output
@@ -161,6 +162,8 @@ class Learner:
 def make_learner(config: TrainConfig, env: EnvBase, signature: EnvSignature) -> Learner:
     """The Q actor, the exploring policy, the loss, the target updater and the optimiser."""
     train = config.train
+    # Configs made in code (replace_train, dataclasses.replace) skip the file's checks.
+    check_skip_padding(config.network, train, "training config")
     qnet = build_qnet(config.network, signature)
     action_spec = env.full_action_spec[ACTION]
     actor = TensorDictSequential(
@@ -355,6 +358,21 @@ def resumable_part(config_json: str) -> str:
     return config.replace_train(total_frames=1, max_minutes=0.0).to_json()
 
 
+def _differing_fields(first_json: str, second_json: str) -> list[str]:
+    """The config fields (``train.lr``, ``env_id`` ...) whose values differ between two configs,
+    leaving out the ones a resumed run may change."""
+    first = json.loads(resumable_part(first_json))
+    second = json.loads(resumable_part(second_json))
+    names = []
+    for key in sorted(set(first) | set(second)):
+        a, b = first.get(key), second.get(key)
+        if isinstance(a, dict) and isinstance(b, dict) and key != "env":
+            names += [f"{key}.{k}" for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
+        elif a != b:
+            names.append(key)
+    return names
+
+
 def _rng_states() -> dict[str, Any]:
     """The global generators' states as tensors and plain values (``weights_only`` loads them)."""
     name, keys, pos, has_gauss, gauss = np.random.get_state()
@@ -455,9 +473,11 @@ def train(
                 "(0.3.0: observations stored as bytes) or start again without --resume"
             )
         if resumable_part(state["config"]) != resumable_part(config.to_json()):
+            differ = _differing_fields(state["config"], config.to_json())
             raise CheckpointError(
-                f"--resume: {state_path} was written by another config; resume with the same "
-                "file and seed (only total_frames and max_minutes may change) or use another --out"
+                f"--resume: {state_path} was written by another config (differs in "
+                f"{', '.join(differ)}); resume with the same file and seed (only total_frames "
+                "and max_minutes may change) or use another --out"
             )
         loss.load_state_dict(state["loss"])
         optimiser.load_state_dict(state["optimiser"])

@@ -148,10 +148,14 @@ class MultiRobotQNet(MultiAgentNetBase):
                 f"observations must be [..., {self.n_agents}, {', '.join(map(str, self.in_shape))}]"
                 f", got {tuple(inputs.shape)}"
             )
-        # A shared network is the same for every robot, so any number of rows goes (training
-        # with skip_padding feeds it the live robots only, one per frame).
-        if inputs.shape[-4] != self.n_agents and not self.share_params:
-            raise ValueError(f"expected {self.n_agents} robots, got {inputs.shape[-4]}")
+        # A shared network is the same for every robot: it also takes one robot a frame
+        # (training with skip_padding feeds it the live robots that way).
+        allowed = (self.n_agents, 1) if self.share_params else (self.n_agents,)
+        if inputs.shape[-4] not in allowed:
+            raise ValueError(
+                f"expected {' or '.join(map(str, allowed))} robots at dimension -4, got "
+                f"{inputs.shape[-4]} (observations are [..., robots, C, H, W])"
+            )
         return inputs
 
 

@@ -75,7 +75,13 @@ class ObservationBuilder:
         """Observations of the ``robots`` (``bool (W, N)``) of every world of ``stack``,
         written over their rows of ``out`` (``(W, N, C, h, w)``, ``float32`` or ``uint8``;
         other rows are left as they are): what ``build`` gives world by world, in one call."""
-        w, n = robots.shape
+        w, n = stack.num_worlds, stack.num_robots
+        robots = np.ascontiguousarray(robots, dtype=np.bool_)
+        if robots.shape != (w, n):  # the compiled loop does not check bounds
+            raise ValueError(
+                f"robots must be ({w}, {n}) for a stack of {w} worlds of {n} robots, got "
+                f"{robots.shape}"
+            )
         c, h, wd = self.shape(*stack.shape)
         if out.shape != (w, n, c, h, wd) or not out.flags.c_contiguous:
             raise ValueError(
@@ -88,7 +94,7 @@ class ObservationBuilder:
             stack.positions,
             stack.goals,
             stack.headings,
-            np.ascontiguousarray(robots, dtype=np.bool_),
+            robots,
             self.radius if self.local else -1,
             self.with_ahead,
             out,

@@ -178,7 +178,7 @@ class World:
             self.live,
             self.on_grid,
             self.steps,
-            np.ascontiguousarray(directions, dtype=np.int64),
+            directions,
             self.moving_positions,
             self.moving_dirs,
             draws,
@@ -370,6 +370,19 @@ def _step_kernel(
             live[i] = False
 
 
+#: The ``World`` arrays ``StackedWorlds`` holds one row of per world (besides the moving ones).
+_STACKED = (
+    "obstacles",
+    "robot_grid",
+    "moving_grid",
+    "positions",
+    "goals",
+    "headings",
+    "live",
+    "on_grid",
+    "reached",
+    "steps",
+)
 #: The config fields the step rules read (``StackedWorlds`` steps worlds that agree on them).
 _STEP_RULES = ("moving_model", "on_goal", "collision")
 
@@ -423,7 +436,12 @@ class StackedWorlds:
         self.draws = np.zeros((self.num_worlds, capacity), dtype=np.float64)
 
     def bind(self, i: int, world: World) -> None:
-        """Put ``world`` in row ``i`` (its arrays become views of the row)."""
+        """Put ``world`` in row ``i`` (its arrays become views of the row).
+
+        The world bound there before gets private copies of its arrays: it keeps its final
+        state (what metrics and recordings read after the episode) and no longer follows the
+        row.
+        """
         if (world.height, world.width) != self.shape or world.num_robots != self.num_robots:
             raise ValueError(
                 f"world {i} is {world.height}x{world.width} with {world.num_robots} robots; "
@@ -440,6 +458,16 @@ class StackedWorlds:
                 f"world {i} follows other rules than the stack: {', '.join(differ)}; stack "
                 "only worlds of one config"
             )
+        elsewhere = [k for k, other in enumerate(self.worlds) if other is world and k != i]
+        if elsewhere:
+            raise ValueError(
+                f"this World is bound to row {elsewhere[0]} already; a World lives in one row "
+                "(bind a new World, e.g. from the env's reset, to each row)"
+            )
+        previous = self.worlds[i]
+        if previous is not None and previous is not world:
+            for name in (*_STACKED, "moving_positions", "moving_dirs", "_target_count"):
+                setattr(previous, name, getattr(previous, name).copy())
         m = len(world.moving_positions)
         if m > self.moving_positions.shape[1]:
             # Room for more moving obstacles: copy every bound world over, then re-view them.
@@ -450,32 +478,31 @@ class StackedWorlds:
             self.moving_dirs[:, :held] = old_dirs
             for k, other in enumerate(self.worlds):
                 if other is not None and k != i:
-                    count = self.moving_counts[k]
-                    other.moving_positions = self.moving_positions[k, :count]
-                    other.moving_dirs = self.moving_dirs[k, :count]
+                    self._attach(k, other)
         self.worlds[i] = world
         self.moving_counts[i] = m
-        for name in (
-            "obstacles",
-            "robot_grid",
-            "moving_grid",
-            "positions",
-            "goals",
-            "headings",
-            "live",
-            "on_grid",
-            "reached",
-            "steps",
-        ):
-            row = getattr(self, name)[i]
-            row[...] = getattr(world, name)
-            setattr(world, name, row)
+        for name in _STACKED:
+            getattr(self, name)[i] = getattr(world, name)
         self.target_count[i] = 0
-        world._target_count = self.target_count[i]
         self.moving_positions[i, :m] = world.moving_positions
         self.moving_dirs[i, :m] = world.moving_dirs
+        self._attach(i, world)
+
+    def _attach(self, i: int, world: World) -> None:
+        """Make ``world``'s arrays the views of row ``i``."""
+        for name in _STACKED:
+            setattr(world, name, getattr(self, name)[i])
+        world._target_count = self.target_count[i]
+        m = self.moving_counts[i]
         world.moving_positions = self.moving_positions[i, :m]
         world.moving_dirs = self.moving_dirs[i, :m]
+
+    def __setstate__(self, state: dict) -> None:
+        # A copy (copy.deepcopy, pickle) copies the views as standalone arrays: view them again.
+        self.__dict__.update(state)
+        for i, world in enumerate(self.worlds):
+            if world is not None:
+                self._attach(i, world)
 
     def step(self, directions: np.ndarray, stepping: np.ndarray) -> None:
         """``World.step(directions[i])`` for every world ``i`` where ``stepping[i]``, in order.
@@ -488,11 +515,22 @@ class StackedWorlds:
         worlds not stepped); each stepped world's ``t`` and ``reached`` advance as its ``step``
         would advance them.
         """
+        w, n = self.num_worlds, self.num_robots
+        directions = np.ascontiguousarray(directions, dtype=np.int64)
+        stepping = np.asarray(stepping, dtype=np.bool_)
+        # The compiled loop does not check bounds: wrong shapes must stop here.
+        if directions.shape != (w, n) or stepping.shape != (w,):
+            raise ValueError(
+                f"directions must be ({w}, {n}) and stepping ({w},) for a stack of {w} worlds "
+                f"of {n} robots, got {directions.shape} and {stepping.shape}"
+            )
+        chosen = np.flatnonzero(stepping).tolist()
+        unbound = [i for i in chosen if self.worlds[i] is None]
+        if unbound:
+            raise ValueError(f"world {unbound[0]} is not bound: bind(i, world) before stepping it")
         random_walk = self.config.moving_model == "random_walk"
-        for i in np.flatnonzero(stepping).tolist():
+        for i in chosen:
             world = self.worlds[i]
-            if world is None:
-                raise ValueError(f"world {i} is not bound: bind(i, world) before stepping it")
             m = self.moving_counts[i]
             if random_walk and m:
                 # The draws World.step would take, from each world's generator in world order.
@@ -502,7 +540,7 @@ class StackedWorlds:
         self.moved[...] = False
         self.step_reached[...] = False
         _step_worlds(
-            np.asarray(stepping, dtype=np.bool_),
+            stepping,
             self.obstacles,
             self.robot_grid,
             self.moving_grid,
@@ -513,7 +551,7 @@ class StackedWorlds:
             self.live,
             self.on_grid,
             self.steps,
-            np.ascontiguousarray(directions, dtype=np.int64),
+            directions,
             self.moving_positions,
             self.moving_dirs,
             self.moving_counts,

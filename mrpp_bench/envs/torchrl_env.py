@@ -293,6 +293,12 @@ class BatchedGridEnv(EnvBase):
             )
 
         prev_positions, live, obs = self._prev_positions, self._live_now, self._obs
+        for i, env in enumerate(envs):
+            if env.world is not stack.worlds[i]:
+                raise RuntimeError(
+                    f"world {i} was reset outside BatchedGridEnv (envs[{i}].reset()): reset "
+                    "through the batched env instead (env.reset(), or a '_reset' entry)"
+                )
         active = acting.copy()  # robots live at the start of the step
         stepping = active.any(axis=1)  # a world whose episode is over is not stepped
         prev_positions[...] = stack.positions
@@ -302,7 +308,7 @@ class BatchedGridEnv(EnvBase):
         live[...] = stack.live
         max_steps, names = self._max_steps, self._names
         stepped = np.flatnonzero(stepping).tolist()
-        out_of_time = [i for i in stepped if envs[i].world.t >= max_steps]
+        out_of_time = [i for i in stepped if stack.worlds[i].t >= max_steps]
         # Observations of the robots live at the start of the step (as env.step gives).
         self._observer.build_stacked(stack, active, obs)
 

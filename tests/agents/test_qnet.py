@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 import torch
 
 from mrpp_bench.agents.checkpoint import EnvSignature
-from mrpp_bench.agents.config import TrainConfig, build_config
+from mrpp_bench.agents.config import TrainConfig, TrainConfigError, build_config
 from mrpp_bench.agents.dqn import (
     ACTION,
     ACTION_VALUE,
@@ -199,5 +201,21 @@ def test_a_shared_network_takes_any_number_of_robot_rows_a_per_robot_one_does_no
     # One robot row at a time gives the rows of the four-robot call.
     single = torch.cat([shared(x[:, k : k + 1]) for k in range(4)], dim=1)
     assert torch.allclose(single, shared(x), atol=1e-6)
-    with pytest.raises(ValueError, match="expected 4 robots, got 1"):
+    with pytest.raises(ValueError, match="expected 4 robots at dimension -4, got 1"):
         apart(x[:, :1])
+    # Four robots or one a frame: any other count is a shape mistake, shared or not.
+    with pytest.raises(ValueError, match="expected 4 or 1 robots at dimension -4, got 3"):
+        shared(x[:, :3])
+
+
+def test_skip_padding_with_per_robot_networks_is_refused_however_the_config_is_made():
+    config, env, _ = tiny_learner()
+    per_robot = dataclasses.replace(
+        config.replace_train(skip_padding=True),
+        network=dataclasses.replace(config.network, share_params=False),
+    )
+    signature = EnvSignature.of(make(per_robot.env_id, **per_robot.env))
+    with pytest.raises(
+        TrainConfigError, match=r"skip_padding = true needs \[network\] share_params"
+    ):
+        make_learner(per_robot, env, signature)

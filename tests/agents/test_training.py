@@ -310,3 +310,25 @@ def test_skip_padding_trains_on_live_rows_only(tmp_path, monkeypatch):
     assert all(mask == (rows, 1) for (rows,), mask in seen)
     # Fewer rows than the 32 frames x 2 robots of a full batch: finished robots were dropped.
     assert min(rows for (rows,), _ in seen) < 64
+
+
+def test_resuming_with_another_config_names_the_fields_that_differ(trained, tmp_path):
+    config, out, _ = trained
+    (tmp_path / "resume.pt").write_bytes((out / "resume.pt").read_bytes())
+    other = config.replace_train(lr=config.train.lr * 2, skip_padding=True, total_frames=9_600)
+    # total_frames may change on resume: it is not named.
+    with pytest.raises(CheckpointError, match=r"differs in train\.lr, train\.skip_padding\)"):
+        train(other, tmp_path, resume=True)
+
+
+def test_a_checkpoint_with_a_field_from_a_newer_version_says_so(trained, tmp_path):
+    import json
+
+    _, out, _ = trained
+    payload = torch.load(out / CHECKPOINT_FILE, weights_only=True)
+    config = json.loads(payload["config"])
+    config["train"]["a_later_field"] = 1
+    payload["config"] = json.dumps(config)
+    torch.save(payload, tmp_path / "newer.pt")
+    with pytest.raises(CheckpointError, match=r"written by a newer mrpp-bench than .*; upgrade"):
+        load_checkpoint(tmp_path / "newer.pt")

@@ -14,7 +14,16 @@ from mrpp_bench.core.observation import ObservationBuilder
 from mrpp_bench.core.scenario import sample_scenario
 from mrpp_bench.core.world import StackedWorlds, World
 
-STATE = ("positions", "headings", "live", "on_grid", "reached", "steps", "robot_grid")
+STATE = (
+    "positions",
+    "headings",
+    "live",
+    "on_grid",
+    "reached",
+    "steps",
+    "robot_grid",
+    "moving_grid",
+)
 
 
 def make_worlds(config: EnvConfig, seed: int, count: int) -> list[World]:
@@ -84,6 +93,7 @@ def test_stacked_step_is_world_step_world_by_world(seed, moving_model, on_goal, 
             assert np.array_equal(mine.moving_positions, world.moving_positions), (t, i)
             assert np.array_equal(mine.moving_dirs, world.moving_dirs), (t, i)
             assert mine.t == world.t
+            assert not stack.target_count[i].any()  # the kernel's scratch is left zero
             robots = np.flatnonzero(active[i])
             want = builder.build(world, robots)
             assert np.array_equal(obs[i, robots], want.astype(np.uint8)), (t, i)
@@ -102,3 +112,77 @@ def test_a_world_of_another_size_or_config_is_refused():
         stack.bind(1, other_rules)
     with pytest.raises(ValueError, match="world 0 is not bound"):
         stack.step(np.zeros((2, 2), dtype=np.int64), np.array([True, False]))
+
+
+def moving_config(**changes) -> EnvConfig:
+    base = EnvConfig(
+        height=6,
+        width=9,
+        num_robots=3,
+        map_kind="open",
+        num_moving=1,
+        moving_model="random_walk",
+        goal_mode="random",
+        max_steps=30,
+    )
+    return base.replace(**changes)
+
+
+def test_rebinding_a_row_mid_run_keeps_every_world_right_and_frees_the_old_one():
+    """A row gets a new world (an env's reset) with more moving obstacles than the stack has
+    room for, while the other rows are mid-episode: the stack grows, the other worlds keep
+    matching World.step, and the replaced world keeps its final state."""
+    config = moving_config()
+    alone = make_worlds(config, 3, 2)
+    stacked = copy.deepcopy(alone)
+    stack = StackedWorlds(config, 2, 6, 9, 3)
+    for i, world in enumerate(stacked):
+        stack.bind(i, world)
+    rng = np.random.default_rng(0)
+    everyone = np.ones(2, dtype=bool)
+    for _ in range(4):
+        directions = rng.integers(-1, 4, size=(2, 3))
+        stack.step(directions, everyone)
+        for i in range(2):
+            alone[i].step(directions[i])
+    old = stacked[1]
+    final = {name: getattr(old, name).copy() for name in STATE}
+    crowded = moving_config(num_moving=3)
+    newcomer = make_worlds(crowded, 9, 1)[0]
+    twin = copy.deepcopy(newcomer)
+    stack.bind(1, newcomer)
+    assert stack.moving_positions.shape[1] == 3
+    alone[1] = twin
+    for _ in range(6):
+        directions = rng.integers(-1, 4, size=(2, 3))
+        stack.step(directions, everyone)
+        for i, (world, mine) in enumerate(zip(alone, (stacked[0], newcomer), strict=True)):
+            world.step(directions[i])
+            for name in STATE:
+                assert np.array_equal(getattr(mine, name), getattr(world, name)), (i, name)
+            assert np.array_equal(mine.moving_positions, world.moving_positions), i
+    for name in STATE:  # the replaced world no longer follows row 1
+        assert np.array_equal(getattr(old, name), final[name]), name
+        assert not np.shares_memory(getattr(old, name), getattr(stack, name))
+
+
+def test_bad_shapes_and_double_binding_are_refused_before_anything_changes():
+    config = moving_config()
+    worlds = make_worlds(config, 0, 2)
+    stack = StackedWorlds(config, 2, 6, 9, 3)
+    stack.bind(0, worlds[0])
+    with pytest.raises(ValueError, match="bound to row 0 already"):
+        stack.bind(1, worlds[0])
+    stack.bind(1, worlds[1])
+    before = stack.positions.copy(), [w.t for w in worlds], worlds[0].rng.bit_generator.state
+    with pytest.raises(ValueError, match=r"directions must be \(2, 3\) and stepping \(2,\)"):
+        stack.step(np.zeros((2, 2), dtype=np.int64), np.ones(2, dtype=bool))
+    with pytest.raises(ValueError, match=r"got \(2, 3\) and \(1,\)"):
+        stack.step(np.zeros((2, 3), dtype=np.int64), np.ones(1, dtype=bool))
+    assert np.array_equal(stack.positions, before[0])
+    assert [w.t for w in worlds] == before[1]
+    assert worlds[0].rng.bit_generator.state == before[2]  # no draws taken
+    builder = ObservationBuilder("global", 2, with_ahead=False)
+    out = np.zeros((2, 3, *builder.shape(6, 9)), dtype=np.uint8)
+    with pytest.raises(ValueError, match=r"robots must be \(2, 3\)"):
+        builder.build_stacked(stack, np.ones((1, 3), dtype=bool), out)

@@ -7,6 +7,7 @@ import subprocess
 import sys
 import warnings
 
+import numpy as np
 import pytest
 import torch
 from tensordict import TensorDictBase
@@ -188,6 +189,7 @@ def test_partial_reset_resets_only_done_worlds():
 
 
 def test_collector_frames_have_mask_semantics():
+    torch.manual_seed(0)  # the Collector's policy=None draws from torch's global generator
     num_worlds, frames_per_batch = 4, 4 * 40
     env = BatchedGridEnv("mrpp/Random-16x16-4r-v0", num_worlds=num_worlds, seed=0, max_steps=12)
     collector = Collector(
@@ -255,3 +257,33 @@ def test_type_checks_on_request_give_the_same_steps():
         runs.append(steps)
     for step_fast, step_checked in zip(*runs, strict=True):
         assert (step_fast == step_checked).all()
+
+
+def test_a_world_reset_outside_the_batched_env_is_named():
+    env = BatchedGridEnv("mrpp/Random-16x16-4r-v0", num_worlds=2, seed=0, max_steps=12)
+    td = env.reset()
+    env.envs[1].reset(seed=5)  # behind the batched env's back: its stack holds the old world
+    td.set((GROUP, "action"), torch.zeros(2, env.num_robots, dtype=torch.int64))
+    with pytest.raises(RuntimeError, match=r"world 1 was reset outside BatchedGridEnv"):
+        env.step(td)
+
+
+def test_a_copied_batched_env_steps_its_own_worlds():
+    """copy.deepcopy (and pickle) copy the worlds' views as arrays: the copy views them again,
+    so its worlds follow its own steps and the original's do not move."""
+    import copy
+
+    env = BatchedGridEnv("mrpp/PaperDynamic-v0", num_worlds=2, seed=0, height=8, width=9)
+    td = env.reset()
+    twin = copy.deepcopy(env)
+    before = env.envs[0].world.steps.copy()
+    for _ in range(3):  # no world finishes in 3 steps (max_steps 256): no world is reset
+        td.set((GROUP, "action"), torch.zeros(2, twin.num_robots, dtype=torch.int64))
+        td = twin.step(td)["next"]
+    for i in range(2):
+        world = twin.envs[i].world
+        assert world is twin._stack.worlds[i]
+        assert np.shares_memory(world.positions, twin._stack.positions)
+        assert (world.steps[world.live] == 3).all()
+        assert np.array_equal(world.steps, twin._stack.steps[i])
+    assert np.array_equal(env.envs[0].world.steps, before)

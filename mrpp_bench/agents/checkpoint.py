@@ -18,7 +18,7 @@ from typing import Any
 import torch
 
 from mrpp_bench import __version__
-from mrpp_bench.agents.config import TrainConfig
+from mrpp_bench.agents.config import TrainConfig, UnknownFieldsError
 from mrpp_bench.core.files import atomic_output
 
 FORMAT = "mrpp-bench-dqn/1"
@@ -148,11 +148,11 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
             num_robots=int(env["num_robots"]),
         )
         state_dict = payload["state_dict"]
+    except UnknownFieldsError as err:  # a field added after this version
+        raise CheckpointError(
+            f"checkpoint {path} holds a config this version cannot read ({err}): it was "
+            f"probably written by a newer mrpp-bench than {__version__}; upgrade to load it"
+        ) from err
     except (KeyError, TypeError, ValueError) as err:
-        if "unknown field" in str(err):  # a field added after this version
-            raise CheckpointError(
-                f"checkpoint {path} holds a config this version cannot read ({err}): it was "
-                f"probably written by a newer mrpp-bench than {__version__}; upgrade to load it"
-            ) from err
         raise CheckpointError(f"checkpoint {path} is damaged: {err}") from err
     return Checkpoint(config, signature, dict(env.get("overrides", {})), state_dict, meta)

@@ -20,6 +20,10 @@ class TrainConfigError(ValueError):
     """A training configuration (file or value) is invalid."""
 
 
+class UnknownFieldsError(TrainConfigError):
+    """A configuration names fields this version does not have (a typo, or a newer version's)."""
+
+
 @dataclass(frozen=True)
 class NetworkConfig:
     """The Q network (``mrpp_bench.agents.qnet.MultiRobotQNet``).
@@ -175,7 +179,7 @@ def _check_fields(table: dict[str, Any], cls: type, where: str) -> None:
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(table) - names)
     if unknown:
-        raise TrainConfigError(
+        raise UnknownFieldsError(
             f"{where}: unknown field(s) {unknown}; valid fields are {sorted(names)}"
         )
 

@@ -230,17 +230,13 @@ def live_robot_rows(sample: TensorDictBase) -> TensorDictBase:
     forward and backward passes.
     """
     mask = sample.get(MASK)
-    rows = TensorDict(
+    return TensorDict(
         {
             GROUP: sample.get(GROUP)[mask].unsqueeze(1),
-            "next": TensorDict(
-                {GROUP: sample.get(("next", GROUP))[mask].unsqueeze(1)}, batch_size=[]
-            ),
+            "next": {GROUP: sample.get(("next", GROUP))[mask].unsqueeze(1)},
         },
         batch_size=[int(mask.sum())],
     )
-    rows.get("next").batch_size = rows.batch_size
-    return rows
 
 
 def world_seed_base(config: TrainConfig, segment: int) -> int:

@@ -178,7 +178,7 @@ class World:
             self.live,
             self.on_grid,
             self.steps,
-            directions,
+            np.ascontiguousarray(directions, dtype=np.int64),
             self.moving_positions,
             self.moving_dirs,
             draws,
@@ -410,6 +410,9 @@ class StackedWorlds:
     ) -> None:
         w, h, wd, n = num_worlds, height, width, num_robots
         self.config = config
+        self.random_walk = config.moving_model == "random_walk"
+        self.remove_on_goal = config.on_goal == "remove"
+        self.terminate_on_collision = config.collision == "terminate"
         self.num_worlds, self.shape, self.num_robots = w, (h, wd), n
         self.worlds: list[World | None] = [None] * w
         self.obstacles = np.zeros((w, h, wd), dtype=bool)
@@ -528,7 +531,7 @@ class StackedWorlds:
         unbound = [i for i in chosen if self.worlds[i] is None]
         if unbound:
             raise ValueError(f"world {unbound[0]} is not bound: bind(i, world) before stepping it")
-        random_walk = self.config.moving_model == "random_walk"
+        random_walk = self.random_walk
         for i in chosen:
             world = self.worlds[i]
             m = self.moving_counts[i]
@@ -557,8 +560,8 @@ class StackedWorlds:
             self.moving_counts,
             self.draws,
             random_walk,
-            self.config.on_goal == "remove",
-            self.config.collision == "terminate",
+            self.remove_on_goal,
+            self.terminate_on_collision,
             self.collision,
             self.moved,
             self.step_reached,

@@ -144,8 +144,6 @@ class BatchedGridEnv(EnvBase):
         self._truncated = np.zeros((w, n), dtype=bool)
         # Per-step scratch for the vectorised reward call.
         self._prev_positions = np.zeros((w, n, 2), dtype=np.int64)
-        self._goals = np.zeros((w, n, 2), dtype=np.int64)
-        self._live_now = np.zeros((w, n), dtype=bool)
         self._optimal: np.ndarray | None = None  # dtype taken from the first scenario
         self._stack: StackedWorlds | None = None  # made at the first reset (the map's size)
         self._seed = seed
@@ -253,7 +251,6 @@ class BatchedGridEnv(EnvBase):
                 env.config, self.num_worlds, world.height, world.width, self.num_robots
             )
         self._stack.bind(i, world)  # the world's arrays become views of the stack's row i
-        self._goals[i] = world.goals
         optimal = world.scenario.optimal_lengths
         if self._optimal is None:
             self._optimal = np.zeros((self.num_worlds, self.num_robots), dtype=optimal.dtype)
@@ -292,7 +289,7 @@ class BatchedGridEnv(EnvBase):
                 else None
             )
 
-        prev_positions, live, obs = self._prev_positions, self._live_now, self._obs
+        prev_positions, obs = self._prev_positions, self._obs
         for i, env in enumerate(envs):
             if env.world is not stack.worlds[i]:
                 raise RuntimeError(
@@ -305,7 +302,7 @@ class BatchedGridEnv(EnvBase):
         stack.step(directions, stepping)
         positions, steps = stack.positions, stack.steps
         reached, collision = stack.step_reached, stack.collision
-        live[...] = stack.live
+        live = stack.live  # the worlds' own flags (views): after the step, before time-outs
         max_steps, names = self._max_steps, self._names
         stepped = np.flatnonzero(stepping).tolist()
         out_of_time = [i for i in stepped if stack.worlds[i].t >= max_steps]
@@ -318,7 +315,6 @@ class BatchedGridEnv(EnvBase):
         for i in out_of_time:
             truncated[i] = active[i] & ~terminated[i]
             live[i] = False
-            stack.live[i] = False  # the world's own live flags (a view)
         finished = terminated | truncated
         for i in np.flatnonzero(finished.any(axis=1)).tolist():
             envs[i].agents = [names[k] for k in np.flatnonzero(live[i]).tolist()]
@@ -332,7 +328,7 @@ class BatchedGridEnv(EnvBase):
             self._reward_kind,
             prev_positions.reshape(-1, 2),
             positions.reshape(-1, 2),
-            self._goals.reshape(-1, 2),
+            stack.goals.reshape(-1, 2),
             np.maximum(relative_actions, 0).reshape(-1)
             if relative_actions is not None
             else chosen.reshape(-1),

@@ -263,3 +263,16 @@ def test_initial_heading_ties_go_vertical():
     # The world starts with these headings.
     world = world_from_picture(".....\n.....\n..0..\n.1...", {0: (0, 4), 1: (1, 0)})
     assert world.headings.tolist() == [UP, UP]
+
+
+def test_step_takes_any_integer_moves():
+    """A list or an int32 array of moves steps like the int64 array the kernel wants."""
+    pictures = [world_from_picture("#.....\n#0.1..", {0: FAR, 1: FAR}) for _ in range(3)]
+    for world, moves in zip(
+        pictures,
+        ([RIGHT, RIGHT], np.array([RIGHT, RIGHT], dtype=np.int32), np.array([RIGHT, RIGHT])),
+        strict=True,
+    ):
+        world.step(moves)
+    assert picture_of(pictures[0]) == picture_of(pictures[1]) == picture_of(pictures[2])
+    assert picture_of(pictures[0]) == dedent("#.....\n#.0.1.")

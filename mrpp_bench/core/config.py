@@ -12,7 +12,7 @@ import json
 from dataclasses import dataclass
 from typing import Any, Literal
 
-MapKind = Literal["blocks", "density", "open", "ascii", "movingai"]
+MapKind = Literal["blocks", "density", "open", "maze", "warehouse", "rooms", "ascii", "movingai"]
 GoalMode = Literal["upper_right", "random"]
 MovingModel = Literal["bounce", "random_walk"]
 ActionSet = Literal["absolute", "relative"]
@@ -22,7 +22,7 @@ OnGoal = Literal["remove", "stay"]
 CollisionMode = Literal["continue", "terminate"]
 
 _CHOICES: dict[str, tuple[str, ...]] = {
-    "map_kind": ("blocks", "density", "open", "ascii", "movingai"),
+    "map_kind": ("blocks", "density", "open", "maze", "warehouse", "rooms", "ascii", "movingai"),
     "goal_mode": ("upper_right", "random"),
     "moving_model": ("bounce", "random_walk"),
     "action_set": ("absolute", "relative"),
@@ -60,6 +60,12 @@ def _not_applicable(config: EnvConfig, name: str) -> str | None:
             f"map_kind={config.map_kind!r}: add map_kind='density' (the mrpp/Random and Moving "
             "ids have it), or drop density"
         )
+    for kind, fields in _GENERATOR_FIELDS.items():
+        if name in fields and config.map_kind != kind:
+            return (
+                f"{name}={getattr(config, name)!r} is only read with map_kind={kind!r}, but "
+                f"map_kind={config.map_kind!r}: add map_kind={kind!r}, or drop {name}"
+            )
     if name in _BLOCK_FIELDS and config.map_kind != "blocks":
         return (
             f"{name}={getattr(config, name)!r} is only read with map_kind='blocks', but "
@@ -83,6 +89,16 @@ def _not_applicable(config: EnvConfig, name: str) -> str | None:
 
 #: The fields only ``map_kind="blocks"`` reads.
 _BLOCK_FIELDS = ("min_blocks", "max_blocks", "min_block_size", "max_block_size")
+#: The fields only one generator reads (mrpp-bench 0.4), by map kind.
+_GENERATOR_FIELDS = {
+    "density": ("single_component",),
+    "maze": ("corridor_width", "wall_width"),
+    "rooms": ("room_size", "door_width"),
+    "warehouse": ("shelf_length", "shelf_depth", "aisle_width", "band_width"),
+}
+#: Fields added after configs were first hashed: left out of ``to_json`` while at their
+#: default, so the configs (and results) of earlier versions keep their hashes.
+_LATER_FIELDS = tuple(name for fields in _GENERATOR_FIELDS.values() for name in fields)
 
 
 @dataclass(frozen=True)
@@ -94,12 +110,26 @@ class EnvConfig:
             is an error, and the env's resolved config (``env.config``) carries the map's size.
         width: Map columns (same).
         map_kind: ``blocks`` (random rectangles), ``density`` (each cell blocked with probability
-            ``density``), ``open``, ``ascii`` (``map_text``) or ``movingai`` (``map_path``).
+            ``density``), ``open``, ``maze`` (a perfect maze), ``warehouse`` (shelf blocks and
+            aisles, free side bands), ``rooms`` (a grid of rooms joined by doors), ``ascii``
+            (``map_text``) or ``movingai`` (``map_path``).
         min_blocks: Fewest rectangular blocks for ``blocks`` maps.
         max_blocks: Most blocks (count uniform in ``[min_blocks, max_blocks]``).
         min_block_size: Smallest block side in cells.
         max_block_size: Largest block side in cells.
         density: Obstacle probability per cell for ``density`` maps.
+        single_component: ``density`` maps only: block every free cell outside the largest
+            connected free component (the hard ``Dense`` ids), so starts and goals all lie in
+            one component.
+        corridor_width: ``maze`` corridor width in cells.
+        wall_width: ``maze`` wall thickness in cells.
+        room_size: ``rooms`` room side in cells (walls are one cell thick).
+        door_width: ``rooms`` door width in cells (one door in every shared wall).
+        shelf_length: ``warehouse`` shelf block length (columns).
+        shelf_depth: ``warehouse`` shelf block depth (rows).
+        aisle_width: ``warehouse`` aisle width between and around shelf blocks.
+        band_width: ``warehouse`` width of the free bands at the left and right sides, where
+            robots start and where their goals lie.
         map_text: ASCII map for ``map_kind="ascii"`` (`.` free, `#`/`@` blocked).
         map_path: MovingAI ``.map`` file for ``map_kind="movingai"``.
         scen_path: Optional MovingAI ``.scen`` file; its first ``num_robots`` entries give the
@@ -129,6 +159,15 @@ class EnvConfig:
     min_block_size: int = 1
     max_block_size: int = 3
     density: float = 0.2
+    single_component: bool = False
+    corridor_width: int = 1
+    wall_width: int = 1
+    room_size: int = 7
+    door_width: int = 1
+    shelf_length: int = 8
+    shelf_depth: int = 2
+    aisle_width: int = 1
+    band_width: int = 4
     map_text: str | None = None
     map_path: str | None = None
     scen_path: str | None = None
@@ -154,6 +193,28 @@ class EnvConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ConfigError(f"{name} must be a positive integer, got {value!r}")
+        for name in (
+            "corridor_width",
+            "wall_width",
+            "room_size",
+            "door_width",
+            "shelf_length",
+            "shelf_depth",
+            "aisle_width",
+            "band_width",
+        ):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ConfigError(f"{name} must be a positive integer, got {value!r}")
+        if not isinstance(self.single_component, bool):
+            raise ConfigError(
+                f"single_component must be True or False, got {self.single_component!r}"
+            )
+        if self.door_width > self.room_size:
+            raise ConfigError(
+                f"door_width={self.door_width} is wider than room_size={self.room_size}: "
+                "a door fits in one wall of a room"
+            )
         if not isinstance(self.view_radius, int) or self.view_radius < 1:
             raise ConfigError(f"view_radius must be an integer >= 1, got {self.view_radius!r}")
         if not 0.0 <= float(self.density) < 1.0:
@@ -248,6 +309,10 @@ class EnvConfig:
         """The resolved config as JSON (``dataclasses.asdict``, sorted keys, compact)."""
         fields = dataclasses.asdict(self)
         fields["density"] = float(self.density)
+        defaults = {f.name: f.default for f in dataclasses.fields(self)}
+        for name in _LATER_FIELDS:
+            if fields[name] == defaults[name]:
+                del fields[name]
         if not isinstance(self.num_moving, int):
             fields["num_moving"] = list(self.moving_range)
         return json.dumps(fields, sort_keys=True, separators=(",", ":"))

@@ -11,6 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
+from mrpp_bench.core.files import atomic_output
+from mrpp_bench.core.search import connected_components
+
 Cell = tuple[int, int]
 
 #: Characters read as free / blocked in ASCII maps (`#` and `@` block, `.` is free).
@@ -298,3 +301,206 @@ def random_blocks_map(
         c = int(rng.integers(0, width - bw + 1))
         grid[r : r + bh, c : c + bw] = True
     return GridMap(grid, name=f"blocks-{count}")
+
+
+def keep_largest_component(grid: GridMap) -> GridMap:
+    """The map with every free cell outside its largest 4-connected free component blocked.
+
+    Ties between components of the same size go to the one whose first cell (row-major) comes
+    first, so the result is a function of the map alone.
+    """
+    labels, count = connected_components(grid.obstacles)
+    if count <= 1:
+        return grid
+    flat = labels.ravel()
+    sizes = np.bincount(flat[flat >= 0], minlength=count)
+    keep = int(np.argmax(sizes))  # first of the largest: labels follow row-major order
+    return GridMap(labels != keep, name=grid.name)
+
+
+def _fit_lattice(length: int, pitch: int, wall: int) -> int:
+    """How many corridor cells of pitch ``pitch`` fit in ``length`` with a wall on both ends."""
+    return max((length - wall) // pitch, 0)
+
+
+def maze_map(
+    rng: np.random.Generator,
+    height: int,
+    width: int,
+    corridor_width: int = 1,
+    wall_width: int = 1,
+) -> GridMap:
+    """A perfect maze (one path between any two cells) with corridors ``corridor_width`` wide.
+
+    The map is a lattice of ``corridor_width``-wide square chambers separated by walls
+    ``wall_width`` thick; a depth-first random walk (recursive backtracker) over the lattice,
+    driven by ``rng``, knocks out the walls it crosses, so the free cells form a tree of
+    corridors: one connected component. Rows and columns left over where the lattice does not
+    divide the map are walls.
+
+    Raises:
+        ValueError: if the map is too small for two chambers, or a width is below 1.
+    """
+    if corridor_width < 1 or wall_width < 1:
+        raise ValueError(
+            f"corridor_width and wall_width must be >= 1, got {corridor_width}, {wall_width}"
+        )
+    pitch = corridor_width + wall_width
+    rows, cols = _fit_lattice(height, pitch, wall_width), _fit_lattice(width, pitch, wall_width)
+    if rows * cols < 2:
+        raise ValueError(
+            f"a {height}x{width} maze with corridor_width={corridor_width} and wall_width="
+            f"{wall_width} holds fewer than 2 chambers: use a larger map or narrower corridors"
+        )
+    grid = np.ones((height, width), dtype=bool)
+
+    def chamber(r: int, c: int) -> tuple[slice, slice]:
+        top, left = wall_width + r * pitch, wall_width + c * pitch
+        return slice(top, top + corridor_width), slice(left, left + corridor_width)
+
+    for r in range(rows):
+        for c in range(cols):
+            grid[chamber(r, c)] = False
+    visited = np.zeros((rows, cols), dtype=bool)
+    stack = [(int(rng.integers(rows)), int(rng.integers(cols)))]
+    visited[stack[0]] = True
+    while stack:
+        r, c = stack[-1]
+        options = [
+            (r + dr, c + dc)
+            for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1))
+            if 0 <= r + dr < rows and 0 <= c + dc < cols and not visited[r + dr, c + dc]
+        ]
+        if not options:
+            stack.pop()
+            continue
+        nr, nc = options[int(rng.integers(len(options)))]
+        visited[nr, nc] = True
+        # Open the wall between the two chambers (the span of both, along the move).
+        (r0, r1), (c0, c1) = sorted((r, nr)), sorted((c, nc))
+        top, left = wall_width + r0 * pitch, wall_width + c0 * pitch
+        bottom = wall_width + r1 * pitch + corridor_width
+        right = wall_width + c1 * pitch + corridor_width
+        grid[top:bottom, left:right] = False
+        stack.append((nr, nc))
+    return GridMap(grid, name=f"maze-w{corridor_width}")
+
+
+def warehouse_map(
+    rng: np.random.Generator,
+    height: int,
+    width: int,
+    shelf_length: int = 8,
+    shelf_depth: int = 2,
+    aisle_width: int = 1,
+    band_width: int = 4,
+) -> GridMap:
+    """Rows of shelf blocks with aisles between them, and free bands at the left and right sides.
+
+    Shelf blocks are ``shelf_depth`` rows by ``shelf_length`` columns, laid out on a lattice
+    with ``aisle_width``-wide aisles between blocks and around the shelf area; the first and
+    last ``band_width`` columns are free (the bands where robots start and end: see
+    ``warehouse_endpoints``). The layout is fixed by its parameters (``rng`` is taken for the
+    generators' common signature and not drawn from); every free cell connects through the
+    aisles.
+
+    Raises:
+        ValueError: if no shelf block fits between the bands, or a size is below 1.
+    """
+    del rng  # the layout is deterministic; the scenario draws starts and goals
+    for name, value in (
+        ("shelf_length", shelf_length),
+        ("shelf_depth", shelf_depth),
+        ("aisle_width", aisle_width),
+        ("band_width", band_width),
+    ):
+        if value < 1:
+            raise ValueError(f"{name} must be >= 1, got {value}")
+    inner_left, inner_right = band_width + aisle_width, width - band_width - aisle_width
+    blocks_c = max((inner_right - inner_left + aisle_width) // (shelf_length + aisle_width), 0)
+    blocks_r = max((height - aisle_width) // (shelf_depth + aisle_width), 0)
+    if blocks_c < 1 or blocks_r < 1:
+        raise ValueError(
+            f"no {shelf_depth}x{shelf_length} shelf block fits a {height}x{width} warehouse "
+            f"with band_width={band_width} and aisle_width={aisle_width}: use a larger map, "
+            "shorter shelves or narrower bands"
+        )
+    grid = np.zeros((height, width), dtype=bool)
+    # Centre the shelf area between the bands and vertically.
+    span_c = blocks_c * (shelf_length + aisle_width) - aisle_width
+    span_r = blocks_r * (shelf_depth + aisle_width) - aisle_width
+    left0 = inner_left + (inner_right - inner_left - span_c) // 2
+    top0 = (height - span_r) // 2
+    for i in range(blocks_r):
+        top = top0 + i * (shelf_depth + aisle_width)
+        for j in range(blocks_c):
+            left = left0 + j * (shelf_length + aisle_width)
+            grid[top : top + shelf_depth, left : left + shelf_length] = True
+    return GridMap(grid, name=f"warehouse-{shelf_depth}x{shelf_length}")
+
+
+def warehouse_endpoints(height: int, width: int, band_width: int) -> np.ndarray:
+    """Boolean ``(H, W)`` mask of the side bands, where warehouse robots start and end."""
+    mask = np.zeros((height, width), dtype=bool)
+    mask[:, :band_width] = True
+    mask[:, width - band_width :] = True
+    return mask
+
+
+def rooms_map(
+    rng: np.random.Generator,
+    height: int,
+    width: int,
+    room_size: int = 7,
+    door_width: int = 1,
+) -> GridMap:
+    """A grid of square rooms ``room_size`` cells wide, walls one cell thick between them, and
+    one door ``door_width`` wide in every wall two rooms share, at an offset drawn from ``rng``.
+
+    Every room opens to each neighbour, so the free cells are one connected component. Rows and
+    columns left over where the room lattice does not divide the map are walls.
+
+    Raises:
+        ValueError: if fewer than two rooms fit, or the door is wider than a room.
+    """
+    if room_size < 1 or not 1 <= door_width <= room_size:
+        raise ValueError(
+            f"need room_size >= 1 and 1 <= door_width <= room_size, got {room_size}, {door_width}"
+        )
+    pitch = room_size + 1
+    rows, cols = _fit_lattice(height, pitch, 1), _fit_lattice(width, pitch, 1)
+    if rows * cols < 2:
+        raise ValueError(
+            f"fewer than 2 rooms of size {room_size} fit a {height}x{width} map: use a larger "
+            "map or smaller rooms"
+        )
+    grid = np.ones((height, width), dtype=bool)
+    for r in range(rows):
+        for c in range(cols):
+            top, left = 1 + r * pitch, 1 + c * pitch
+            grid[top : top + room_size, left : left + room_size] = False
+    offsets = room_size - door_width + 1
+    for r in range(rows):
+        for c in range(cols):
+            top, left = 1 + r * pitch, 1 + c * pitch
+            if c + 1 < cols:  # door in the wall to the right
+                k = top + int(rng.integers(offsets))
+                grid[k : k + door_width, left + room_size] = False
+            if r + 1 < rows:  # door in the wall below
+                k = left + int(rng.integers(offsets))
+                grid[top + room_size, k : k + door_width] = False
+    return GridMap(grid, name=f"rooms-{room_size}-d{door_width}")
+
+
+def to_movingai(grid: GridMap) -> str:
+    """The map as MovingAI ``.map`` text (``type octile`` header, ``.`` free, ``@`` blocked)."""
+    rows = "\n".join("".join("@" if v else "." for v in row) for row in grid.obstacles)
+    return f"type octile\nheight {grid.height}\nwidth {grid.width}\nmap\n{rows}\n"
+
+
+def save_movingai_map(grid: GridMap, path: str | Path) -> Path:
+    """Write ``grid`` as a MovingAI ``.map`` file (atomically: whole or not at all)."""
+    path = Path(path)
+    with atomic_output(path) as tmp:
+        tmp.write_text(to_movingai(grid), encoding="utf-8")
+    return path

@@ -15,13 +15,18 @@ import numpy as np
 from mrpp_bench.core.config import ConfigError, EnvConfig
 from mrpp_bench.core.maps import (
     GridMap,
+    keep_largest_component,
     load_ascii_map,
     load_movingai_map,
     load_movingai_scen,
+    maze_map,
     open_map,
     random_blocks_map,
     random_density_map,
     read_movingai_size,
+    rooms_map,
+    warehouse_endpoints,
+    warehouse_map,
 )
 from mrpp_bench.core.search import bfs_distances, connected_components, pair_distances
 
@@ -102,7 +107,33 @@ def check_capacity(config: EnvConfig, grid: GridMap | None = None) -> None:
 
 
 def generate_map(config: EnvConfig, rng: np.random.Generator) -> GridMap:
-    """Draw a map from the config's generator (``blocks``, ``density`` or ``open``)."""
+    """Draw a map from the config's generator (``blocks``, ``density``, ``open``, ``maze``,
+    ``warehouse`` or ``rooms``).
+
+    Raises:
+        ConfigError: if the generator's parameters do not fit the map size.
+    """
+    try:
+        return _generate(config, rng)
+    except ValueError as err:
+        raise ConfigError(f"map_kind={config.map_kind!r}: {err}") from err
+
+
+def _generate(config: EnvConfig, rng: np.random.Generator) -> GridMap:
+    if config.map_kind == "maze":
+        return maze_map(rng, config.height, config.width, config.corridor_width, config.wall_width)
+    if config.map_kind == "rooms":
+        return rooms_map(rng, config.height, config.width, config.room_size, config.door_width)
+    if config.map_kind == "warehouse":
+        return warehouse_map(
+            rng,
+            config.height,
+            config.width,
+            config.shelf_length,
+            config.shelf_depth,
+            config.aisle_width,
+            config.band_width,
+        )
     if config.map_kind == "blocks":
         return random_blocks_map(
             rng,
@@ -114,7 +145,8 @@ def generate_map(config: EnvConfig, rng: np.random.Generator) -> GridMap:
             config.max_block_size,
         )
     if config.map_kind == "density":
-        return random_density_map(rng, config.height, config.width, config.density)
+        grid = random_density_map(rng, config.height, config.width, config.density)
+        return keep_largest_component(grid) if config.single_component else grid
     if config.map_kind == "open":
         return open_map(config.height, config.width)
     raise ConfigError(f"map_kind={config.map_kind!r} is a fixed map, not a generator")
@@ -220,7 +252,10 @@ def _sample_on(
         goals = np.tile(np.array(goal, dtype=np.int64), (n, 1))
         optimal = dist.ravel()[flat].astype(np.int64)
     else:
-        starts, goals = _sample_random_goals(obstacles, n, rng)
+        allowed = None
+        if config.map_kind == "warehouse":
+            allowed = warehouse_endpoints(grid.height, width, config.band_width)
+        starts, goals = _sample_random_goals(obstacles, n, rng, allowed)
         optimal = _check_reachable(obstacles, starts, goals)
 
     moving_cells, moving_dirs = _sample_moving(config, obstacles, starts, goals, rng)
@@ -228,10 +263,16 @@ def _sample_on(
 
 
 def _sample_random_goals(
-    obstacles: np.ndarray, n: int, rng: np.random.Generator
+    obstacles: np.ndarray, n: int, rng: np.random.Generator, allowed: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
+    """Distinct starts and distinct goals (each apart from its own start, in its component);
+    with ``allowed`` (a boolean mask), starts and goals only on its cells."""
     width = obstacles.shape[1]
     labels, count = connected_components(obstacles)
+    if allowed is not None:
+        # Cells outside the mask neither start nor end a path, but robots pass through them:
+        # components stay those of the whole map.
+        labels = np.where(allowed, labels, -1)
     flat_labels = labels.ravel()
     sizes = np.bincount(flat_labels[flat_labels >= 0], minlength=max(count, 1))
     # A start needs at least one other cell in its component to hold its goal.

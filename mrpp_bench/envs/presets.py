@@ -132,6 +132,106 @@ def family_presets() -> tuple[Preset, ...]:
     return tuple(presets)
 
 
+@dataclass(frozen=True)
+class HardFamily:
+    """A hard map family: its generator config and the robot counts registered for it.
+
+    Attributes:
+        name: The id prefix (``Maze``, ``Warehouse``, ``Rooms``, ``Dense``).
+        what: The map, for the descriptions.
+        config: The family's config at one robot count (``num_robots`` is replaced).
+        robots: The registered robot counts (the largest is about 25% of the free cells).
+    """
+
+    name: str
+    what: str
+    config: EnvConfig
+    robots: tuple[int, ...]
+
+
+def _hard_base(size: tuple[int, int], max_steps: int, **map_fields: object) -> EnvConfig:
+    height, width = size
+    return EnvConfig(
+        height=height,
+        width=width,
+        goal_mode="random",
+        action_set="absolute",
+        view="local",
+        view_radius=5,
+        reward="sparse",
+        on_goal="remove",
+        max_steps=max_steps,
+        **map_fields,
+    )
+
+
+#: The hard families (mrpp-bench 0.4). Sizes and counts are chosen so that the reference
+#: results separate the methods (``experiments/results/reference``).
+HARD_FAMILIES = (
+    HardFamily(
+        "Maze",
+        "perfect maze, corridors 1 wide (511 free cells)",
+        _hard_base((33, 33), 512, map_kind="maze", corridor_width=1, wall_width=1),
+        (32, 64, 128),
+    ),
+    HardFamily(
+        "Rooms",
+        "4x4 rooms of 7x7, one door 1 wide in each shared wall (808 free cells)",
+        _hard_base((33, 33), 256, map_kind="rooms", room_size=7, door_width=1),
+        (64, 128, 192),
+    ),
+    HardFamily(
+        "Warehouse",
+        "15x5 shelf blocks of 2x8, aisles 1 wide, robots start and end in 6-wide side bands",
+        _hard_base(
+            (48, 64),
+            256,
+            map_kind="warehouse",
+            shelf_length=8,
+            shelf_depth=2,
+            aisle_width=1,
+            band_width=6,
+        ),
+        (64, 128, 256),
+    ),
+    HardFamily(
+        "Dense",
+        "density 0.3, largest free component only (~650 free cells)",
+        _hard_base((32, 32), 256, map_kind="density", density=0.3, single_component=True),
+        (32, 96, 160),
+    ),
+)
+
+#: The variants of every hard family: id infix, what it adds, the fields it changes.
+HARD_VARIANTS: tuple[tuple[str, str, dict[str, object]], ...] = (
+    ("", "robots leave on arrival", {}),
+    ("Moving", "robots leave on arrival, plus random-walk moving obstacles", {}),
+    ("MAPF", "classical MAPF: robots stay on their goals as obstacles", {"on_goal": "stay"}),
+)
+
+
+def hard_presets() -> tuple[Preset, ...]:
+    """``mrpp/{Family}{Variant}-{H}x{W}-{N}r-v0`` for every hard family, variant and count."""
+    presets = []
+    for family in HARD_FAMILIES:
+        base = family.config
+        size = f"{base.height}x{base.width}"
+        for infix, what, fields in HARD_VARIANTS:
+            for robots in family.robots:
+                changes: dict[str, object] = {"num_robots": robots, **fields}
+                if infix == "Moving":
+                    changes |= {"num_moving": base.width // 8, "moving_model": "random_walk"}
+                    what = f"robots leave on arrival, plus {base.width // 8} random-walk obstacles"
+                presets.append(
+                    Preset(
+                        f"mrpp/{family.name}{infix}-{size}-{robots}r-v0",
+                        f"{size} {family.what}, {robots} robots; {what}",
+                        base.replace(**changes),
+                    )
+                )
+    return tuple(presets)
+
+
 MOVINGAI_PRESET = Preset(
     "mrpp/MovingAI-v0",
     "a MovingAI .map file (map_path=, optional scen_path=), 4 robots, random goals, local view",
@@ -141,4 +241,9 @@ MOVINGAI_PRESET = Preset(
     fixed=(("map_kind", "movingai"),),
 )
 
-ALL_PRESETS: tuple[Preset, ...] = (*PAPER_PRESETS, *family_presets(), MOVINGAI_PRESET)
+ALL_PRESETS: tuple[Preset, ...] = (
+    *PAPER_PRESETS,
+    *family_presets(),
+    *hard_presets(),
+    MOVINGAI_PRESET,
+)

@@ -71,3 +71,31 @@ class Policy:
     def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
         """One action per live robot (``env.agents``); ``infos`` holds every robot's latest."""
         raise NotImplementedError(f"{type(self).__name__} must implement act()")
+
+
+_OFFSETS = {(-1, 0): 0, (1, 0): 1, (0, -1): 2, (0, 1): 3}
+_TURN_LEFT = (2, 3, 1, 0)
+_TURN_RIGHT = (3, 2, 0, 1)
+
+
+def move_to_action(
+    cell: tuple[int, int], target: tuple[int, int], heading: int, action_set: str
+) -> int:
+    """The env action that moves from ``cell`` to the neighbouring ``target`` (or waits).
+
+    ``heading`` is the info code (0 up, 1 down, 2 left, 3 right); it matters for relative
+    actions only.
+    """
+    if target == cell:
+        return 0 if action_set == "absolute" else 4
+    direction = _OFFSETS[(target[0] - cell[0], target[1] - cell[1])]
+    if action_set == "absolute":
+        return direction + 1
+    h = int(heading)
+    if direction == h:
+        return 0
+    if direction == _TURN_LEFT[h]:
+        return 1
+    if direction == _TURN_RIGHT[h]:
+        return 2
+    return 3

@@ -16,38 +16,13 @@ from typing import Any
 
 import numpy as np
 
-from mrpp_bench.baselines.base import NO_CELLS, Policy
+from mrpp_bench.baselines.base import NO_CELLS, Policy, move_to_action
 from mrpp_bench.baselines.dstar_lite import DStarLite
+from mrpp_bench.baselines.mapf import MAPF_POLICIES
 from mrpp_bench.baselines.prioritized import prioritized_plan
 from mrpp_bench.baselines.search import astar
 
-_OFFSETS = {(-1, 0): 0, (1, 0): 1, (0, -1): 2, (0, 1): 3}
-_TURN_LEFT = (2, 3, 1, 0)
-_TURN_RIGHT = (3, 2, 0, 1)
 _EMPTY = NO_CELLS
-
-
-def move_to_action(
-    cell: tuple[int, int], target: tuple[int, int], heading: int, action_set: str
-) -> int:
-    """The env action that moves from ``cell`` to the neighbouring ``target`` (or waits).
-
-    ``heading`` is the info code (0 up, 1 down, 2 left, 3 right); it matters for relative
-    actions only.
-    """
-    if target == cell:
-        return 0 if action_set == "absolute" else 4
-    direction = _OFFSETS[(target[0] - cell[0], target[1] - cell[1])]
-    if action_set == "absolute":
-        return direction + 1
-    h = int(heading)
-    if direction == h:
-        return 0
-    if direction == _TURN_LEFT[h]:
-        return 1
-    if direction == _TURN_RIGHT[h]:
-        return 2
-    return 3
 
 
 class _PlannerBase(Policy):
@@ -464,15 +439,20 @@ class PrioritizedPolicy(_PlannerBase):
     Args:
         heuristic: ``"manhattan"`` (default: no table, searched cells = space-time expansions)
             or ``"distance"`` (BFS distance tables; their cells count as searched).
+        max_expansions: Space-time expansions per robot and plan before that robot is given
+            up (it waits where it is, and the others plan around it).
     """
 
     name = "prioritized"
 
-    def __init__(self, heuristic: str = "manhattan") -> None:
+    def __init__(self, heuristic: str = "manhattan", max_expansions: int = 200_000) -> None:
         super().__init__()
         if heuristic not in ("manhattan", "distance"):
             raise ValueError(f"heuristic must be 'manhattan' or 'distance', got {heuristic!r}")
+        if not isinstance(max_expansions, int) or max_expansions < 1:
+            raise ValueError(f"max_expansions must be a positive integer, got {max_expansions!r}")
         self.heuristic = heuristic
+        self.max_expansions = max_expansions
 
     def reset(
         self,
@@ -510,6 +490,7 @@ class PrioritizedPolicy(_PlannerBase):
             horizon=self._horizon,
             transient=avoid,
             heuristic=self.heuristic,
+            max_expansions=self.max_expansions,
         )
         self._t = 0
         self._paths = {}
@@ -571,11 +552,14 @@ POLICIES: dict[str, type] = {
     "dstar_lite": DStarLitePolicy,
     "prioritized": PrioritizedPolicy,
     "random": RandomPolicy,
+    **MAPF_POLICIES,
 }
 
 
 def make_policy(name: str, **kwargs: Any) -> Policy:
-    """A planner policy by name: ``astar``, ``dstar_lite``, ``prioritized`` or ``random``."""
+    """A planner or solver policy by name: ``astar``, ``dstar_lite``, ``prioritized``,
+    ``random``, or a MAPF solver of ``mrpp_bench.baselines.mapf`` (``lacam``, ``pibt``, ``cbs``,
+    ``lns``, ``pymapf_lacam``, ``pymapf_pibt``)."""
     if name not in POLICIES:
         raise ValueError(f"unknown method {name!r}; choose one of {sorted(POLICIES)}")
     return POLICIES[name](**kwargs)

@@ -40,6 +40,27 @@ class RobotTrace:
     bypasses: int = 0
 
 
+@dataclass(frozen=True)
+class SolverRecord:
+    """A joint MAPF solver's work in one episode.
+
+    Attributes:
+        solved: Whether it found a plan (the last one, after any replans) for every robot;
+            None for a method that decides step by step (``pibt``).
+        runtime_s: Wall time of all its solver calls (the plan at reset and any replans).
+        nodes: Search nodes (or PIBT steps) of all its calls.
+        calls: Solver calls (1 + replans).
+        planned_soc: Sum of costs of the first plan, as the solver counts it (NaN if none);
+            for an optimal solver (``cbs``) the optimum the others are compared with.
+    """
+
+    solved: bool | None
+    runtime_s: float
+    nodes: int
+    calls: int
+    planned_soc: float = math.nan
+
+
 class EpisodeTrace:
     """Accumulates one episode, from the ``info`` dict of ``reset`` to the end.
 
@@ -53,6 +74,9 @@ class EpisodeTrace:
         #: Moving-obstacle cells per step (``(M, 2)`` arrays, step 0 first) when the caller keeps
         #: them (recordings and figures); empty otherwise.
         self.moving: list[np.ndarray] = []
+        #: A joint solver's record of the episode (``set_solver_stats``); None for methods
+        #: that plan robot by robot or learn.
+        self.solver: SolverRecord | None = None
         #: Per robot, ``(step, Q values)`` of the decisions of a learned policy when the caller
         #: keeps them (recordings); empty otherwise.
         self.q_values: dict[str, list[tuple[int, np.ndarray]]] = {}
@@ -101,6 +125,10 @@ class EpisodeTrace:
             kind = int(info["collided"])  # a code: 0 none, else an index into COLLISION_KINDS
             if kind:
                 robot.collisions[COLLISION_KINDS[kind]] += 1
+
+    def set_solver_stats(self, record: SolverRecord) -> None:
+        """What a joint MAPF solver reported for this episode (all its calls together)."""
+        self.solver = record
 
     def set_planner_stats(self, agent: str, expansions: int, replans: int, bypasses: int) -> None:
         """Cumulative planner counters of one robot (0 for learned policies)."""
@@ -159,6 +187,11 @@ class EpisodeMetrics:
     bypasses: int
     decision_ms: float
     length: int
+    soc_over_lb: float = math.nan
+    solver_solved: bool | None = None
+    solver_ms: float = math.nan
+    solver_nodes: int = 0
+    solver_planned_soc: float = math.nan
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -213,6 +246,10 @@ def _mean_arrived_path(rows: list[RobotMetrics]) -> float:
 def episode_metrics(trace: EpisodeTrace) -> EpisodeMetrics:
     """Episode row: success, makespan and sum of costs (MAPF), and the search range.
 
+    ``soc_over_lb`` is the sum of costs over the sum of the robots' L* (a robot that never
+    arrives costs its steps, ``max_steps`` when the episode is truncated). The ``solver_*``
+    columns hold a joint solver's record (``SolverRecord``), empty for other methods.
+
     ``mean_path_length`` is the mean ``path_length`` of the robots that reached their goal
     (NaN if none did), as in the study's Table 2.
     """
@@ -220,11 +257,14 @@ def episode_metrics(trace: EpisodeTrace) -> EpisodeMetrics:
     rows = robot_metrics(trace)
     planner: set[Cell] = set().union(*(r.searched for r in robots))
     visited: set[Cell] = set().union(*(set(r.cells) for r in robots))
+    lower_bound = sum(r.optimal_length for r in robots)
+    sum_of_costs = sum(m.arrival for m in rows)
+    solver = trace.solver
     return EpisodeMetrics(
         success=all(r.reached for r in robots),
         reached_fraction=sum(r.reached for r in robots) / len(robots),
         makespan=max(m.arrival for m in rows),
-        sum_of_costs=sum(m.arrival for m in rows),
+        sum_of_costs=sum_of_costs,
         search_range=len(planner | visited),
         search_range_planner=len(planner),
         search_range_visited=len(visited),
@@ -237,6 +277,11 @@ def episode_metrics(trace: EpisodeTrace) -> EpisodeMetrics:
         bypasses=sum(m.bypasses for m in rows),
         decision_ms=sum(m.decision_ms for m in rows),
         length=trace.length,
+        soc_over_lb=sum_of_costs / lower_bound if lower_bound else math.nan,
+        solver_solved=None if solver is None else solver.solved,
+        solver_ms=math.nan if solver is None else solver.runtime_s * 1e3,
+        solver_nodes=0 if solver is None else solver.nodes,
+        solver_planned_soc=math.nan if solver is None else solver.planned_soc,
     )
 
 

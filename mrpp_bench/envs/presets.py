@@ -170,8 +170,8 @@ def _hard_base(size: tuple[int, int], max_steps: int, **map_fields: object) -> E
 HARD_FAMILIES = (
     HardFamily(
         "Maze",
-        "perfect maze, corridors 1 wide (511 free cells)",
-        _hard_base((33, 33), 512, map_kind="maze", corridor_width=1, wall_width=1),
+        "perfect maze, corridors 2 wide (598 free cells)",
+        _hard_base((31, 31), 512, map_kind="maze", corridor_width=2, wall_width=1),
         (32, 64, 128),
     ),
     HardFamily(

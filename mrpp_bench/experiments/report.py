@@ -14,6 +14,7 @@ results folder is reported as far as it goes, with how complete it is.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
+import pyarrow.parquet as pq
 
 from mrpp_bench.core.files import atomic_output
 from mrpp_bench.core.metrics import situation_classes
@@ -59,7 +61,14 @@ REPORT_COLUMNS = [
     "episode_collisions_obstacle",
     "episode_collisions_robot",
     "map_static_cells",
+    "sum_of_costs",
+    "soc_over_lb",
+    "solver_solved",
+    "solver_ms",
+    "solver_planned_soc",
 ]
+#: The label of the optimal solver whose plans give ``soc_over_optimal``.
+OPTIMAL_METHOD = "cbs"
 
 
 @dataclass(frozen=True)
@@ -191,9 +200,12 @@ def method_table(
     config_hash: str,
     order: list[str] | None = None,
 ) -> dict[str, dict[str, Any]]:
-    """Per method on one env: episodes, success, robots home, path ratio (arrived), makespan,
-    search range, collisions per episode by kind, decision time per robot-step."""
+    """Per method on one env: episodes, success (CSR), robots home (ISR), path ratio (arrived),
+    makespan, sum of costs, over the lower bound and over the optimum (where ``cbs`` found
+    it for the same episode), search range, collisions per episode by kind, a joint solver's
+    plans found and time per instance, decision time per robot-step."""
     on_env = (episodes["env_id"] == env_id) & (episodes["config_hash"] == config_hash)
+    optimum = _optimum_by_episode(episodes, on_env)
     # Robot rows of this env and config, filtered in Arrow (a full sweep has millions).
     mask = pc.and_(pc.equal(rows["env_id"], env_id), pc.equal(rows["config_hash"], config_hash))
     robots = rows.select(["method", "reached", "path_ratio", "steps", "decision_ms"]).filter(mask)
@@ -221,8 +233,45 @@ def method_table(
             ),
             "collisions_robot": Estimate.of(_numeric(episodes["episode_collisions_robot"][e])),
             "decision_ms_per_step": float(decision[r].sum() / max(steps[r].sum(), 1)),
+            "sum_of_costs": Estimate.of(_column(episodes, "sum_of_costs")[e]),
+            "soc_over_lb": Estimate.of(_column(episodes, "soc_over_lb")[e]),
+            "soc_over_optimal": Estimate.of(
+                _column(episodes, "sum_of_costs")[e] / _optimum_of(episodes, e, optimum)
+            ),
+            "plan_found": Estimate.of(_column(episodes, "solver_solved")[e]),
+            "solver_ms": Estimate.of(_column(episodes, "solver_ms")[e]),
         }
     return table
+
+
+def _column(episodes: dict[str, np.ndarray], name: str) -> np.ndarray:
+    """An episode column as floats; all NaN where the results predate it."""
+    if name not in episodes:
+        return np.full(len(episodes["method"]), np.nan)
+    return _numeric(episodes[name])
+
+
+def _optimum_by_episode(episodes: dict[str, np.ndarray], on_env: np.ndarray) -> dict:
+    """``{(map_seed, run): optimal sum of costs}`` where the optimal solver found a plan."""
+    optimal = (
+        on_env
+        & (episodes["method"] == OPTIMAL_METHOD)
+        & (_column(episodes, "solver_solved") == 1.0)
+    )
+    planned = _column(episodes, "solver_planned_soc")
+    return {
+        (episodes["map_seed"][i], episodes["run"][i]): planned[i] for i in np.flatnonzero(optimal)
+    }
+
+
+def _optimum_of(episodes: dict[str, np.ndarray], e: np.ndarray, optimum: dict) -> np.ndarray:
+    return np.array(
+        [
+            optimum.get((episodes["map_seed"][i], episodes["run"][i]), math.nan)
+            for i in np.flatnonzero(e)
+        ],
+        dtype=float,
+    )
 
 
 def _md_table(header: list[str], rows: list[list[str]]) -> list[str]:
@@ -279,12 +328,155 @@ def write_report(out: str | Path) -> Path:
                 else:
                     lines += _static_section(situation_tables(pairs), planner, learned)
                 figures += _figures(out, k, env_id, pairs, planner, learned, moving)
-        figures += [_success_figure(out, manifest, rows, episodes)]
+        tables = {
+            env["id"]: method_table(
+                rows, episodes, env["id"], env["config_hash"], _method_order(manifest)
+            )
+            for env in manifest["envs"]
+            if not env["overrides"]
+        }
+        summary = write_summary(out, tables)
+        families = scaling_groups(list(tables))
+        if families:
+            lines += ["", "## Scaling: success and sum of costs against robot count", ""]
+            lines += family_tables(summary, families)
+            figures += [_scaling_figure(out, summary, families)]
+        if len(manifest["envs"]) <= 12:  # one bar group per env: unreadable beyond
+            figures += [_success_figure(out, manifest, rows, episodes)]
         lines += ["", "## Figures", ""]
         lines += [f"![{p.stem}]({p.relative_to(out).as_posix()})" for p in figures]
     path = out / "report.md"
     with atomic_output(path) as tmp:
         tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+#: Columns of ``summary.parquet``: one row per (env, method).
+SUMMARY_FIELDS = (
+    ("success", "success"),
+    ("robots_home", "reached"),
+    ("path_ratio", "path_ratio"),
+    ("makespan", "makespan"),
+    ("sum_of_costs", "sum_of_costs"),
+    ("soc_over_lb", "soc_over_lb"),
+    ("soc_over_optimal", "soc_over_optimal"),
+    ("collisions_robot", "collisions_robot"),
+    ("plan_found", "plan_found"),
+    ("solver_ms", "solver_ms"),
+)
+
+
+def write_summary(out: Path, tables: dict[str, dict[str, dict[str, Any]]]) -> pa.Table:
+    """``out/summary.parquet``: one row per (env id, method) with each metric's mean and 95%
+    half-width (``<metric>`` and ``<metric>_half``) and the episode count."""
+    rows = []
+    for env_id, table in tables.items():
+        for method, t in table.items():
+            row: dict[str, Any] = {"env_id": env_id, "method": method, "episodes": t["episodes"]}
+            for name, key in SUMMARY_FIELDS:
+                row[name] = t[key].mean
+                row[f"{name}_half"] = t[key].half
+            row["decision_ms_per_step"] = t["decision_ms_per_step"]
+            rows.append(row)
+    summary = pa.Table.from_pylist(rows)
+    with atomic_output(out / "summary.parquet") as tmp:
+        pq.write_table(summary, tmp)
+    return summary
+
+
+_COUNT = re.compile(r"-(\d+)r-v\d+$")
+
+
+def scaling_groups(env_ids: list[str]) -> dict[str, list[tuple[int, str]]]:
+    """Ids that differ only in their robot count (``...-{N}r-vK``), by family: ``{family:
+    [(N, id), ...]}`` for the families with at least two counts, counts ascending."""
+    groups: dict[str, list[tuple[int, str]]] = {}
+    for env_id in env_ids:
+        match = _COUNT.search(env_id)
+        if match:
+            family = env_id[: match.start()].removeprefix("mrpp/")
+            groups.setdefault(family, []).append((int(match.group(1)), env_id))
+    return {f: sorted(ids) for f, ids in groups.items() if len(ids) >= 2}
+
+
+def family_tables(summary: pa.Table, families: dict[str, list[tuple[int, str]]]) -> list[str]:
+    """A markdown table per family: success (CSR) and SoC / LB per method and robot count."""
+    data = summary.to_pylist()
+    lines: list[str] = []
+    for family, ids in families.items():
+        methods = list(dict.fromkeys(r["method"] for r in data if r["env_id"] == ids[0][1]))
+        header = ["method", *[f"{n} robots" for n, _ in ids]]
+        body = []
+        for method in methods:
+            cells = []
+            for _, env_id in ids:
+                row = next(
+                    (r for r in data if r["env_id"] == env_id and r["method"] == method), None
+                )
+                if row is None:
+                    cells.append("-")
+                else:
+                    soc = row["soc_over_lb"]
+                    cells.append(f"{100 * row['success']:.0f}% / {soc:.2f}" if soc == soc else "-")
+            body.append([f"`{method}`", *cells])
+        lines += [f"**{family}** (success / SoC over LB)", "", *_md_table(header, body), ""]
+    return lines
+
+
+def _scaling_figure(
+    out: Path, summary: pa.Table, families: dict[str, list[tuple[int, str]]]
+) -> Path:
+    """Success and SoC / LB against robot count, a panel per family, a line per method."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from mrpp_bench.recording.figures import save_figure
+
+    data = summary.to_pylist()
+    methods = list(dict.fromkeys(r["method"] for r in data))
+    colours = {m: f"C{k % 10}" for k, m in enumerate(methods)}
+    cols = len(families)
+    fig, axes = plt.subplots(2, cols, figsize=(2.6 * cols, 5.4), squeeze=False)
+    for j, (family, ids) in enumerate(families.items()):
+        for method in methods:
+            points = [
+                (n, r)
+                for n, env_id in ids
+                for r in data
+                if r["env_id"] == env_id and r["method"] == method
+            ]
+            if not points:
+                continue
+            counts = [n for n, _ in points]
+            for i, (key, scale) in enumerate((("success", 100.0), ("soc_over_lb", 1.0))):
+                axes[i, j].errorbar(
+                    counts,
+                    [scale * r[key] for _, r in points],
+                    yerr=[scale * (r[f"{key}_half"] or 0.0) for _, r in points],
+                    marker="o",
+                    markersize=3,
+                    capsize=2,
+                    color=colours[method],
+                    label=method,
+                )
+        axes[0, j].set_title(family, fontsize=9)
+        axes[0, j].set_ylim(-5, 105)
+        axes[1, j].set_xlabel("robots")
+        axes[1, j].set_yscale("log")
+    axes[0, 0].set_ylabel("success (CSR, %)")
+    axes[1, 0].set_ylabel("sum of costs / lower bound")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    for ax in axes.ravel():
+        for h, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            if label not in labels:
+                handles.append(h)
+                labels.append(label)
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8)
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    path = out / "figures" / "scaling.png"
+    save_figure(fig, path, None)
     return path
 
 
@@ -335,12 +527,16 @@ def _method_section(table: dict[str, dict[str, Any]]) -> list[str]:
     header = [
         "method",
         "episodes",
-        "success",
-        "robots home",
+        "success (CSR)",
+        "robots home (ISR)",
         "path ratio",
         "makespan",
+        "SoC / LB",
+        "SoC / optimum",
         "search range",
         "wall / obstacle / robot collisions per episode",
+        "plan found",
+        "solver ms per instance",
         "decision ms per robot-step",
     ]
     rows = []
@@ -353,8 +549,12 @@ def _method_section(table: dict[str, dict[str, Any]]) -> list[str]:
                 _pct(t["reached"]),
                 t["path_ratio"].text(3),
                 t["makespan"].text(1),
+                t["soc_over_lb"].text(3),
+                t["soc_over_optimal"].text(3),
                 t["search_range"].text(1),
                 " / ".join(t[f"collisions_{k}"].text(2) for k in ("wall", "obstacle", "robot")),
+                _pct(t["plan_found"]),
+                t["solver_ms"].text(0),
                 f"{t['decision_ms_per_step']:.3f}",
             ]
         )

@@ -8,9 +8,11 @@ atomically. ``load_method`` turns a method name or ``package.module:Class`` into
 
 from __future__ import annotations
 
+import ast
 import difflib
 import functools
 import importlib
+import inspect
 import json
 import math
 import subprocess
@@ -34,6 +36,7 @@ from mrpp_bench.core.metrics import (
     EpisodeMetrics,
     EpisodeTrace,
     RobotMetrics,
+    SolverRecord,
     episode_metrics,
     robot_metrics,
 )
@@ -183,8 +186,37 @@ def check_policy(policy: Any) -> None:
         )
 
 
+def _method_options(name: str, text: str) -> dict[str, Any]:
+    """``key=value,key=value`` of a ``NAME@...`` method spec, values read as Python literals."""
+    options: dict[str, Any] = {}
+    for part in text.split(","):
+        key, sep, value = part.partition("=")
+        if not sep or not key.strip().isidentifier():
+            raise ValueError(
+                f"method {name}@{text}: options are key=value pairs separated by commas, "
+                f"e.g. {name}@time_limit=5"
+            )
+        try:
+            options[key.strip()] = ast.literal_eval(value.strip())
+        except (ValueError, SyntaxError):
+            options[key.strip()] = value.strip()
+    return options
+
+
+def _parameters(cls: type) -> str:
+    """The keyword parameters of a method class, for messages."""
+    names = [
+        p.name
+        for p in inspect.signature(cls.__init__).parameters.values()
+        if p.name != "self" and p.kind is p.POSITIONAL_OR_KEYWORD
+    ]
+    return ", ".join(names)
+
+
 def load_method(spec: str) -> Any:
-    """A new policy for ``spec``: a method name (``astar`` ...), ``dqn:PATH`` (a checkpoint of
+    """A new policy for ``spec``: a method name (``astar`` ...; ``NAME@key=value,...`` sets its
+    options, e.g. ``lacam@max_nodes=1000`` or ``prioritized@heuristic='distance'``),
+    ``dqn:PATH`` (a checkpoint of
     ``mrpp-bench train``; ``dqn:PATH@eps=0.05`` acts with seeded epsilon 0.05) or
     ``package.module:Class``.
 
@@ -207,6 +239,8 @@ def load_method(spec: str) -> Any:
             ) from err
         return parse_dqn_method(spec)
     if ":" not in spec:
+        spec, _, option_text = spec.partition("@")
+        options = _method_options(spec, option_text) if option_text else {}
         if spec not in POLICIES:
             close = difflib.get_close_matches(spec, list(POLICIES), n=2, cutoff=0.5)
             hint = f"did you mean {' or '.join(close)}? " if close else ""
@@ -214,7 +248,13 @@ def load_method(spec: str) -> Any:
                 f"unknown method {spec!r}; {hint}the methods are {', '.join(POLICIES)}, or give "
                 "your own policy class as package.module:Class"
             )
-        return make_policy(spec)
+        try:
+            return make_policy(spec, **options)
+        except TypeError as err:
+            raise ValueError(
+                f"method {spec}@{option_text}: {err}; {spec} takes "
+                f"{_parameters(POLICIES[spec]) or 'no options'}"
+            ) from err
     module_name, _, attr = spec.partition(":")
     if not module_name or not attr:
         raise ValueError(f"method {spec!r}: give a policy class as package.module:Class")
@@ -378,6 +418,9 @@ class EpisodePlay:
                     int(getattr(stats, "replans", 0)),
                     int(getattr(stats, "bypasses", 0)),
                 )
+        record = getattr(policy, "solver_record", None)
+        if isinstance(record, SolverRecord):
+            self.trace.set_solver_stats(record)
         return EpisodeResult(
             env_id=self.env_id,
             method=method,

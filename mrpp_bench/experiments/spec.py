@@ -55,7 +55,11 @@ _TOP_FIELDS = {
     "report": "the methods the report pairs ([report] planner, learned)",
     "sizes": "maps and runs per size ([sizes.quick], [sizes.paper], [sizes.full])",
 }
-_ENV_FIELDS = {"id": "a registered env id", "overrides": "EnvConfig fields to change"}
+_ENV_FIELDS = {
+    "id": "a registered env id",
+    "overrides": "EnvConfig fields to change",
+    "methods": "the method labels to run on this env (default: every method)",
+}
 _REPORT_FIELDS = {"planner": "a method label", "learned": "a method label"}
 _SIZE_FIELDS = {"maps": "an integer >= 1", "runs": "an integer >= 1"}
 _LABEL = re.compile(r"^[A-Za-z][A-Za-z0-9_\-]*$")
@@ -67,10 +71,12 @@ class ExperimentError(ValueError):
 
 @dataclass(frozen=True)
 class EnvEntry:
-    """One env of an experiment: a registered id and its config overrides."""
+    """One env of an experiment: a registered id, its config overrides, and optionally the
+    method labels that run on it (None: every method of the file)."""
 
     id: str
     overrides: tuple[tuple[str, Any], ...] = ()
+    methods: tuple[str, ...] | None = None
 
     @property
     def override_dict(self) -> dict[str, Any]:
@@ -137,6 +143,9 @@ class Experiment:
         data = self.as_dict()
         for key in ("sizes", "output_dir", "record_episodes", "description"):
             data.pop(key)
+        for env in data["envs"]:
+            if env["methods"] is None:  # files from before per-env methods keep their hash
+                del env["methods"]
         text = json.dumps(data, sort_keys=True, default=repr)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -289,7 +298,26 @@ def load_experiment(path: str | Path) -> Experiment:
             )
         # TOML arrays are lists; configs take tuples (num_moving = [1, 4] means (1, 4)).
         frozen = {key: _tuples(value) for key, value in overrides.items()}
-        envs.append(EnvEntry(env_id, tuple(sorted(frozen.items()))))
+        chosen = entry.get("methods")
+        if chosen is not None and (
+            not isinstance(chosen, list)
+            or not chosen
+            or not all(isinstance(label, str) for label in chosen)
+        ):
+            r.fail(
+                f"envs[{k}].methods",
+                'must be a non-empty list of method labels, e.g. ["astar", "lacam"]',
+                "envs",
+                "methods",
+                k,
+            )
+        envs.append(
+            EnvEntry(
+                env_id,
+                tuple(sorted(frozen.items())),
+                None if chosen is None else tuple(chosen),
+            )
+        )
     if len({(e.id, e.overrides) for e in envs}) != len(envs):
         r.fail("envs", "the same env and overrides are listed twice; drop one", None, "envs")
 
@@ -313,6 +341,21 @@ def load_experiment(path: str | Path) -> Experiment:
                 label,
             )
         methods.append((label, spec))
+
+    labels = [label for label, _ in methods]
+    for k, env in enumerate(envs):
+        unknown = [label for label in env.methods or () if label not in labels]
+        if unknown:
+            close = difflib.get_close_matches(unknown[0], labels, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            r.fail(
+                f"envs[{k}].methods",
+                f"{unknown[0]!r} is not a method label of this file{hint}; the labels are "
+                f"{', '.join(labels)}",
+                "envs",
+                "methods",
+                k,
+            )
 
     report = data.get("report", {})
     if not isinstance(report, dict):

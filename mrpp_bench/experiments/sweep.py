@@ -35,10 +35,11 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 import mrpp_bench
+from mrpp_bench.baselines.policies import POLICIES
 from mrpp_bench.core.config import ConfigError
 from mrpp_bench.core.files import atomic_output
 from mrpp_bench.core.libc import c_library
-from mrpp_bench.envs.registration import check_env_id, make
+from mrpp_bench.envs.registration import PRESETS, check_env_id, make
 from mrpp_bench.experiments.runner import (
     LOCKSTEP_EPISODES,
     EpisodeResult,
@@ -55,7 +56,7 @@ MANIFEST = "manifest.json"
 CHUNK_DIR = "chunks"
 BACKENDS = ("local", "ray")
 #: Columns that hold wall times: equal rows from two sweeps differ only here.
-TIMING_COLUMNS = ("decision_ms", "episode_decision_ms")
+TIMING_COLUMNS = ("decision_ms", "episode_decision_ms", "solver_ms")
 
 
 @dataclass(frozen=True)
@@ -97,15 +98,36 @@ def policy_seed(map_seed: int, run: int) -> int:
     return int(np.random.SeedSequence([map_seed, run]).generate_state(1)[0])
 
 
+def env_methods(experiment: Experiment, k: int) -> list[tuple[str, str, str | None]]:
+    """``(label, spec, reason)`` for each method the file runs on env ``k``: ``reason`` says why
+    the method cannot play it (``Policy.applies_to``, e.g. a one-shot solver on a map with
+    moving obstacles) and is None for the methods that play it."""
+    entry = experiment.envs[k]
+    wanted = set(entry.methods) if entry.methods is not None else None
+    config = PRESETS[entry.id].build(**entry.override_dict) if entry.id in PRESETS else None
+    out = []
+    for label, spec in experiment.methods:
+        if wanted is not None and label not in wanted:
+            continue
+        method = None if ":" in spec else POLICIES.get(spec.partition("@")[0])
+        check = getattr(method, "applies_to", None)
+        out.append((label, spec, check(config) if check and config is not None else None))
+    return out
+
+
 def plan_chunks(experiment: Experiment, size: str) -> list[Chunk]:
     """The chunks of ``experiment`` at ``size``: env by env, block of maps by block of maps,
-    every method of a block together (so a sweep stopped part-way holds paired episodes)."""
+    every method of a block together (so a sweep stopped part-way holds paired episodes).
+
+    An env runs the methods its ``methods`` list names (all by default), less those that
+    cannot play it (``env_methods``; the manifest lists them with the reason)."""
     chosen = experiment.size(size)
     maps_per_chunk = max(1, experiment.chunk_episodes // chosen.runs)
     chunks = []
     for k, env in enumerate(experiment.envs):
+        playing = [(label, spec) for label, spec, why in env_methods(experiment, k) if not why]
         for start in range(0, chosen.maps, maps_per_chunk):
-            for label, spec in experiment.methods:
+            for label, spec in playing:
                 chunks.append(
                     Chunk(
                         env_index=k,
@@ -207,6 +229,8 @@ def check_experiment(experiment: Experiment) -> dict[str, Any]:
         info: dict[str, Any] = {"spec": spec}
         if signature is not None:
             for env, entry in zip(envs, experiment.envs, strict=True):
+                if entry.methods is not None and label not in entry.methods:
+                    continue
                 try:
                     signature.check_matches(type(signature).of(env), spec)
                 except ValueError as err:
@@ -215,7 +239,13 @@ def check_experiment(experiment: Experiment) -> dict[str, Any]:
                     ) from err
             info["checkpoint_sha256"] = _sha256(Path(str(policy.source)))
         methods_info[label] = info
-    return {"envs": envs_info, "methods": methods_info}
+    skipped = [
+        {"env": entry.id, "method": label, "reason": why}
+        for k, entry in enumerate(experiment.envs)
+        for label, _, why in env_methods(experiment, k)
+        if why
+    ]
+    return {"envs": envs_info, "methods": methods_info, "skipped": skipped}
 
 
 def _sha256(path: Path) -> str:
@@ -253,8 +283,19 @@ def _rows(chunk: Chunk, result: EpisodeResult, map_seed: int, run: int, static_c
     return [row | extra | {"method": chunk.method} for row in result.rows()]
 
 
+#: Schema metadata key of a played chunk's wall time (seconds), read into the manifest.
+WALL_KEY = b"mrpp_bench.wall_s"
+
+
 def run_chunk(chunk: Chunk) -> pa.Table:
-    """Play every episode of ``chunk``; its rows, map by map, run by run, robot by robot."""
+    """Play every episode of ``chunk``; its rows, map by map, run by run, robot by robot (the
+    wall time it took in the schema metadata, ``WALL_KEY``)."""
+    begin = time.perf_counter()
+    table = _play_chunk(chunk)
+    return table.replace_schema_metadata({WALL_KEY: str(time.perf_counter() - begin).encode()})
+
+
+def _play_chunk(chunk: Chunk) -> pa.Table:
     policy = _cached(("method", chunk.spec), lambda: load_method(chunk.spec))
     _limit_threads()
     rows: list[dict[str, Any]] = []
@@ -355,6 +396,7 @@ def _start_manifest(
         "runs": experiment.size(size).runs,
         "envs": checked["envs"],
         "methods": checked["methods"],
+        "skipped": checked.get("skipped", []),
         "version": mrpp_bench.__version__,
         "git_commit": git_commit(),
         "git_dirty": git_dirty(),
@@ -513,6 +555,7 @@ def sweep(
 
     def finished(chunk: Chunk, table: pa.Table) -> None:
         path = chunk_path(out, chunk)
+        played = (table.schema.metadata or {}).get(WALL_KEY)
         table = table.replace_schema_metadata({b"mrpp_bench.chunk": json.dumps(chunk.key).encode()})
         with atomic_output(path) as tmp:
             pq.write_table(table, tmp)
@@ -522,6 +565,8 @@ def sweep(
             "rows": table.num_rows,
             "episodes": chunk.episodes,
         }
+        if played is not None:  # the worker's wall time for the chunk (for planning sweeps)
+            manifest["chunks"][chunk.key]["wall_s"] = round(float(played), 2)
         _write_json(manifest_path, manifest)
         bar.update(chunk.episodes)
 
@@ -641,7 +686,8 @@ def read_results(
     ``chunks`` narrowed to the files read).
 
     Files that are not listed in the manifest, or whose hash differs from it, are not read.
-    ``columns`` reads only those (a full sweep has millions of rows).
+    ``columns`` reads only those (a full sweep has millions of rows); a file written before a
+    column existed gives nulls in it.
     """
     out = Path(out)
     manifest = read_manifest(out)
@@ -653,7 +699,11 @@ def read_results(
         if not path.is_file() or _sha256(path) != entry["sha256"]:
             continue
         verified[key] = entry
-        tables.append(pq.read_table(path, columns=columns).replace_schema_metadata(None))
+        present = columns
+        if columns is not None:  # files of earlier versions lack the newer columns
+            names = set(pq.read_schema(path).names)
+            present = [c for c in columns if c in names]
+        tables.append(pq.read_table(path, columns=present).replace_schema_metadata(None))
     manifest = manifest | {"chunks": verified}  # what was read: the report counts these
     if not tables:
         return pa.table({}), manifest

@@ -1,0 +1,215 @@
+"""LaCAM (Okumura, AAAI 2023) over mrpp-bench's rules, with the compiled PIBT as its
+configuration generator.
+
+LaCAM searches the graph of joint configurations (one cell per robot) depth first. A node's
+successors are generated lazily: each node keeps a queue of constraints ("robot i goes to cell
+v", growing one robot at a time in the node's priority order), and each visit pops one
+constraint and asks PIBT for a configuration that meets it. The first visit uses no constraint,
+so in easy instances LaCAM follows PIBT; where PIBT loops, the constraints eventually enumerate
+every successor, which makes the search complete on instances where finished robots do not wall
+others in.
+
+Finished robots follow the env's ``on_goal``: with ``remove`` a robot that reaches its goal
+leaves (its cell frees), with ``stay`` it stays there as an obstacle for good; either way it never
+moves again. Plans are therefore executable as they are under the env's rules, where a classical
+MAPF plan may pass a robot over its own goal before it settles there (the env ends a robot's
+episode on its first arrival). This is LaCAM, not LaCAM*: the first solution is returned, it is
+not refined towards the optimum.
+
+The search is bounded by ``max_nodes`` (deterministic) and ``time_limit`` (wall clock, a safety
+net): results are reproducible whenever the node budget ends the search first.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from mrpp_bench.baselines.pibt import (
+    distance_tables,
+    initial_priorities,
+    neighbour_table,
+    pibt_step,
+    step_order,
+    update_priorities,
+)
+
+
+@dataclass(frozen=True)
+class MAPFPlan:
+    """A joint plan: ``paths[i][t]`` is robot ``i``'s cell ``(row, col)`` at time ``t``.
+
+    Attributes:
+        paths: ``int64 (T+1, N, 2)`` cells by time; empty (``T+1 == 0``) when none was found.
+        solved: Whether every robot reaches its goal.
+        nodes: Search nodes generated (LaCAM) or steps simulated (PIBT).
+        runtime_s: Wall time of the search.
+        reason: Why no plan was found ("" when solved).
+    """
+
+    paths: np.ndarray
+    solved: bool
+    nodes: int
+    runtime_s: float
+    reason: str = ""
+
+
+class _Node:
+    __slots__ = ("config", "depth", "order", "parent", "priorities", "tree")
+
+    def __init__(self, config, parent, priorities, order, depth):
+        self.config = config
+        self.parent = parent
+        self.priorities = priorities
+        self.order = order  # moving robots, highest priority first
+        self.tree: deque = deque([((), ())])
+        self.depth = depth
+
+
+def lacam(
+    obstacles: np.ndarray,
+    starts: np.ndarray,
+    goals: np.ndarray,
+    remove_on_goal: bool,
+    max_nodes: int = 200_000,
+    time_limit: float = 30.0,
+    seed: int = 0,
+) -> MAPFPlan:
+    """Solve one instance with LaCAM under the env's rules.
+
+    Args:
+        obstacles: ``bool (H, W)`` static obstacles.
+        starts, goals: ``int64 (N, 2)`` cells; starts distinct, goals distinct.
+        remove_on_goal: The env's ``on_goal == "remove"`` (else ``stay``).
+        max_nodes: Configurations generated before giving up.
+        time_limit: Seconds before giving up.
+        seed: Tie-breaking between cells at equal distance and the order of constraints.
+
+    Returns:
+        The plan; ``solved`` False (and empty paths) if the budget ran out or the search space
+        was exhausted.
+    """
+    begin = time.perf_counter()
+    height, width = obstacles.shape
+    cells = height * width
+    rng = np.random.default_rng(seed)
+    nbr = neighbour_table(obstacles)
+    dist = distance_tables(obstacles, goals)
+    n = len(starts)
+    start = (starts[:, 0] * width + starts[:, 1]).astype(np.int64)
+    goal = (goals[:, 0] * width + goals[:, 1]).astype(np.int64)
+    occ_now = np.full(cells, -1, dtype=np.int64)
+    occ_nxt = np.full(cells, -1, dtype=np.int64)
+    tie = rng.random(cells)
+
+    def make_node(config, parent, priorities, depth) -> _Node:
+        moving = np.flatnonzero(config != goal)
+        order = moving[step_order(priorities[moving])]
+        return _Node(config, parent, priorities, order, depth)
+
+    root_prio = initial_priorities(dist[np.arange(n), start])
+    root = make_node(start, None, root_prio, 0)
+    explored = {start.tobytes(): root}
+    stack = [root]
+    generated = 1
+    while stack:
+        if generated >= max_nodes:
+            return _failed(n, generated, begin, f"no plan within max_nodes={max_nodes}")
+        if time.perf_counter() - begin > time_limit:
+            return _failed(n, generated, begin, f"no plan within time_limit={time_limit:g} s")
+        node = stack[-1]
+        if len(node.order) == 0:
+            return _plan(node, width, generated, begin)
+        if not node.tree:
+            stack.pop()
+            continue
+        who, where = node.tree.popleft()
+        depth = len(who)
+        if depth < len(node.order):
+            i = int(node.order[depth])
+            here = int(node.config[i])
+            options = [here] + [int(u) for u in nbr[here] if u >= 0]
+            for k in rng.permutation(len(options)).tolist():
+                node.tree.append(((*who, i), (*where, options[k])))
+        successor = _successor(
+            node, who, where, goal, dist, nbr, obstacles, remove_on_goal, tie, occ_now, occ_nxt
+        )
+        if successor is None:
+            continue
+        key = successor.tobytes()
+        known = explored.get(key)
+        if known is not None:
+            if known.depth > node.depth + 1:  # reached sooner this way: a shorter prefix
+                known.parent, known.depth = node, node.depth + 1
+            stack.append(known)  # revisit: its remaining constraints lead elsewhere
+            continue
+        at_goal = successor == goal
+        child = make_node(
+            successor, node, update_priorities(node.priorities, at_goal), node.depth + 1
+        )
+        explored[key] = child
+        stack.append(child)
+        generated += 1
+    return _failed(n, generated, begin, "the search space is exhausted: no plan exists")
+
+
+def _successor(
+    node: _Node,
+    who: tuple,
+    where: tuple,
+    goal: np.ndarray,
+    dist: np.ndarray,
+    nbr: np.ndarray,
+    obstacles: np.ndarray,
+    remove_on_goal: bool,
+    tie: np.ndarray,
+    occ_now: np.ndarray,
+    occ_nxt: np.ndarray,
+) -> np.ndarray | None:
+    """PIBT's configuration after ``node`` meeting the constraints, or None."""
+    moving = node.order  # robots not yet on their goals, by priority
+    config = node.config
+    blocked = obstacles.ravel().copy()
+    if not remove_on_goal:
+        finished = np.flatnonzero(config == goal)
+        blocked[config[finished]] = True
+    # PIBT works on the moving robots only: index k of the arrays below is robot moving[k].
+    local = {int(robot): k for k, robot in enumerate(moving.tolist())}
+    forced_who = np.array([local[i] for i in who], dtype=np.int64)
+    forced_where = np.array(where, dtype=np.int64)
+    nxt = pibt_step(
+        config[moving],
+        np.arange(len(moving), dtype=np.int64),
+        moving,
+        dist,
+        nbr,
+        blocked,
+        tie,
+        forced_who,
+        forced_where,
+        occ_now,
+        occ_nxt,
+    )
+    if nxt.size == 0:
+        return None
+    successor = config.copy()
+    successor[moving] = nxt
+    return successor
+
+
+def _plan(node: _Node, width: int, generated: int, begin: float) -> MAPFPlan:
+    configs = []
+    while node is not None:
+        configs.append(node.config)
+        node = node.parent
+    flat = np.stack(configs[::-1])
+    paths = np.stack(np.divmod(flat, width), axis=2).astype(np.int64)
+    return MAPFPlan(paths, True, generated, time.perf_counter() - begin)
+
+
+def _failed(n: int, generated: int, begin: float, reason: str) -> MAPFPlan:
+    empty = np.zeros((0, n, 2), dtype=np.int64)
+    return MAPFPlan(empty, False, generated, time.perf_counter() - begin, reason)

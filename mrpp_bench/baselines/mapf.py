@@ -1,0 +1,378 @@
+"""MAPF solvers as methods: joint plans made at reset and followed under the env's rules, and
+PIBT run online.
+
+Methods (``make_policy(name)`` or ``--method NAME``):
+
+- ``lacam``: LaCAM with the compiled PIBT as its configuration generator
+  (``mrpp_bench.baselines.lacam``); plans under the env's own ``on_goal`` rule.
+- ``pibt``: PIBT online, one joint step a decision (``mrpp_bench.baselines.pibt``); on maps with
+  moving obstacles the cells they occupy or may enter next are blocked for that step. It applies
+  to every id.
+- ``cbs``: pymapf's Conflict-Based Search, optimal in sum of costs (classical MAPF); for small
+  instances, bounded by ``time_limit`` and ``max_expansions``.
+- ``lns``: pymapf's MAPF-LNS: a PIBT plan improved by large neighbourhood search for at most
+  ``iterations`` rounds or ``time_limit`` seconds.
+- ``pymapf_lacam`` and ``pymapf_pibt``: pymapf's own LaCAM and PIBT (pure Python), kept as the
+  references the compiled ones were checked against.
+
+A joint plan is made at reset on the static map and followed move by move. A solver that finds
+no plan within its limits is a recorded failure: its robots wait for the rest of the episode and
+the episode's ``solver_solved`` is False (with the time it spent), never an exception. pymapf's
+solvers plan classical MAPF, where a robot may pass over its own goal before it settles there;
+the env ends a robot's episode at its first arrival (``on_goal="stay"`` leaves it there as an
+obstacle), so such a plan can go off schedule: then the live robots plan again from where they
+are, with finished ``stay`` robots as obstacles (a replan, at most ``max_replans``). The
+one-shot solvers refuse maps with moving obstacles (``applies_to`` says why and names the
+methods that apply): a plan made once cannot see them.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from mrpp_bench.baselines.base import Policy, move_to_action
+from mrpp_bench.baselines.lacam import MAPFPlan, lacam
+from mrpp_bench.baselines.pibt import (
+    distance_tables,
+    initial_priorities,
+    neighbour_table,
+    pibt_step,
+    step_order,
+    update_priorities,
+)
+from mrpp_bench.core.metrics import SolverRecord
+
+#: The methods that play maps with moving obstacles, for the one-shot solvers' refusal.
+DYNAMIC_METHODS = ("pibt", "astar", "dstar_lite", "prioritized")
+
+
+class _MAPFPolicy(Policy):
+    """Shared parts: the env's action set, the solver record, the refusal on moving maps."""
+
+    name = "mapf"
+    #: Whether the method plans once (and so cannot see moving obstacles).
+    one_shot = True
+
+    @classmethod
+    def applies_to(cls, config: Any) -> str | None:
+        """Why this method cannot play ``config`` (an ``EnvConfig``), or None if it can."""
+        if cls.one_shot and config.moving_range[1] > 0:
+            return (
+                f"{cls.name} plans once at reset on the static map and cannot see moving "
+                f"obstacles (num_moving={config.num_moving!r}); on maps with moving obstacles "
+                f"use {', '.join(DYNAMIC_METHODS)}"
+            )
+        return None
+
+    def _start(self, env: Any, infos: dict[str, dict]) -> None:
+        reason = self.applies_to(env.unwrapped.config)
+        if reason is not None:
+            raise ValueError(reason)
+        Policy.reset(self, env, {}, infos)
+        config = env.unwrapped.config
+        self._env = env
+        self._action_set = config.action_set
+        self._remove = config.on_goal == "remove"
+        self._static = env.state()[0] > 0
+        self._runtime = 0.0
+        self._nodes = 0
+        self._calls = 0
+        self._solved = True
+        self._planned_soc = math.nan
+
+    @property
+    def solver_record(self) -> SolverRecord:
+        """The episode's solver record (see ``mrpp_bench.core.metrics.SolverRecord``)."""
+        return SolverRecord(
+            self._solved, self._runtime, self._nodes, self._calls, self._planned_soc
+        )
+
+    def _actions(self, infos: dict[str, dict], targets: dict[str, tuple[int, int]]):
+        return {
+            agent: move_to_action(
+                infos[agent]["cell"], target, infos[agent]["heading"], self._action_set
+            )
+            for agent, target in targets.items()
+        }
+
+
+class _OneShotPolicy(_MAPFPolicy):
+    """Plan every robot at reset, follow the plan; replan from the current state when off it."""
+
+    #: Plans made after the first one before the episode is given up as a failure.
+    max_replans = 8
+
+    def reset(
+        self,
+        env: Any,
+        observations: dict[str, Any],
+        infos: dict[str, dict],
+        seed: int | None = None,
+    ) -> None:
+        self._start(env, infos)
+        self._seed = 0 if seed is None else int(seed)
+        self._plan(infos, list(infos))
+
+    def _search(
+        self, obstacles: np.ndarray, starts: np.ndarray, goals: np.ndarray
+    ) -> tuple[np.ndarray | None, int, float]:
+        """``(paths (T+1, n, 2) or None, nodes, planned sum of costs)`` for one instance."""
+        raise NotImplementedError
+
+    def _plan(self, infos: dict[str, dict], agents: list[str]) -> None:
+        obstacles = self._static.copy()
+        if not self._remove:  # finished robots stay on their goals as obstacles
+            for agent, info in infos.items():
+                if agent not in agents:
+                    obstacles[tuple(info["cell"])] = True
+        starts = np.array([infos[a]["cell"] for a in agents], dtype=np.int64).reshape(-1, 2)
+        goals = np.array([infos[a]["goal"] for a in agents], dtype=np.int64).reshape(-1, 2)
+        begin = time.perf_counter()
+        paths, nodes, soc = self._search(obstacles, starts, goals)
+        self._runtime += time.perf_counter() - begin
+        self._nodes += nodes
+        self._calls += 1
+        if self._calls == 1:
+            self._planned_soc = soc
+        self._t = 0
+        self._agents = agents
+        self._paths = paths
+        self._solved = paths is not None
+
+    def _scheduled(self, k: int, t: int) -> tuple[int, int]:
+        paths = self._paths
+        r, c = paths[min(t, len(paths) - 1), k]
+        return (int(r), int(c))
+
+    def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
+        agents = list(self._env.agents)
+        if self._paths is None:  # no plan: the robots wait
+            return self._actions(infos, {a: infos[a]["cell"] for a in agents})
+        index = {agent: k for k, agent in enumerate(self._agents)}
+        off = any(self._scheduled(index[a], self._t) != tuple(infos[a]["cell"]) for a in agents)
+        if off:
+            if self._calls > self.max_replans:
+                self._paths = None
+                self._solved = False
+                return self._actions(infos, {a: infos[a]["cell"] for a in agents})
+            for agent in agents:
+                self.stats[agent].replans += 1
+            self._plan(infos, agents)
+            return self.act(observations, infos)
+        targets = {a: self._scheduled(index[a], self._t + 1) for a in agents}
+        self._t += 1
+        return self._actions(infos, targets)
+
+
+def _first_arrival_soc(paths: np.ndarray, goals: np.ndarray) -> float:
+    """Sum over robots of the step from which each stays on its goal (the MAPF cost)."""
+    at = (paths == goals[None]).all(axis=2)  # (T+1, n)
+    total = 0
+    for k in range(at.shape[1]):
+        away = np.flatnonzero(~at[:, k])
+        total += 0 if away.size == 0 else int(away[-1]) + 1
+    return float(total)
+
+
+class LaCAMPolicy(_OneShotPolicy):
+    """LaCAM under the env's rules (``mrpp_bench.baselines.lacam``).
+
+    Args:
+        max_nodes: Configurations generated before the search gives up (deterministic).
+        time_limit: Seconds before it gives up (a safety net; wall clock).
+    """
+
+    name = "lacam"
+
+    def __init__(self, max_nodes: int = 20_000, time_limit: float = 30.0) -> None:
+        super().__init__()
+        self.max_nodes = max_nodes
+        self.time_limit = time_limit
+
+    def _search(self, obstacles, starts, goals):
+        plan: MAPFPlan = lacam(
+            obstacles,
+            starts,
+            goals,
+            remove_on_goal=self._remove,
+            max_nodes=self.max_nodes,
+            time_limit=self.time_limit,
+            seed=self._seed,
+        )
+        if not plan.solved:
+            return None, plan.nodes, math.nan
+        return plan.paths, plan.nodes, _first_arrival_soc(plan.paths, goals)
+
+
+class PymapfPolicy(_OneShotPolicy):
+    """A pymapf solver (``pymapf.solve(problem, algorithm, **options)``) as a method.
+
+    Args:
+        algorithm: pymapf's solver name (``cbs``, ``lns``, ``lacam``, ``pibt``, ...).
+        label: The method's name in results.
+        **options: The solver's own options (``time_limit``, ``max_expansions``, ...).
+    """
+
+    def __init__(self, algorithm: str, label: str, **options: Any) -> None:
+        import pymapf
+
+        super().__init__()
+        self.algorithm = algorithm
+        self.name = label
+        self.options = options
+        pymapf.get_solver(algorithm, **options)  # a wrong option fails here, not mid-episode
+
+    def _search(self, obstacles, starts, goals):
+        import pymapf
+
+        n = len(starts)
+        if n == 0:
+            return np.zeros((1, 0, 2), dtype=np.int64), 0, 0.0
+        grid = pymapf.GridMap(obstacles.astype(np.uint8).tolist())
+        agents = [
+            pymapf.Agent(f"r{k}", tuple(starts[k].tolist()), tuple(goals[k].tolist()))
+            for k in range(n)
+        ]
+        problem = pymapf.MAPFProblem(grid, agents)
+        options = dict(self.options)
+        if self.algorithm != "cbs":  # pymapf's randomised solvers take a seed
+            options.setdefault("seed", self._seed)
+        solution = pymapf.solve(problem, self.algorithm, **options)
+        if solution is None or not solution.is_valid():
+            return None, 0 if solution is None else solution.expansions, math.nan
+        horizon = max(len(path) for path in solution.paths.values())
+        paths = np.empty((horizon, n, 2), dtype=np.int64)
+        for k in range(n):
+            path = solution.paths[f"r{k}"]
+            padded = path + [path[-1]] * (horizon - len(path))
+            paths[:, k] = np.array(padded, dtype=np.int64)
+        return paths, int(solution.expansions), float(solution.sum_of_costs)
+
+
+class PIBTPolicy(_MAPFPolicy):
+    """PIBT online: every step, one PIBT step for the live robots (``mrpp_bench.baselines.pibt``).
+
+    Robots finished under ``on_goal="stay"`` are obstacles (their distance tables are
+    recomputed when one finishes); the cells moving obstacles hold or may enter next are
+    blocked for the step. Ties between cells at equal distance are broken by keys drawn from
+    the reset seed.
+    """
+
+    name = "pibt"
+    one_shot = False
+
+    def reset(
+        self,
+        env: Any,
+        observations: dict[str, Any],
+        infos: dict[str, dict],
+        seed: int | None = None,
+    ) -> None:
+        self._start(env, infos)
+        self._solved = None  # not a plan: success is the episode's own
+        self._rng = np.random.default_rng(seed)
+        self._agents = list(infos)
+        self._index = {agent: k for k, agent in enumerate(self._agents)}
+        height, width = self._static.shape
+        self._width = width
+        self._goals = np.array([infos[a]["goal"] for a in self._agents], dtype=np.int64)
+        self._goal_flat = self._goals[:, 0] * width + self._goals[:, 1]
+        self._finished: frozenset[str] = frozenset()
+        begin = time.perf_counter()
+        self._tables(self._static)
+        starts = np.array([infos[a]["cell"] for a in self._agents], dtype=np.int64)
+        start_flat = starts[:, 0] * width + starts[:, 1]
+        self._prio = initial_priorities(self._dist[np.arange(len(starts)), start_flat])
+        self._occ_now = np.full(height * width, -1, dtype=np.int64)
+        self._occ_nxt = np.full(height * width, -1, dtype=np.int64)
+        self._runtime += time.perf_counter() - begin
+
+    def _tables(self, obstacles: np.ndarray) -> None:
+        self._nbr = neighbour_table(obstacles)
+        self._dist = distance_tables(obstacles, self._goals)
+        self._blocked_static = obstacles.ravel().copy()
+
+    def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
+        begin = time.perf_counter()
+        agents = list(self._env.agents)
+        if not self._remove:
+            finished = frozenset(self._agents) - frozenset(agents)
+            if finished != self._finished:  # robots that stay on their goals are walls now
+                self._finished = finished
+                walls = self._static.copy()
+                for agent in finished:
+                    walls[tuple(infos[agent]["cell"])] = True
+                self._tables(walls)
+        rows = np.array([self._index[a] for a in agents], dtype=np.int64)
+        width = self._width
+        now = np.array(
+            [infos[a]["cell"][0] * width + infos[a]["cell"][1] for a in agents], dtype=np.int64
+        )
+        blocked = self._blocked_static.copy()
+        moving = np.argwhere(self._env.state()[1] > 0)
+        if len(moving):
+            height = self._static.shape[0]
+            for dr, dc in ((0, 0), (-1, 0), (1, 0), (0, -1), (0, 1)):
+                rr, cc = moving[:, 0] + dr, moving[:, 1] + dc
+                inside = (rr >= 0) & (rr < height) & (cc >= 0) & (cc < width)
+                blocked[rr[inside] * width + cc[inside]] = True
+        order = step_order(self._prio[rows])
+        tie = self._rng.random(blocked.size)
+        none = np.zeros(0, dtype=np.int64)
+        nxt = pibt_step(
+            now,
+            order,
+            rows,
+            self._dist,
+            self._nbr,
+            blocked,
+            tie,
+            none,
+            none,
+            self._occ_now,
+            self._occ_nxt,
+        )
+        at_goal = np.zeros(len(self._agents), dtype=bool)
+        at_goal[rows] = nxt == self._goal_flat[rows]
+        self._prio[rows] = update_priorities(self._prio[rows], at_goal[rows])
+        self._nodes += 1
+        targets = {a: divmod(int(v), width) for a, v in zip(agents, nxt.tolist(), strict=True)}
+        self._runtime += time.perf_counter() - begin
+        return self._actions(infos, targets)
+
+    @property
+    def solver_record(self) -> SolverRecord:
+        return SolverRecord(None, self._runtime, self._nodes, self._nodes, math.nan)
+
+
+def _pymapf(algorithm: str, label: str, **defaults: Any) -> type:
+    """A pymapf solver as a method class that takes no required arguments."""
+
+    class _Method(PymapfPolicy):
+        __doc__ = f"pymapf's {algorithm!r} as the method {label!r} (defaults {defaults})."
+        name = label
+
+        def __init__(self, **options: Any) -> None:
+            super().__init__(algorithm, label, **(defaults | options))
+
+    _Method.__name__ = _Method.__qualname__ = f"Pymapf{label.title().replace('_', '')}Policy"
+    return _Method
+
+
+CBSPolicy = _pymapf("cbs", "cbs", time_limit=10.0, max_expansions=20_000)
+LNSPolicy = _pymapf("lns", "lns", time_limit=5.0, iterations=50, initial="lacam")
+PymapfLaCAMPolicy = _pymapf("lacam", "pymapf_lacam", time_limit=30.0)
+PymapfPIBTPolicy = _pymapf("pibt", "pymapf_pibt", time_limit=30.0)
+
+MAPF_POLICIES: dict[str, type] = {
+    "lacam": LaCAMPolicy,
+    "pibt": PIBTPolicy,
+    "cbs": CBSPolicy,
+    "lns": LNSPolicy,
+    "pymapf_lacam": PymapfLaCAMPolicy,
+    "pymapf_pibt": PymapfPIBTPolicy,
+}

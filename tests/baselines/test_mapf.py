@@ -1,0 +1,288 @@
+"""MAPF solvers as methods: valid plans, CBS's optimum, recorded failures, finished robots,
+refusals on moving maps, and the compiled PIBT step's invariants."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import mrpp_bench
+from mrpp_bench.baselines.lacam import lacam
+from mrpp_bench.baselines.mapf import MAPF_POLICIES, CBSPolicy, LaCAMPolicy
+from mrpp_bench.baselines.pibt import distance_tables, neighbour_table, pibt_step
+from mrpp_bench.baselines.policies import make_policy
+from mrpp_bench.core.maps import load_ascii_map
+from mrpp_bench.experiments.runner import run_episode
+
+BAY = """
+##.##
+.....
+"""
+ROOMS = """
+.....#.....
+.....#.....
+.....#.....
+"""
+
+
+def ascii_env(text: str, starts, goals, on_goal: str = "remove", **fields):
+    """An env on an ASCII map; ``play`` gives it these starts and goals (as a .scen would)."""
+    env = mrpp_bench.make(
+        "mrpp/Random-16x16-4r-v0",
+        map_kind="ascii",
+        map_text=text,
+        num_robots=len(starts),
+        on_goal=on_goal,
+        **fields,
+    )
+    env.fixed_cells = (np.array(starts), np.array(goals))
+    return env
+
+
+def play(env, policy, seed=0):
+    """Play with the scenario's starts and goals replaced by the given ones."""
+    starts, goals = env.fixed_cells
+    unwrapped = env.unwrapped
+    original = unwrapped._scen_cells
+    unwrapped._scen_cells = (starts.astype(np.int64), goals.astype(np.int64))
+    try:
+        return run_episode(env, policy, seed)
+    finally:
+        unwrapped._scen_cells = original
+
+
+def test_ascii_env_places_the_given_starts_and_goals():
+    env = ascii_env(BAY, [(1, 0), (1, 4)], [(1, 4), (1, 0)])
+    result = play(env, make_policy("cbs"))
+    trace = result.trace.robots
+    assert trace["robot_0"].start == (1, 0) and trace["robot_0"].goal == (1, 4)
+    assert trace["robot_1"].start == (1, 4) and trace["robot_1"].goal == (1, 0)
+
+
+def test_cbs_finds_the_optimum_of_a_head_on_swap_with_one_bay():
+    # One robot must duck into the bay (2 extra moves) and the other wait one step for it:
+    # 6 + 5 = 11 against a lower bound of 4 + 4.
+    env = ascii_env(BAY, [(1, 0), (1, 4)], [(1, 4), (1, 0)])
+    result = play(env, make_policy("cbs"))
+    assert result.episode.success
+    assert result.episode.sum_of_costs == 11
+    assert result.episode.solver_planned_soc == 11
+    assert result.episode.makespan == 6
+    assert result.episode.collisions_robot == 0
+
+
+def test_cbs_plans_robots_in_separate_rooms_on_their_shortest_paths():
+    env = ascii_env(ROOMS, [(0, 0), (2, 10)], [(2, 4), (0, 6)])
+    result = play(env, make_policy("cbs"))
+    assert result.episode.sum_of_costs == 6 + 6
+    assert result.episode.soc_over_lb == 1.0
+
+
+@pytest.mark.parametrize("method", ["lacam", "pibt", "pymapf_lacam", "lns"])
+def test_no_method_beats_the_optimum(method):
+    env = ascii_env(BAY, [(1, 0), (1, 4)], [(1, 4), (1, 0)])
+    result = play(env, make_policy(method))
+    # PIBT alone is incomplete: on this tree it shuttles for ever (LaCAM's search fixes that).
+    assert result.episode.success or method == "pibt"
+    if result.episode.success:
+        assert result.episode.sum_of_costs >= 11
+
+
+def assert_valid_paths(paths: np.ndarray, obstacles: np.ndarray) -> None:
+    """No vertex or swap conflict, one cell at most a step, never on an obstacle."""
+    steps = np.abs(np.diff(paths, axis=0)).sum(axis=2)
+    assert (steps <= 1).all()
+    assert not obstacles[paths[..., 0], paths[..., 1]].any()
+    for t in range(len(paths)):
+        cells = [tuple(c) for c in paths[t].tolist()]
+        assert len(set(cells)) == len(cells), f"vertex conflict at t={t}"
+        if t:
+            before = [tuple(c) for c in paths[t - 1].tolist()]
+            moves = {(a, b) for a, b in zip(before, cells, strict=True) if a != b}
+            assert not any((b, a) in moves for a, b in moves), f"swap at t={t}"
+
+
+@pytest.mark.parametrize("env_id", ["mrpp/DenseMAPF-32x32-32r-v0", "mrpp/Warehouse-48x64-64r-v0"])
+def test_lacam_plans_are_conflict_free_and_end_on_the_goals(env_id):
+    env = mrpp_bench.make(env_id)
+    remove = env.config.on_goal == "remove"
+    for seed in range(2):
+        _, infos = env.reset(seed=seed)
+        obstacles = env.state()[0] > 0
+        starts = np.array([i["cell"] for i in infos.values()])
+        goals = np.array([i["goal"] for i in infos.values()])
+        plan = lacam(obstacles, starts, goals, remove_on_goal=remove)
+        assert plan.solved
+        paths = plan.paths
+        assert (paths[0] == starts).all() and (paths[-1] == goals).all()
+        if not remove:
+            assert_valid_paths(paths, obstacles)
+            # A robot on its goal never moves again (the env ends its episode there).
+            at = (paths == goals[None]).all(axis=2)
+            first = at.argmax(axis=0)
+            for k in range(len(goals)):
+                assert at[first[k] :, k].all()
+        else:
+            # Arrived robots leave: check the robots still on the grid at each step.
+            at = (paths == goals[None]).all(axis=2)
+            arrived = np.maximum.accumulate(at, axis=0)
+            for t in range(1, len(paths)):
+                live = ~arrived[t - 1]
+                assert_valid_paths(paths[t - 1 : t + 1, live], obstacles)
+
+
+@pytest.mark.parametrize("method", ["lacam", "pibt", "cbs", "pymapf_pibt"])
+def test_solver_episodes_have_no_robot_collision(method):
+    env = mrpp_bench.make("mrpp/Random-16x16-4r-v0")
+    for seed in range(3):
+        result = run_episode(env, make_policy(method), seed)
+        assert result.episode.success
+        assert result.episode.collisions_robot == 0
+        cells = [r.cells for r in result.trace.robots.values()]
+        for path in cells:
+            assert all(
+                abs(a[0] - b[0]) + abs(a[1] - b[1]) <= 1 for a, b in itertools.pairwise(path)
+            )
+
+
+@pytest.mark.parametrize(
+    "policy",
+    [CBSPolicy(time_limit=0.0, max_expansions=0), LaCAMPolicy(max_nodes=1)],
+    ids=["cbs", "lacam"],
+)
+def test_a_solver_out_of_budget_is_a_recorded_failure_and_its_robots_wait(policy):
+    env = mrpp_bench.make("mrpp/Dense-32x32-32r-v0")
+    result = run_episode(env, policy, 0)
+    episode = result.episode
+    assert episode.solver_solved is False
+    assert not episode.success and episode.reached_fraction == 0.0
+    assert episode.length == env.config.max_steps
+    assert episode.solver_ms >= 0.0
+    for robot in result.trace.robots.values():
+        assert set(robot.cells) == {robot.start}  # they waited where they started
+
+
+def test_finished_robots_of_a_mapf_id_stay_on_their_goals_as_obstacles():
+    env = mrpp_bench.make("mrpp/DenseMAPF-32x32-32r-v0")
+    assert env.config.on_goal == "stay"
+    policy = make_policy("pibt")
+    observations, infos = env.reset(seed=1)
+    policy.reset(env, observations, infos, seed=1)
+    finished: dict[str, tuple[int, int]] = {}
+    latest = dict(infos)
+    while env.agents:
+        actions = policy.act(observations, latest)
+        observations, _, terminations, _, step_infos = env.step(actions)
+        latest.update(step_infos)
+        for agent, done in terminations.items():
+            if done and step_infos[agent]["reached"]:
+                finished[agent] = step_infos[agent]["cell"]
+        robots = env.state()[2] > 0
+        for agent, cell in finished.items():
+            assert robots[cell], f"{agent} left its goal {cell}"
+            # Nobody else ever enters a finished robot's cell.
+            assert all(latest[a]["cell"] != cell for a in env.agents)
+    assert finished
+
+
+@pytest.mark.parametrize("method", ["lacam", "cbs", "lns", "pymapf_lacam", "pymapf_pibt"])
+def test_one_shot_solvers_refuse_moving_obstacles_and_name_what_applies(method):
+    env = mrpp_bench.make("mrpp/DenseMoving-32x32-32r-v0")
+    policy = MAPF_POLICIES[method]()
+    reason = policy.applies_to(env.config)
+    assert reason is not None and "pibt" in reason and "dstar_lite" in reason
+    with pytest.raises(ValueError, match="cannot see moving obstacles"):
+        run_episode(env, policy, 0)
+
+
+def test_pibt_online_plays_moving_obstacles_without_touching_them():
+    env = mrpp_bench.make("mrpp/DenseMoving-32x32-32r-v0")
+    assert MAPF_POLICIES["pibt"].applies_to(env.config) is None
+    for seed in range(2):
+        episode = run_episode(env, make_policy("pibt"), seed).episode
+        assert episode.collisions_obstacle == 0 and episode.collisions_robot == 0
+        assert episode.reached_fraction > 0.5
+
+
+def test_pibt_same_seed_same_episode():
+    env = mrpp_bench.make("mrpp/Rooms-33x33-64r-v0")
+    a = run_episode(env, make_policy("pibt"), 4)
+    b = run_episode(env, make_policy("pibt"), 4)
+    assert [r.cells for r in a.trace.robots.values()] == [r.cells for r in b.trace.robots.values()]
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    height=st.integers(2, 9),
+    width=st.integers(2, 9),
+    density=st.floats(0.0, 0.4),
+    share=st.floats(0.1, 0.9),
+    forced=st.integers(0, 3),
+)
+def test_pibt_step_is_a_valid_joint_move(seed, height, width, density, share, forced):
+    rng = np.random.default_rng(seed)
+    obstacles = rng.random((height, width)) < density
+    free = np.flatnonzero(~obstacles.ravel())
+    n = int(len(free) * share)
+    if n < 1:
+        return
+    now = rng.choice(free, size=n, replace=False).astype(np.int64)
+    goals = rng.choice(free, size=n, replace=False)
+    goal_cells = np.stack(np.divmod(goals, width), axis=1)
+    dist = distance_tables(obstacles, goal_cells)
+    nbr = neighbour_table(obstacles)
+    blocked = obstacles.ravel() | (rng.random(height * width) < 0.1)
+    tie = rng.random(height * width)
+    who = rng.choice(n, size=min(forced, n), replace=False).astype(np.int64)
+    where = np.array(
+        [rng.choice([now[i], *[u for u in nbr[now[i]] if u >= 0]]) for i in who], dtype=np.int64
+    )
+    scratch = np.full(height * width, -1, dtype=np.int64)
+    scratch2 = scratch.copy()
+    order = rng.permutation(n).astype(np.int64)
+    nxt = pibt_step(
+        now, order, np.arange(n), dist, nbr, blocked, tie, who, where, scratch, scratch2
+    )
+    assert (scratch == -1).all() and (scratch2 == -1).all()
+    if nxt.size == 0:
+        assert len(who) > 0  # only constraints can make a step impossible
+        return
+    assert len(set(nxt.tolist())) == n  # no vertex conflict
+    position = {int(v): i for i, v in enumerate(now.tolist())}
+    for i in range(n):
+        here, there = int(now[i]), int(nxt[i])
+        assert there == here or there in nbr[here].tolist()
+        assert there == here or not blocked[there]
+        j = position.get(there)
+        assert j is None or j == i or int(nxt[j]) != here  # no swap
+    for i, v in zip(who.tolist(), where.tolist(), strict=True):
+        assert nxt[i] == v
+
+
+def test_pibt_pushes_a_lower_priority_robot_out_of_the_way():
+    # robot 0 (high priority) needs the cell robot 1 sits on; robot 1 is on its goal but
+    # moves aside into the free neighbour (priority inheritance).
+    grid = load_ascii_map("...\n#.#")
+    obstacles = grid.obstacles
+    width = 3
+    now = np.array([0 * width + 0, 0 * width + 1], dtype=np.int64)
+    goals = np.array([(0, 2), (0, 1)])
+    nxt = pibt_step(
+        now,
+        np.array([0, 1]),
+        np.arange(2),
+        distance_tables(obstacles, goals),
+        neighbour_table(obstacles),
+        obstacles.ravel().copy(),
+        np.zeros(6),
+        np.zeros(0, dtype=np.int64),
+        np.zeros(0, dtype=np.int64),
+        np.full(6, -1, dtype=np.int64),
+        np.full(6, -1, dtype=np.int64),
+    )
+    assert nxt.tolist() == [1, 1 * width + 1]

@@ -1,0 +1,136 @@
+"""Per-env method lists, methods that do not apply, the solver metrics in reports, and the
+shipped reference experiment."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+import mrpp_bench
+from mrpp_bench.experiments.report import scaling_groups, write_report
+from mrpp_bench.experiments.spec import ExperimentError, load_experiment
+from mrpp_bench.experiments.sweep import check_experiment, env_methods, plan_chunks, sweep
+
+ROOT = Path(__file__).resolve().parents[2]
+
+SMALL = """
+name = "small"
+base_seed = 7
+chunk_episodes = 4
+
+[[envs]]
+id = "mrpp/Random-16x16-4r-v0"
+
+[[envs]]
+id = "mrpp/Moving-16x16-4r-v0"
+methods = ["pibt", "lacam"]
+
+[[envs]]
+id = "mrpp/Random-16x16-4r-v0"
+overrides = {{ num_robots = 2 }}
+methods = {methods}
+
+[methods]
+pibt = "pibt"
+lacam = "lacam@max_nodes=5000"
+cbs = "cbs"
+
+[sizes.quick]
+maps = 3
+runs = 1
+"""
+
+
+def small(tmp_path: Path, methods: str = '["cbs", "pibt"]'):
+    path = tmp_path / "small.toml"
+    path.write_text(SMALL.format(methods=methods), encoding="utf-8")
+    return load_experiment(path)
+
+
+def test_an_env_runs_the_methods_it_lists_less_those_that_do_not_apply(tmp_path):
+    experiment = small(tmp_path)
+    chunks = plan_chunks(experiment, "quick")
+    by_env = {k: sorted({c.method for c in chunks if c.env_index == k}) for k in range(3)}
+    assert by_env == {0: ["cbs", "lacam", "pibt"], 1: ["pibt"], 2: ["cbs", "pibt"]}
+    # lacam plans once: on the moving map it is skipped, with the reason.
+    reasons = {label: why for label, _, why in env_methods(experiment, 1)}
+    assert reasons["pibt"] is None and "moving obstacles" in reasons["lacam"]
+    skipped = check_experiment(experiment)["skipped"]
+    assert skipped == [
+        {"env": "mrpp/Moving-16x16-4r-v0", "method": "lacam", "reason": reasons["lacam"]}
+    ]
+
+
+def test_an_unknown_label_in_an_env_method_list_names_the_field_and_the_labels(tmp_path):
+    with pytest.raises(ExperimentError, match=r"envs\[2\].methods: 'pibtt' is not a method"):
+        small(tmp_path, '["pibtt"]')
+    with pytest.raises(ExperimentError, match=r"envs\[2\].methods: must be a non-empty list"):
+        small(tmp_path, "[]")
+
+
+def test_files_without_env_method_lists_keep_their_fingerprint():
+    # Committed results folders resume only if the fingerprint of their file is unchanged.
+    experiment = load_experiment(ROOT / "experiments/paper_static.toml")
+    manifest = json.loads(
+        (ROOT / "experiments/results/paper_static_paper/manifest.json").read_text()
+    )
+    assert experiment.fingerprint() == manifest["fingerprint"]
+
+
+def test_the_report_gives_csr_isr_soc_over_lb_and_over_cbs_optimum(tmp_path):
+    experiment = small(tmp_path)
+    out = tmp_path / "out"
+    sweep(experiment, out=out, workers=1, progress=False, record=False)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["skipped"][0]["method"] == "lacam"
+    assert all(entry["wall_s"] >= 0 for entry in manifest["chunks"].values())
+    report = write_report(out).read_text()
+    assert "success (CSR)" in report and "robots home (ISR)" in report
+    assert "SoC / LB" in report and "SoC / optimum" in report
+    summary = pq.read_table(out / "summary.parquet").to_pylist()
+    rows = {(r["env_id"], r["method"]): r for r in summary}
+    cbs = rows[("mrpp/Random-16x16-4r-v0", "cbs")]
+    # Played in the env, where robots leave at their first arrival, cbs's plan costs at most
+    # the optimum it planned (equal when no robot passes over its goal before settling).
+    assert cbs["plan_found"] == 1.0
+    assert 0.9 < cbs["soc_over_optimal"] <= 1.0
+    assert rows[("mrpp/Random-16x16-4r-v0", "lacam")]["soc_over_optimal"] > 0.9
+    assert rows[("mrpp/Random-16x16-4r-v0", "pibt")]["episodes"] == 3
+    assert math.isnan(rows[("mrpp/Moving-16x16-4r-v0", "pibt")]["soc_over_optimal"])
+
+
+def test_scaling_groups_gather_ids_that_differ_in_robot_count():
+    groups = scaling_groups(
+        [
+            "mrpp/Maze-31x31-32r-v0",
+            "mrpp/Maze-31x31-128r-v0",
+            "mrpp/Maze-31x31-64r-v0",
+            "mrpp/PaperStatic-v0",
+            "mrpp/Rooms-33x33-64r-v0",
+        ]
+    )
+    assert groups == {
+        "Maze-31x31": [
+            (32, "mrpp/Maze-31x31-32r-v0"),
+            (64, "mrpp/Maze-31x31-64r-v0"),
+            (128, "mrpp/Maze-31x31-128r-v0"),
+        ]
+    }
+
+
+def test_the_reference_experiment_covers_every_generated_id_with_what_applies():
+    experiment = load_experiment(ROOT / "experiments/reference.toml")
+    ids = {entry.id for entry in experiment.envs}
+    assert ids == set(mrpp_bench.registered_ids()) - {"mrpp/MovingAI-v0"}
+    for k, entry in enumerate(experiment.envs):
+        playing = [label for label, _, why in env_methods(experiment, k) if why is None]
+        assert {"astar", "prioritized", "pibt"} <= set(playing), entry.id
+        if "Moving" in entry.id or "Dynamic" in entry.id:
+            assert "dstar_lite" in playing and "lacam" not in playing
+        elif not entry.id.startswith("mrpp/Paper"):
+            assert "lacam" in playing
+    assert experiment.size("paper").maps >= 64

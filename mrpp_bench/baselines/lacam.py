@@ -16,8 +16,8 @@ MAPF plan may pass a robot over its own goal before it settles there (the env en
 episode on its first arrival). This is LaCAM, not LaCAM*: the first solution is returned, it is
 not refined towards the optimum.
 
-The search is bounded by ``max_nodes`` (deterministic) and ``time_limit`` (wall clock, a safety
-net): results are reproducible whenever the node budget ends the search first.
+The search is bounded by ``max_iterations`` search steps (deterministic) and ``time_limit`` (wall
+clock, a safety net): results are reproducible whenever the step budget ends the search first.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ class MAPFPlan:
     Attributes:
         paths: ``int64 (T+1, N, 2)`` cells by time; empty (``T+1 == 0``) when none was found.
         solved: Whether every robot reaches its goal.
-        nodes: Search nodes generated (LaCAM) or steps simulated (PIBT).
+        nodes: Configurations generated.
         runtime_s: Wall time of the search.
         reason: Why no plan was found ("" when solved).
     """
@@ -74,7 +74,7 @@ def lacam(
     starts: np.ndarray,
     goals: np.ndarray,
     remove_on_goal: bool,
-    max_nodes: int = 200_000,
+    max_iterations: int = 200_000,
     time_limit: float = 30.0,
     seed: int = 0,
 ) -> MAPFPlan:
@@ -84,7 +84,9 @@ def lacam(
         obstacles: ``bool (H, W)`` static obstacles.
         starts, goals: ``int64 (N, 2)`` cells; starts distinct, goals distinct.
         remove_on_goal: The env's ``on_goal == "remove"`` (else ``stay``).
-        max_nodes: Configurations generated before giving up.
+        max_iterations: Search steps before giving up: each step pops one node's next constraint
+            and asks PIBT for a successor (one PIBT call), whether or not that successor is
+            new. Deterministic, unlike ``time_limit``.
         time_limit: Seconds before giving up.
         seed: Tie-breaking between cells at equal distance and the order of constraints.
 
@@ -115,9 +117,11 @@ def lacam(
     explored = {start.tobytes(): root}
     stack = [root]
     generated = 1
+    steps = 0
     while stack:
-        if generated >= max_nodes:
-            return _failed(n, generated, begin, f"no plan within max_nodes={max_nodes}")
+        steps += 1
+        if steps > max_iterations:
+            return _failed(n, generated, begin, f"no plan within max_iterations={max_iterations}")
         if time.perf_counter() - begin > time_limit:
             return _failed(n, generated, begin, f"no plan within time_limit={time_limit:g} s")
         node = stack[-1]

@@ -182,15 +182,15 @@ class LaCAMPolicy(_OneShotPolicy):
     """LaCAM under the env's rules (``mrpp_bench.baselines.lacam``).
 
     Args:
-        max_nodes: Configurations generated before the search gives up (deterministic).
+        max_iterations: Search steps (PIBT calls) before the search gives up (deterministic).
         time_limit: Seconds before it gives up (a safety net; wall clock).
     """
 
     name = "lacam"
 
-    def __init__(self, max_nodes: int = 20_000, time_limit: float = 30.0) -> None:
+    def __init__(self, max_iterations: int = 20_000, time_limit: float = 30.0) -> None:
         super().__init__()
-        self.max_nodes = max_nodes
+        self.max_iterations = max_iterations
         self.time_limit = time_limit
 
     def _search(self, obstacles, starts, goals):
@@ -199,7 +199,7 @@ class LaCAMPolicy(_OneShotPolicy):
             starts,
             goals,
             remove_on_goal=self._remove,
-            max_nodes=self.max_nodes,
+            max_iterations=self.max_iterations,
             time_limit=self.time_limit,
             seed=self._seed,
         )

@@ -482,8 +482,16 @@ class PrioritizedPolicy(_PlannerBase):
                 cell = (r + dr, c + dc)
                 if 0 <= cell[0] < height and 0 <= cell[1] < width and cell not in robots:
                     avoid[cell] = self.AVOID_STEPS
+        obstacles = self._static
+        if not self._remove:
+            # Robots that finished stay on their goals for good: walls for this plan.
+            finished = [a for a in infos if a not in set(agents)]
+            if finished:
+                obstacles = self._static.copy()
+                for agent in finished:
+                    obstacles[tuple(infos[agent]["cell"])] = True
         result = prioritized_plan(
-            self._static,
+            obstacles,
             starts,
             goals,
             remove_on_goal=self._remove,

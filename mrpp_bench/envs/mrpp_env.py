@@ -161,6 +161,24 @@ class MultiRobotGridEnv(ParallelEnv):
             ``"rgb_array"`` (8 px per cell).
         **overrides: Config fields to change, e.g. ``num_robots=8``.
 
+    Registered configurations (``mrpp-bench envs`` lists every id; presets in
+    ``mrpp_bench.envs.presets``):
+
+    ======================================  =========================================  ========
+    id                                      map                                        robots
+    ======================================  =========================================  ========
+    ``mrpp/PaperStatic-v0`` (Dynamic, Open)  the study's 32x32 blocks, shared goal        4
+    ``mrpp/Random-{S}x{S}-{N}r-v0``          density 0.2, S in 16, 32, 64               4-64
+    ``mrpp/Moving-{S}x{S}-{N}r-v0``          as Random, plus S/8 moving obstacles       4-64
+    ``mrpp/Maze-31x31-{N}r-v0``              perfect maze, corridors 2 wide             32-128
+    ``mrpp/Rooms-33x33-{N}r-v0``             4x4 rooms of 7x7, doors 1 wide             64-192
+    ``mrpp/Warehouse-48x64-{N}r-v0``         shelves and aisles, side bands as ends     64-256
+    ``mrpp/Dense-32x32-{N}r-v0``             density 0.3, largest component only        32-160
+    ``mrpp/{Family}Moving-...``              a hard id plus W/8 moving obstacles        as it
+    ``mrpp/{Family}MAPF-...``                a hard id with ``on_goal="stay"``          as it
+    ``mrpp/MovingAI-v0``                     a MovingAI ``.map`` (``map_path=``)        4
+    ======================================  =========================================  ========
+
     ``info[agent]`` holds numbers only (so TorchRL's ``PettingZooWrapper`` can make tensors of
     them): ``cell``, ``goal`` (``(row, col)`` int tuples), ``heading`` (int code: 0 up, 1 down,
     2 left, 3 right; names in ``HEADING_NAMES``), ``steps``, ``optimal_length`` (L*),
@@ -183,6 +201,11 @@ class MultiRobotGridEnv(ParallelEnv):
           ``height`` and ``width`` (was the unused 32x32 default), and setting ``height`` or
           ``width`` there is an error, as is any other field the config does not read when set
           to anything but its default.
+
+        mrpp-bench 0.4 adds the hard families (``Maze``, ``Rooms``, ``Warehouse``, ``Dense``
+        with their ``Moving`` and ``MAPF`` variants, all ``-v0``) and the ``maze``,
+        ``warehouse`` and ``rooms`` map kinds; the earlier ids and their configs' hashes are
+        unchanged.
     """
 
     metadata: ClassVar[dict[str, Any]] = {

@@ -215,7 +215,7 @@ def _parameters(cls: type) -> str:
 
 def load_method(spec: str) -> Any:
     """A new policy for ``spec``: a method name (``astar`` ...; ``NAME@key=value,...`` sets its
-    options, e.g. ``lacam@max_nodes=1000`` or ``prioritized@heuristic='distance'``),
+    options, e.g. ``lacam@max_iterations=1000`` or ``prioritized@heuristic='distance'``),
     ``dqn:PATH`` (a checkpoint of
     ``mrpp-bench train``; ``dqn:PATH@eps=0.05`` acts with seeded epsilon 0.05) or
     ``package.module:Class``.

@@ -106,7 +106,7 @@ def assert_valid_paths(paths: np.ndarray, obstacles: np.ndarray) -> None:
             assert not any((b, a) in moves for a, b in moves), f"swap at t={t}"
 
 
-@pytest.mark.parametrize("env_id", ["mrpp/DenseMAPF-32x32-32r-v0", "mrpp/Warehouse-48x64-64r-v0"])
+@pytest.mark.parametrize("env_id", ["mrpp/WarehouseMAPF-48x64-64r-v0", "mrpp/Dense-32x32-32r-v0"])
 def test_lacam_plans_are_conflict_free_and_end_on_the_goals(env_id):
     env = mrpp_bench.make(env_id)
     remove = env.config.on_goal == "remove"
@@ -151,7 +151,7 @@ def test_solver_episodes_have_no_robot_collision(method):
 
 @pytest.mark.parametrize(
     "policy",
-    [CBSPolicy(time_limit=0.0, max_expansions=0), LaCAMPolicy(max_nodes=1)],
+    [CBSPolicy(time_limit=0.0, max_expansions=0), LaCAMPolicy(max_iterations=1)],
     ids=["cbs", "lacam"],
 )
 def test_a_solver_out_of_budget_is_a_recorded_failure_and_its_robots_wait(policy):
@@ -286,3 +286,27 @@ def test_pibt_pushes_a_lower_priority_robot_out_of_the_way():
         np.full(6, -1, dtype=np.int64),
     )
     assert nxt.tolist() == [1, 1 * width + 1]
+
+
+def test_prioritized_replans_around_robots_that_stay_on_their_goals():
+    # A replan (after a moving obstacle, say) must treat finished robots as walls: before,
+    # it planned through them, went off schedule at once and replanned every step.
+    env = mrpp_bench.make(
+        "mrpp/Random-16x16-4r-v0",
+        map_kind="ascii",
+        map_text=".....\n.....\n.....",
+        num_robots=2,
+        on_goal="stay",
+    )
+    policy = make_policy("prioritized")
+    observations, infos = env.reset(seed=0)
+    policy.reset(env, observations, infos)
+    infos = {
+        "robot_0": {**infos["robot_0"], "cell": (1, 2), "goal": (1, 2)},  # finished, stays
+        "robot_1": {**infos["robot_1"], "cell": (1, 0), "goal": (1, 4)},
+    }
+    policy._plan(infos, ["robot_1"], env.state())
+    path = policy._paths["robot_1"]
+    assert path[0] == (1, 0) and path[-1] == (1, 4)
+    assert (1, 2) not in path
+    assert len(path) == 7  # around it: 4 + 2

@@ -36,7 +36,7 @@ methods = {methods}
 
 [methods]
 pibt = "pibt"
-lacam = "lacam@max_nodes=5000"
+lacam = "lacam@max_iterations=5000"
 cbs = "cbs"
 
 [sizes.quick]

@@ -164,21 +164,64 @@ def prioritized_plan(
 ) -> PrioritizedResult:
     """Plan all robots in index order.
 
+    A robot that finds no plan waits where it is for good. Robots planned before it did not
+    know that and may pass its cell, so the plan is made again with every robot that failed
+    so far held on its start from the beginning, until no new robot fails.
+
     Args:
         obstacles: Boolean ``(H, W)`` static map.
         starts: ``(N, 2)`` start cells at time 0.
         goals: ``(N, 2)`` goal cells.
         remove_on_goal: Robots leave the grid on arrival (the environments' default).
         horizon: Latest arrival time.
-        max_expansions: Budget per robot.
+        max_expansions: Budget per robot and round.
         transient: Cells to keep clear up to a time (``cell -> last blocked t``), e.g. around
             moving obstacles seen now.
         heuristic: ``"manhattan"`` or ``"distance"`` (BFS tables, one per goal, whose cells are
             added to the ``expanded`` cells of the first robot that used each).
 
     Returns:
-        One plan per robot; a robot without a plan has an empty path (``success`` is False).
+        One plan per robot (expansions summed over the rounds); a robot without a plan has an
+        empty path (``success`` is False).
     """
+    waiting: set[int] = set()
+    spent = np.zeros(len(starts), dtype=np.int64)
+    while True:
+        plans = _plan_round(
+            obstacles,
+            starts,
+            goals,
+            remove_on_goal,
+            horizon,
+            max_expansions,
+            transient,
+            heuristic,
+            waiting,
+        )
+        spent += [plan.expansions for plan in plans]
+        failed = {k for k, plan in enumerate(plans) if not plan.found}
+        if failed <= waiting:
+            break
+        waiting |= failed
+    plans = [
+        RobotPlan(plan.path, int(total), plan.expanded)
+        for plan, total in zip(plans, spent, strict=True)
+    ]
+    return PrioritizedResult(plans)
+
+
+def _plan_round(
+    obstacles: np.ndarray,
+    starts: np.ndarray,
+    goals: np.ndarray,
+    remove_on_goal: bool,
+    horizon: int,
+    max_expansions: int,
+    transient: dict[tuple[int, int], int] | None,
+    heuristic: str,
+    waiting: set[int],
+) -> list[RobotPlan]:
+    """One round of prioritized planning; the robots in ``waiting`` stay on their starts."""
     obstacles = np.asarray(obstacles, dtype=bool)
     reservations = Reservations()
     for (r, c), until in (transient or {}).items():
@@ -187,9 +230,18 @@ def prioritized_plan(
     # Robots planned later are still on their start cell at time 0.
     for r, c in np.asarray(starts).tolist():
         reservations.vertex.add((0, r, c))
+    for k in waiting:
+        r, c = np.asarray(starts)[k].tolist()
+        reservations.forever[(r, c)] = 0
     distances: dict[tuple[int, int], np.ndarray] = {}
     plans = []
-    for start, goal in zip(np.asarray(starts).tolist(), np.asarray(goals).tolist(), strict=True):
+    nothing = np.zeros((0, 2), dtype=np.int64)
+    for k, (start, goal) in enumerate(
+        zip(np.asarray(starts).tolist(), np.asarray(goals).tolist(), strict=True)
+    ):
+        if k in waiting:
+            plans.append(RobotPlan(nothing, 0, nothing))
+            continue
         start_cell, goal_cell = (start[0], start[1]), (goal[0], goal[1])
         reservations.vertex.discard((0, *start_cell))
         table_cells = None
@@ -217,4 +269,4 @@ def prioritized_plan(
             # It will wait where it is: keep others out of its cell.
             reservations.forever[start_cell] = 0
         plans.append(plan)
-    return PrioritizedResult(plans)
+    return plans

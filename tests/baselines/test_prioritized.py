@@ -68,9 +68,19 @@ def test_plans_are_conflict_free_and_valid(
             assert not obstacles[plan.path[:, 0], plan.path[:, 1]].any()
             # Arriving ends a robot's episode: it never passes its goal before the end.
             assert (plan.path[:-1] != goal).any(axis=1).all()
-    # The first robot plans around nobody: it fails only if its goal is walled off.
-    reachable = bfs_distances(obstacles, tuple(goals[0]))[tuple(starts[0])] >= 0
-    assert result.plans[0].found == reachable
+    # The first robot plans around nobody but the robots that wait for good (those that found
+    # no plan): it fails only if those and the walls cut its goal off.
+    failed = [k for k, plan in enumerate(result.plans) if not plan.found and k != 0]
+    walls = obstacles.copy()
+    walls[starts[failed, 0], starts[failed, 1]] = True
+    walled_off = bfs_distances(walls, tuple(goals[0]))[tuple(starts[0])] < 0
+    if not result.plans[0].found:
+        assert walled_off
+    if bfs_distances(obstacles, tuple(goals[0]))[tuple(starts[0])] < 0:
+        assert not result.plans[0].found
+    # Robots that found no plan wait on their starts: no plan passes through one.
+    waiting = {tuple(starts[k]) for k, plan in enumerate(result.plans) if not plan.found}
+    assert not any(cell in waiting for path in paths for cell in path)
     # Prioritized planning is incomplete in crowds, but two robots on an open map always
     # succeed: the second can always step aside from the first one's single path.
     if density == 0.0 and robots <= 2:

@@ -97,7 +97,7 @@ def test_different_seeds_give_different_episodes(env_id):
     env.reset(seed=2)
     state_2, starts_2 = env.state(), env.world.scenario.starts.copy()
     assert not (np.array_equal(state_1, state_2) and np.array_equal(starts_1, starts_2))
-    if PRESETS[env_id].config.map_kind != "open":
+    if PRESETS[env_id].config.map_kind not in ("open", "warehouse"):  # one fixed layout each
         assert not np.array_equal(state_1[0], state_2[0]), "maps should differ"
 
 

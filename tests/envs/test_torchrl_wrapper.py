@@ -77,7 +77,16 @@ def greedy_policy(raw, seed):
     return policy
 
 
-@pytest.mark.parametrize("env_id", IDS)
+#: The ids with more than 64 robots take 5-20 s each through the wrapper: `make test-slow`.
+WRAPPED_IDS = [
+    pytest.param(env_id, marks=pytest.mark.slow)
+    if env_id in PRESETS and PRESETS[env_id].config.num_robots > 64
+    else env_id
+    for env_id in IDS
+]
+
+
+@pytest.mark.parametrize("env_id", WRAPPED_IDS)
 def test_check_env_specs(env_id, movingai_files):
     env = wrap(make_any(env_id, movingai_files))
     check_env_specs(env, seed=0)
@@ -86,7 +95,7 @@ def test_check_env_specs(env_id, movingai_files):
     assert env.full_done_spec["agents", "done"].shape == (n, 1)
 
 
-@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("env_id", WRAPPED_IDS)
 def test_whole_episode_with_robots_finishing_at_different_times(env_id, movingai_files):
     # Fewer steps keep the 64-robot ids fast; they still end by arrivals and truncation.
     overrides = {"max_steps": 40} if PRESETS[env_id].config.num_robots > 16 else {}

@@ -146,15 +146,22 @@ def cold_cache(policies: Sequence[Any] = ()) -> bool:
 
     Every module under ``core/`` that uses ``numba.njit`` (the env's kernels) and, for the
     D* Lite policy (an instance, or the method name ``"dstar_lite"``),
-    ``baselines/dstar_lite.py`` need a ``{module}.*.nbi`` index in their cache
+    ``baselines/dstar_lite.py`` (for ``pibt`` and ``lacam``, ``baselines/pibt.py``) need a
+    ``{module}.*.nbi`` index in their cache
     folder (``__pycache__``, or under ``NUMBA_CACHE_DIR``); a module without one compiles on
     its first use. (Kernels compile lazily: a module no method calls is never compiled.)
     """
-    uses_dstar = any(
-        policy == "dstar_lite" or type(policy).__name__ == "DStarLitePolicy" for policy in policies
-    )
+    names = {
+        policy.partition("@")[0] if isinstance(policy, str) else type(policy).__name__
+        for policy in policies
+    }
+    used = set()
+    if names & {"dstar_lite", "DStarLitePolicy"}:
+        used.add("dstar_lite")
+    if names & {"pibt", "lacam", "PIBTPolicy", "LaCAMPolicy"}:
+        used.add("pibt")  # LaCAM's configuration generator is the compiled PIBT step
     for module in _kernel_modules():
-        if module.parent.name == "baselines" and not (uses_dstar and module.stem == "dstar_lite"):
+        if module.parent.name == "baselines" and module.stem not in used:
             continue
         cache = _numba_cache_dir(module.parent)
         if cache is None:

@@ -347,12 +347,17 @@ def test_a_cold_numba_cache_is_announced_once(tmp_path, monkeypatch, capsys):
     assert not cli.cold_cache(["astar", "dqn:x.pt"])
     index("baselines", "dstar_lite")
     assert not cli.cold_cache([make_policy("dstar_lite")])
+    # PIBT's kernel serves pibt and lacam (with or without options).
+    assert cli.cold_cache(["lacam@max_iterations=10"]) and cli.cold_cache([make_policy("pibt")])
+    index("baselines", "pibt")
+    assert not cli.cold_cache(["lacam@max_iterations=10", "pibt", "dstar_lite"])
     assert {p.stem for p in cli._kernel_modules()} == {
         "search",
         "observation",
         "rewards",
         "world",
         "dstar_lite",
+        "pibt",
     }
 
 

@@ -189,9 +189,9 @@ class EpisodeMetrics:
     length: int
     soc_over_lb: float = math.nan
     solver_solved: bool | None = None
-    solver_ms: float = math.nan
+    solver_ms: float | None = None
     solver_nodes: int = 0
-    solver_planned_soc: float = math.nan
+    solver_planned_soc: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -248,7 +248,8 @@ def episode_metrics(trace: EpisodeTrace) -> EpisodeMetrics:
 
     ``soc_over_lb`` is the sum of costs over the sum of the robots' L* (a robot that never
     arrives costs its steps, ``max_steps`` when the episode is truncated). The ``solver_*``
-    columns hold a joint solver's record (``SolverRecord``), empty for other methods.
+    columns hold a joint solver's record (``SolverRecord``), None (null in results files) for
+    other methods.
 
     ``mean_path_length`` is the mean ``path_length`` of the robots that reached their goal
     (NaN if none did), as in the study's Table 2.
@@ -279,9 +280,11 @@ def episode_metrics(trace: EpisodeTrace) -> EpisodeMetrics:
         length=trace.length,
         soc_over_lb=sum_of_costs / lower_bound if lower_bound else math.nan,
         solver_solved=None if solver is None else solver.solved,
-        solver_ms=math.nan if solver is None else solver.runtime_s * 1e3,
+        solver_ms=None if solver is None else solver.runtime_s * 1e3,
         solver_nodes=0 if solver is None else solver.nodes,
-        solver_planned_soc=math.nan if solver is None else solver.planned_soc,
+        solver_planned_soc=(
+            None if solver is None or math.isnan(solver.planned_soc) else solver.planned_soc
+        ),
     )
 
 

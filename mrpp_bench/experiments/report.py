@@ -437,9 +437,11 @@ def _scaling_figure(
     data = summary.to_pylist()
     methods = list(dict.fromkeys(r["method"] for r in data))
     colours = {m: f"C{k % 10}" for k, m in enumerate(methods)}
-    cols = len(families)
-    fig, axes = plt.subplots(2, cols, figsize=(2.6 * cols, 5.4), squeeze=False)
+    cols = min(4, len(families))
+    blocks = math.ceil(len(families) / cols)
+    fig, axes = plt.subplots(2 * blocks, cols, figsize=(3.3 * cols, 4.4 * blocks), squeeze=False)
     for j, (family, ids) in enumerate(families.items()):
+        top, bottom = axes[2 * (j // cols), j % cols], axes[2 * (j // cols) + 1, j % cols]
         for method in methods:
             points = [
                 (n, r)
@@ -450,8 +452,8 @@ def _scaling_figure(
             if not points:
                 continue
             counts = [n for n, _ in points]
-            for i, (key, scale) in enumerate((("success", 100.0), ("soc_over_lb", 1.0))):
-                axes[i, j].errorbar(
+            for ax, key, scale in ((top, "success", 100.0), (bottom, "soc_over_lb", 1.0)):
+                ax.errorbar(
                     counts,
                     [scale * r[key] for _, r in points],
                     yerr=[scale * (r[f"{key}_half"] or 0.0) for _, r in points],
@@ -461,20 +463,25 @@ def _scaling_figure(
                     color=colours[method],
                     label=method,
                 )
-        axes[0, j].set_title(family, fontsize=9)
-        axes[0, j].set_ylim(-5, 105)
-        axes[1, j].set_xlabel("robots")
-        axes[1, j].set_yscale("log")
-    axes[0, 0].set_ylabel("success (CSR, %)")
-    axes[1, 0].set_ylabel("sum of costs / lower bound")
-    handles, labels = axes[0, 0].get_legend_handles_labels()
+        top.set_title(family, fontsize=9)
+        top.set_ylim(-5, 105)
+        top.set_xticks([n for n, _ in ids])
+        bottom.set_xticks([n for n, _ in ids])
+        bottom.set_xlabel("robots", fontsize=8)
+        if j % cols == 0:
+            top.set_ylabel("success (CSR, %)", fontsize=8)
+            bottom.set_ylabel("SoC / lower bound", fontsize=8)
+    for j in range(len(families), blocks * cols):
+        axes[2 * (j // cols), j % cols].axis("off")
+        axes[2 * (j // cols) + 1, j % cols].axis("off")
+    handles, labels = [], []
     for ax in axes.ravel():
-        for h, label in zip(*ax.get_legend_handles_labels(), strict=True):
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
             if label not in labels:
-                handles.append(h)
+                handles.append(handle)
                 labels.append(label)
     fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8)
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    fig.tight_layout(rect=(0, 0.03, 1, 1))
     path = out / "figures" / "scaling.png"
     save_figure(fig, path, None)
     return path

@@ -104,7 +104,10 @@ def env_methods(experiment: Experiment, k: int) -> list[tuple[str, str, str | No
     moving obstacles) and is None for the methods that play it."""
     entry = experiment.envs[k]
     wanted = set(entry.methods) if entry.methods is not None else None
-    config = PRESETS[entry.id].build(**entry.override_dict) if entry.id in PRESETS else None
+    try:
+        config = PRESETS[entry.id].build(**entry.override_dict) if entry.id in PRESETS else None
+    except (ConfigError, ValueError, TypeError):
+        config = None  # check_experiment names the bad override, with its line
     out = []
     for label, spec in experiment.methods:
         if wanted is not None and label not in wanted:

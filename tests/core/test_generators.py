@@ -181,7 +181,7 @@ def test_generator_fields_are_checked_and_only_read_by_their_generator():
     with pytest.raises(ConfigError, match="single_component must be True or False"):
         EnvConfig(map_kind="density", single_component=1)
     with pytest.raises(ConfigError, match="map_kind='maze': a 4x4 maze"):
-        mrpp_bench.make("mrpp/Maze-25x25-16r-v0", height=4, width=4, num_robots=1).reset(seed=0)
+        mrpp_bench.make("mrpp/Maze-31x31-32r-v0", height=4, width=4, num_robots=1).reset(seed=0)
 
 
 def test_configs_of_earlier_versions_keep_their_hashes():

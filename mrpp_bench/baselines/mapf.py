@@ -50,6 +50,20 @@ from mrpp_bench.core.metrics import SolverRecord
 DYNAMIC_METHODS = ("pibt", "astar", "dstar_lite", "prioritized")
 
 
+def _count(name: str, value: Any) -> int:
+    """``value`` as a whole number >= 0, or a ``ValueError`` naming the option."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise ValueError(f"{name} must be a whole number >= 0, got {value!r}")
+    return value
+
+
+def _seconds(name: str, value: Any) -> float:
+    """``value`` as seconds >= 0, or a ``ValueError`` naming the option."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not value >= 0:
+        raise ValueError(f"{name} must be a number of seconds >= 0, got {value!r}")
+    return float(value)
+
+
 class _MAPFPolicy(Policy):
     """Shared parts: the env's action set, the solver record, the refusal on moving maps."""
 
@@ -190,8 +204,8 @@ class LaCAMPolicy(_OneShotPolicy):
 
     def __init__(self, max_iterations: int = 20_000, time_limit: float = 30.0) -> None:
         super().__init__()
-        self.max_iterations = max_iterations
-        self.time_limit = time_limit
+        self.max_iterations = _count("max_iterations", max_iterations)
+        self.time_limit = _seconds("time_limit", time_limit)
 
     def _search(self, obstacles, starts, goals):
         plan: MAPFPlan = lacam(
@@ -223,6 +237,12 @@ class PymapfPolicy(_OneShotPolicy):
         super().__init__()
         self.algorithm = algorithm
         self.name = label
+        for key in ("time_limit",):
+            if options.get(key) is not None:
+                options[key] = _seconds(key, options[key])
+        for key in ("max_expansions", "iterations", "max_timestep", "neighborhood_size"):
+            if options.get(key) is not None:
+                options[key] = _count(key, options[key])
         self.options = options
         pymapf.get_solver(algorithm, **options)  # a wrong option fails here, not mid-episode
 

@@ -4,6 +4,7 @@ refusals on moving maps, and the compiled PIBT step's invariants."""
 from __future__ import annotations
 
 import itertools
+import re
 
 import numpy as np
 import pytest
@@ -310,3 +311,28 @@ def test_prioritized_replans_around_robots_that_stay_on_their_goals():
     assert path[0] == (1, 0) and path[-1] == (1, 4)
     assert (1, 2) not in path
     assert len(path) == 7  # around it: 4 + 2
+
+
+@pytest.mark.parametrize(
+    ("spec", "message"),
+    [
+        ("lacam@max_iterations=-5", "max_iterations must be a whole number >= 0, got -5"),
+        ("cbs@time_limit=abc", "time_limit must be a number of seconds >= 0, got 'abc'"),
+        ("lns@iterations=2.5", "iterations must be a whole number >= 0, got 2.5"),
+        ("lacam@max_iteration=3", "lacam takes max_iterations, time_limit"),
+        ("lacam@3", "options are key=value pairs"),
+    ],
+)
+def test_bad_solver_options_are_refused_at_load_naming_the_option(spec, message):
+    from mrpp_bench.experiments.runner import load_method
+
+    with pytest.raises(ValueError, match=re.escape(message)):
+        load_method(spec)
+
+
+def test_solver_options_reach_the_solver():
+    from mrpp_bench.experiments.runner import load_method
+
+    policy = load_method("lacam@max_iterations=1000,time_limit=2")
+    assert (policy.max_iterations, policy.time_limit) == (1000, 2.0)
+    assert load_method("cbs@time_limit=5").options["time_limit"] == 5.0

@@ -49,6 +49,9 @@ EPISODE_COLUMNS = [
     "collisions_wall",
     "collisions_obstacle",
     "collisions_robot",
+    "soc_over_lb",
+    "solver_solved",
+    "solver_ms",
 ]
 #: The subcommands and their one-line help, in the order ``--help`` lists them.
 COMMANDS = {
@@ -63,7 +66,8 @@ COMMANDS = {
     "report": "write report.md and figures (the study's tables) from a sweep's results folder",
 }
 METHOD_HELP = (
-    f"{', '.join(METHODS)}, dqn:CHECKPOINT (dqn:CHECKPOINT@eps=0.05 for seeded epsilon), or your "
+    f"{', '.join(METHODS)} (NAME@key=value sets options, e.g. lacam@max_iterations=1000), "
+    "dqn:CHECKPOINT (dqn:CHECKPOINT@eps=0.05 for seeded epsilon), or your "
     "own policy class as package.module:Class"
 )
 COLD_CACHE_NOTICE = (

@@ -86,19 +86,12 @@ FAMILY_ROBOTS = (4, 16, 64)
 
 
 def _family_base(size: int, robots: int) -> EnvConfig:
-    return EnvConfig(
-        height=size,
-        width=size,
+    return _hard_base(
+        (size, size),
+        64 if size <= 32 else 128,
         map_kind="density",
         density=0.2,
         num_robots=robots,
-        goal_mode="random",
-        action_set="absolute",
-        view="local",
-        view_radius=5,
-        reward="sparse",
-        on_goal="remove",
-        max_steps=64 if size <= 32 else 128,
     )
 
 
@@ -150,6 +143,8 @@ class HardFamily:
 
 
 def _hard_base(size: tuple[int, int], max_steps: int, **map_fields: object) -> EnvConfig:
+    """The general and hard families' rules (random goals, absolute actions, local view
+    radius 5, sparse reward, robots leave on arrival) on a generated map."""
     height, width = size
     return EnvConfig(
         height=height,

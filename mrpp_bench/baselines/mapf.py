@@ -48,6 +48,8 @@ from mrpp_bench.core.metrics import SolverRecord
 
 #: The methods that play maps with moving obstacles, for the one-shot solvers' refusal.
 DYNAMIC_METHODS = ("pibt", "astar", "dstar_lite", "prioritized")
+#: The methods that follow new goals, for the one-shot solvers' refusal on lifelong ids.
+LIFELONG_METHODS = ("pibt", "windowed", "prioritized", "astar", "dstar_lite")
 
 
 def _count(name: str, value: Any) -> int:
@@ -74,6 +76,12 @@ class _MAPFPolicy(Policy):
     @classmethod
     def applies_to(cls, config: Any) -> str | None:
         """Why this method cannot play ``config`` (an ``EnvConfig``), or None if it can."""
+        if cls.one_shot and config.on_goal == "next":
+            return (
+                f"{cls.name} plans once at reset for the robots' first goals, and "
+                "on_goal='next' gives each robot a new goal on arrival; on lifelong ids use "
+                f"{', '.join(LIFELONG_METHODS)}"
+            )
         if cls.one_shot and config.moving_range[1] > 0:
             return (
                 f"{cls.name} plans once at reset on the static map and cannot see moving "
@@ -302,6 +310,7 @@ class PIBTPolicy(_MAPFPolicy):
         self._goals = np.array([infos[a]["goal"] for a in self._agents], dtype=np.int64)
         self._goal_flat = self._goals[:, 0] * width + self._goals[:, 1]
         self._finished: frozenset[str] = frozenset()
+        self._lifelong = env.unwrapped.config.on_goal == "next"
         begin = time.perf_counter()
         self._tables(self._static)
         starts = np.array([infos[a]["cell"] for a in self._agents], dtype=np.int64)
@@ -310,6 +319,17 @@ class PIBTPolicy(_MAPFPolicy):
         self._occ_now = np.full(height * width, -1, dtype=np.int64)
         self._occ_nxt = np.full(height * width, -1, dtype=np.int64)
         self._runtime += time.perf_counter() - begin
+
+    def _follow_new_goals(self, agents: list[str], infos: dict[str, dict]) -> None:
+        """Robots given a new goal (``on_goal="next"``) get its distance table."""
+        width = self._width
+        for agent in agents:
+            k = self._index[agent]
+            r, c = infos[agent]["goal"]
+            if r * width + c != self._goal_flat[k]:
+                self._goals[k] = (r, c)
+                self._goal_flat[k] = r * width + c
+                self._dist[k] = distance_tables(self._static, self._goals[k : k + 1])[0]
 
     def _tables(self, obstacles: np.ndarray) -> None:
         self._nbr = neighbour_table(obstacles)
@@ -327,8 +347,10 @@ class PIBTPolicy(_MAPFPolicy):
                 for agent in finished:
                     walls[tuple(infos[agent]["cell"])] = True
                 self._tables(walls)
-        rows = np.array([self._index[a] for a in agents], dtype=np.int64)
         width = self._width
+        if self._lifelong:
+            self._follow_new_goals(agents, infos)
+        rows = np.array([self._index[a] for a in agents], dtype=np.int64)
         now = np.array(
             [infos[a]["cell"][0] * width + infos[a]["cell"][1] for a in agents], dtype=np.int64
         )

@@ -19,8 +19,9 @@ import numpy as np
 from mrpp_bench.baselines.base import NO_CELLS, Policy, move_to_action
 from mrpp_bench.baselines.dstar_lite import DStarLite
 from mrpp_bench.baselines.mapf import MAPF_POLICIES
-from mrpp_bench.baselines.prioritized import prioritized_plan
+from mrpp_bench.baselines.prioritized import Reservations, prioritized_plan, space_time_astar
 from mrpp_bench.baselines.search import astar
+from mrpp_bench.core.search import bfs_distances
 
 _EMPTY = NO_CELLS
 
@@ -290,7 +291,11 @@ class AStarPolicy(_SingleRobotPlanner):
             info = infos[agent]
             cell, goal = info["cell"], info["goal"]
             path = self._paths.get(agent, [])
-            if path and cell not in path:  # pushed off its path: plan again from here
+            if path and path[-1] != goal:  # a new goal (on_goal="next"): plan to it
+                self.stats[agent].replans += 1
+                self._recovered(agent, cell)  # progress counts afresh on the way to it
+                self._failed[agent] = not self._plan(agent, cell, goal, self._static)
+            elif path and cell not in path:  # pushed off its path: plan again from here
                 self.stats[agent].replans += 1
                 self._plan(agent, cell, goal, self._static)
             elif self._should_recover(agent, cell, state):
@@ -401,6 +406,20 @@ class DStarLitePolicy(_SingleRobotPlanner):
             for held in [c for c, until in holds.items() if until < self._t]:
                 del holds[held]
             stats = self.stats[agent]
+            if planner.goal != goal[0] * planner.width + goal[1]:
+                # A new goal (on_goal="next"): D* Lite's search is rooted at the goal, so a new
+                # search on the map as the robot senses it now.
+                stats.replans += 1
+                self._recovered(agent, cell)
+                planner = DStarLite(
+                    self._map_of(agent, sensed, cell, goal), cell, goal, self.connectivity
+                )
+                planner.plan()
+                self._planners[agent] = planner
+                stats.expansions += planner.expansions
+                self._pending[agent] = planner.last_searched
+                self._paths[agent] = [tuple(p) for p in planner.path().tolist()]
+                self._failed[agent] = not self._paths[agent]
             recover = self._should_recover(agent, cell, state)
             if recover:
                 stats.replans += 1
@@ -434,7 +453,8 @@ class DStarLitePolicy(_SingleRobotPlanner):
 class PrioritizedPolicy(_PlannerBase):
     """Executes a prioritized-planning joint plan (space-time A*, reservation table); when the
     world knocks a robot off its schedule (a moving obstacle), every live robot replans from where
-    it is.
+    it is. A robot given a new goal (``on_goal="next"``) plans alone, in index order, around
+    the rest of the others' schedules.
 
     Args:
         heuristic: ``"manhattan"`` (default: no table, searched cells = space-time expansions)
@@ -444,6 +464,10 @@ class PrioritizedPolicy(_PlannerBase):
     """
 
     name = "prioritized"
+    #: Steps whose conflicts a plan resolves (None: the whole episode).
+    window: int | None = None
+    #: Steps between full replans (None: only when a robot is off its schedule).
+    period: int | None = None
 
     def __init__(self, heuristic: str = "manhattan", max_expansions: int = 200_000) -> None:
         super().__init__()
@@ -465,16 +489,17 @@ class PrioritizedPolicy(_PlannerBase):
         self._static = state[0] > 0
         config = env.unwrapped.config
         self._remove = config.on_goal == "remove"
+        # Robots that stay on their goals hold them for good; lifelong ones move on.
+        self._stays = config.on_goal == "stay"
         self._horizon = config.max_steps
+        self._goal_of = {agent: infos[agent]["goal"] for agent in infos}
         self._plan(infos, list(infos), state)
 
     #: Steps for which a replan keeps clear of the cells around moving obstacles seen now.
     AVOID_STEPS = 2
 
-    def _plan(self, infos: dict[str, dict], agents: list[str], state: np.ndarray) -> None:
-        starts = np.array([infos[a]["cell"] for a in agents], dtype=np.int64)
-        goals = np.array([infos[a]["goal"] for a in agents], dtype=np.int64)
-        robots = {tuple(cell) for cell in starts.tolist()}
+    def _avoid(self, state: np.ndarray, robots: set[tuple[int, int]]) -> dict:
+        """Cells around moving obstacles seen now, kept clear for ``AVOID_STEPS``."""
         height, width = self._static.shape
         avoid = {}
         for r, c in np.argwhere(state[1] > 0).tolist():
@@ -482,8 +507,14 @@ class PrioritizedPolicy(_PlannerBase):
                 cell = (r + dr, c + dc)
                 if 0 <= cell[0] < height and 0 <= cell[1] < width and cell not in robots:
                     avoid[cell] = self.AVOID_STEPS
+        return avoid
+
+    def _plan(self, infos: dict[str, dict], agents: list[str], state: np.ndarray) -> None:
+        starts = np.array([infos[a]["cell"] for a in agents], dtype=np.int64)
+        goals = np.array([infos[a]["goal"] for a in agents], dtype=np.int64)
+        avoid = self._avoid(state, {tuple(cell) for cell in starts.tolist()})
         obstacles = self._static
-        if not self._remove:
+        if self._stays:
             # Robots that finished stay on their goals for good: walls for this plan.
             finished = [a for a in infos if a not in set(agents)]
             if finished:
@@ -494,17 +525,68 @@ class PrioritizedPolicy(_PlannerBase):
             obstacles,
             starts,
             goals,
-            remove_on_goal=self._remove,
+            remove_on_goal=not self._stays,
             horizon=self._horizon,
             transient=avoid,
             heuristic=self.heuristic,
             max_expansions=self.max_expansions,
+            window=self.window,
         )
         self._t = 0
         self._paths = {}
         for agent, plan in zip(agents, result.plans, strict=True):
             self._paths[agent] = [tuple(p) for p in plan.path.tolist()]
             self._pending[agent] = plan.expanded
+            self.stats[agent].expansions += plan.expansions
+
+    def _replan_alone(self, movers: list[str], infos: dict[str, dict], state: np.ndarray) -> None:
+        """Plan ``movers`` one by one (index order) around the others' schedules from now."""
+        t0 = self._t
+        reservations = Reservations()
+        moving_now = set(movers)
+        for agent in self._env.agents:
+            if agent in moving_now:
+                continue
+            cell = infos[agent]["cell"]
+            rest = self._paths[agent][t0:] or [cell]
+            reservations.add_path(rest, stays_at_goal=False)
+            # After its schedule a robot waits where it ends (one that arrives with
+            # on_goal="remove" leaves).
+            if not (self._remove and rest[-1] == infos[agent]["goal"]):
+                end = len(rest) - 1
+                reservations.forever[rest[-1]] = min(reservations.forever.get(rest[-1], end), end)
+        for agent in movers:
+            reservations.vertex.add((0, *infos[agent]["cell"]))
+        for (r, c), until in self._avoid(state, set()).items():
+            for t in range(1, until + 1):
+                reservations.vertex.add((t, r, c))
+        for agent in movers:
+            cell, goal = tuple(infos[agent]["cell"]), tuple(infos[agent]["goal"])
+            reservations.vertex.discard((0, *cell))
+            distance = bfs_distances(self._static, goal) if self.heuristic == "distance" else None
+            plan = space_time_astar(
+                self._static,
+                cell,
+                goal,
+                reservations,
+                stays_at_goal=self._stays,
+                horizon=max(self._horizon - self._env.unwrapped.world.t, 1),
+                max_expansions=self.max_expansions,
+                distance=distance,
+                heuristic=self.heuristic,
+                window=self.window,
+            )
+            path = [tuple(p) for p in plan.path.tolist()]
+            if path:
+                reservations.add_path(path, self._stays and path[-1] == goal)
+            else:
+                reservations.forever[cell] = 0  # it waits here
+            # Schedules are indexed by the time since the last full plan.
+            self._paths[agent] = [cell] * t0 + path if path else []
+            expanded = plan.expanded.reshape(-1, 2)
+            if distance is not None:
+                expanded = np.concatenate([expanded, np.argwhere(distance >= 0)])
+            self._pending[agent] = np.concatenate([self._pending.get(agent, _EMPTY), expanded])
             self.stats[agent].expansions += plan.expansions
 
     def _scheduled(self, agent: str, t: int, cell: tuple[int, int]) -> tuple[int, int]:
@@ -516,11 +598,19 @@ class PrioritizedPolicy(_PlannerBase):
         off_schedule = any(
             self._scheduled(a, self._t, infos[a]["cell"]) != infos[a]["cell"] for a in agents
         )
+        new_goal = [a for a in agents if infos[a]["goal"] != self._goal_of[a]]
+        for agent in new_goal:
+            self._goal_of[agent] = infos[agent]["goal"]
+        due = self.period is not None and self._t >= self.period
         state = self._env.state()
-        if off_schedule:
+        if off_schedule or due:
             for agent in agents:
                 self.stats[agent].replans += 1
             self._plan(infos, agents, state)
+        elif new_goal:
+            for agent in new_goal:
+                self.stats[agent].replans += 1
+            self._replan_alone(new_goal, infos, state)
         moving = state[1] > 0
         actions = {}
         for agent in agents:
@@ -532,6 +622,46 @@ class PrioritizedPolicy(_PlannerBase):
             actions[agent] = self._action(infos[agent], target)
         self._t += 1
         return actions
+
+
+class WindowedPolicy(PrioritizedPolicy):
+    """Windowed prioritized planning in the manner of RHCR (Li et al., AAAI 2021): every
+    ``period`` steps all live robots plan again, resolving conflicts for the next ``window``
+    steps only (beyond it a path is the heuristic's estimate), so each plan is short however
+    long the episode. As ``prioritized``, a robot off its schedule makes everyone replan at once
+    and a robot given a new goal plans alone around the others. RHCR plans each robot's known
+    goal sequence; here a robot knows only its current goal (the env reveals the next on
+    arrival).
+
+    Args:
+        window: ``w``, the steps whose conflicts a plan resolves (>= 1).
+        period: ``h``, the steps between full replans (``1 <= h <= w``, so a schedule never
+            runs out before the next plan).
+        heuristic: As ``prioritized``'s (default ``"distance"``: windows end anywhere on the
+            map, where Manhattan distance misleads in corridors).
+        max_expansions: As ``prioritized``'s.
+    """
+
+    name = "windowed"
+
+    def __init__(
+        self,
+        window: int = 20,
+        period: int = 5,
+        heuristic: str = "distance",
+        max_expansions: int = 20_000,
+    ) -> None:
+        super().__init__(heuristic=heuristic, max_expansions=max_expansions)
+        for option, value in (("window", window), ("period", period)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{option} must be a whole number >= 1, got {value!r}")
+        if period > window:
+            raise ValueError(
+                f"period={period} is longer than window={window}: schedules would run out "
+                "before the next plan; use period <= window"
+            )
+        self.window = window
+        self.period = period
 
 
 class RandomPolicy(_PlannerBase):
@@ -559,6 +689,7 @@ POLICIES: dict[str, type] = {
     "astar": AStarPolicy,
     "dstar_lite": DStarLitePolicy,
     "prioritized": PrioritizedPolicy,
+    "windowed": WindowedPolicy,
     "random": RandomPolicy,
     **MAPF_POLICIES,
 }
@@ -566,7 +697,7 @@ POLICIES: dict[str, type] = {
 
 def make_policy(name: str, **kwargs: Any) -> Policy:
     """A planner or solver policy by name: ``astar``, ``dstar_lite``, ``prioritized``,
-    ``random``, or a MAPF solver of ``mrpp_bench.baselines.mapf`` (``lacam``, ``pibt``, ``cbs``,
+    ``windowed``, ``random``, or a MAPF solver of ``mrpp_bench.baselines.mapf`` (``lacam``, ``pibt``, ``cbs``,
     ``lns``, ``pymapf_lacam``, ``pymapf_pibt``)."""
     if name not in POLICIES:
         raise ValueError(f"unknown method {name!r}; choose one of {sorted(POLICIES)}")

@@ -83,8 +83,14 @@ def space_time_astar(
     max_expansions: int,
     distance: np.ndarray | None = None,
     heuristic: str = "manhattan",
+    window: int | None = None,
 ) -> RobotPlan:
     """Earliest conflict-free path of one robot, or an empty plan within the bounds.
+
+    With a ``window`` ``w`` (windowed planning, as in RHCR), conflicts are resolved for the
+    first ``w`` steps only: the path ends at the goal or at time ``w``, whichever the search
+    reaches first in order of ``t + h`` (the cost to go from time ``w`` on counted by the
+    heuristic), and the robot is to be replanned before it runs out.
 
     Args:
         obstacles: Static map.
@@ -96,6 +102,7 @@ def space_time_astar(
         max_expansions: Expansion budget.
         distance: BFS distances to ``goal`` for ``heuristic="distance"``, computed if not given.
         heuristic: ``"manhattan"`` or ``"distance"`` (see the module docstring).
+        window: Steps whose conflicts are resolved (None: all, up to ``horizon``).
     """
     height, width = obstacles.shape
     if heuristic == "distance":
@@ -120,7 +127,8 @@ def space_time_astar(
             continue
         closed.add(state)
         expanded.append((r, c))
-        if (r, c) == goal and _may_finish(reservations, goal, t, stays_at_goal):
+        at_goal = (r, c) == goal and _may_finish(reservations, goal, t, stays_at_goal)
+        if at_goal or (window is not None and t >= window):
             path = []
             node: tuple[int, int, int] | None = state
             while node is not None:
@@ -161,6 +169,7 @@ def prioritized_plan(
     max_expansions: int = 200_000,
     transient: dict[tuple[int, int], int] | None = None,
     heuristic: str = "manhattan",
+    window: int | None = None,
 ) -> PrioritizedResult:
     """Plan all robots in index order.
 
@@ -179,6 +188,7 @@ def prioritized_plan(
             moving obstacles seen now.
         heuristic: ``"manhattan"`` or ``"distance"`` (BFS tables, one per goal, whose cells are
             added to the ``expanded`` cells of the first robot that used each).
+        window: Resolve conflicts for this many steps only (``space_time_astar``).
 
     Returns:
         One plan per robot (expansions summed over the rounds); a robot without a plan has an
@@ -197,6 +207,7 @@ def prioritized_plan(
             transient,
             heuristic,
             waiting,
+            window,
         )
         spent += [plan.expansions for plan in plans]
         failed = {k for k, plan in enumerate(plans) if not plan.found}
@@ -220,6 +231,7 @@ def _plan_round(
     transient: dict[tuple[int, int], int] | None,
     heuristic: str,
     waiting: set[int],
+    window: int | None = None,
 ) -> list[RobotPlan]:
     """One round of prioritized planning; the robots in ``waiting`` stay on their starts."""
     obstacles = np.asarray(obstacles, dtype=bool)
@@ -258,13 +270,16 @@ def _plan_round(
             max_expansions=max_expansions,
             distance=distances.get(goal_cell),
             heuristic=heuristic,
+            window=window,
         )
         if table_cells is not None:
             # The table touched every cell reachable from the goal: part of the search range.
             touched = np.concatenate([plan.expanded.reshape(-1, 2), table_cells])
             plan = RobotPlan(plan.path, plan.expansions, touched)
         if plan.found:
-            reservations.add_path([tuple(p) for p in plan.path.tolist()], not remove_on_goal)
+            path = [tuple(p) for p in plan.path.tolist()]
+            # A windowed path may end short of the goal: only a robot on its goal stays.
+            reservations.add_path(path, not remove_on_goal and path[-1] == goal_cell)
         else:
             # It will wait where it is: keep others out of its cell.
             reservations.forever[start_cell] = 0

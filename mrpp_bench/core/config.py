@@ -18,7 +18,7 @@ MovingModel = Literal["bounce", "random_walk"]
 ActionSet = Literal["absolute", "relative"]
 View = Literal["global", "local"]
 RewardKind = Literal["paper", "paper_astar", "sparse"]
-OnGoal = Literal["remove", "stay"]
+OnGoal = Literal["remove", "stay", "next"]
 CollisionMode = Literal["continue", "terminate"]
 
 _CHOICES: dict[str, tuple[str, ...]] = {
@@ -28,7 +28,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "action_set": ("absolute", "relative"),
     "view": ("global", "local"),
     "reward": ("paper", "paper_astar", "sparse"),
-    "on_goal": ("remove", "stay"),
+    "on_goal": ("remove", "stay", "next"),
     "collision": ("continue", "terminate"),
 }
 
@@ -144,7 +144,9 @@ class EnvConfig:
         view: ``global`` (whole map) or ``local`` (robot-centred crop of ``view_radius``).
         view_radius: Radius ``r`` of the local crop, which is ``2r+1`` cells wide.
         reward: ``paper``, ``paper_astar`` or ``sparse`` (see ``docs/rules.md``).
-        on_goal: ``remove`` takes an arrived robot off the grid, ``stay`` leaves it as an obstacle.
+        on_goal: ``remove`` takes an arrived robot off the grid, ``stay`` leaves it as an obstacle,
+            ``next`` (lifelong) gives it its next goal at once (each robot's goals come from its
+            own stream seeded by the reset seed; the episode ends at ``max_steps``).
         collision: ``continue`` (a collided robot stays in place and goes on) or ``terminate``
             (its episode ends as a failure; it stays on the grid as an obstacle).
         max_steps: Steps after which all live robots are truncated.
@@ -241,6 +243,11 @@ class EnvConfig:
             )
         if self.scen_path is not None and self.map_kind != "movingai":
             raise ConfigError("scen_path is only read with map_kind='movingai' (and map_path)")
+        if self.on_goal == "next" and self.goal_mode != "random" and self.scen_path is None:
+            raise ConfigError(
+                "on_goal='next' draws each robot's goals at random; it needs "
+                f"goal_mode='random', got goal_mode={self.goal_mode!r}"
+            )
         if self.goal_mode == "upper_right" and self.on_goal == "stay" and self.num_robots > 1:
             raise ConfigError(
                 "a shared goal with on_goal='stay' lets only the first robot arrive: "

@@ -38,6 +38,12 @@ class RobotTrace:
     expansions: int = 0
     replans: int = 0
     bypasses: int = 0
+    goals_reached: int = 0
+    #: Lifelong (``on_goal="next"``): ``(service time, lower bound)`` of every goal reached.
+    services: list[tuple[int, int]] = field(default_factory=list)
+    #: Lifelong: the current goal's issue step and lower bound.
+    goal_issued: int = 0
+    goal_lb: int = 0
 
 
 @dataclass(frozen=True)
@@ -80,6 +86,8 @@ class EpisodeTrace:
         #: Per robot, ``(step, Q values)`` of the decisions of a learned policy when the caller
         #: keeps them (recordings); empty otherwise.
         self.q_values: dict[str, list[tuple[int, np.ndarray]]] = {}
+        #: A lifelong episode (``on_goal="next"``: its infos count ``goals_reached``).
+        self.lifelong = any("goals_reached" in info for info in infos.values())
         for agent, info in infos.items():
             cell = tuple(info["cell"])
             self.robots[agent] = RobotTrace(
@@ -87,6 +95,7 @@ class EpisodeTrace:
                 goal=tuple(info["goal"]),
                 optimal_length=int(info["optimal_length"]),
                 cells=[cell],
+                goal_lb=int(info["optimal_length"]),
             )
 
     def record_decision(
@@ -122,6 +131,12 @@ class EpisodeTrace:
             robot.cells.append(tuple(info["cell"]))
             robot.steps = int(info["steps"])
             robot.reached = bool(info["reached"])
+            if self.lifelong and int(info["goals_reached"]) > robot.goals_reached:
+                # It reached the goal it had (issued at goal_issued, bound goal_lb).
+                robot.services.append((self.length - robot.goal_issued, robot.goal_lb))
+                robot.goals_reached = int(info["goals_reached"])
+                robot.goal_issued = int(info["goal_issued"])
+                robot.goal_lb = int(info["optimal_length"])
             kind = int(info["collided"])  # a code: 0 none, else an index into COLLISION_KINDS
             if kind:
                 robot.collisions[COLLISION_KINDS[kind]] += 1
@@ -192,6 +207,10 @@ class EpisodeMetrics:
     solver_ms: float | None = None
     solver_nodes: int = 0
     solver_planned_soc: float | None = None
+    throughput: float = math.nan
+    goals_per_robot: float = math.nan
+    service_time: float = math.nan
+    service_lb: float = math.nan
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -253,6 +272,12 @@ def episode_metrics(trace: EpisodeTrace) -> EpisodeMetrics:
 
     ``mean_path_length`` is the mean ``path_length`` of the robots that reached their goal
     (NaN if none did), as in the study's Table 2.
+
+    Lifelong episodes (``on_goal="next"``) also get ``throughput`` (goals reached per step,
+    all robots together), ``goals_per_robot``, and over the goals reached, ``service_time``
+    (mean steps from a goal's issue to its arrival) and ``service_lb`` (the mean of their lower
+    bounds, the BFS distance from the robot's cell at issue). Goals still open at the end are
+    not in the service means. These are NaN for other episodes.
     """
     robots = list(trace.robots.values())
     rows = robot_metrics(trace)
@@ -261,6 +286,16 @@ def episode_metrics(trace: EpisodeTrace) -> EpisodeMetrics:
     lower_bound = sum(r.optimal_length for r in robots)
     sum_of_costs = sum(m.arrival for m in rows)
     solver = trace.solver
+    lifelong = {}
+    if trace.lifelong:
+        goals = sum(r.goals_reached for r in robots)
+        services = [s for r in robots for s in r.services]
+        lifelong = {
+            "throughput": goals / trace.length if trace.length else math.nan,
+            "goals_per_robot": goals / len(robots),
+            "service_time": float(np.mean([s for s, _ in services])) if services else math.nan,
+            "service_lb": float(np.mean([b for _, b in services])) if services else math.nan,
+        }
     return EpisodeMetrics(
         success=all(r.reached for r in robots),
         reached_fraction=sum(r.reached for r in robots) / len(robots),
@@ -285,6 +320,7 @@ def episode_metrics(trace: EpisodeTrace) -> EpisodeMetrics:
         solver_planned_soc=(
             None if solver is None or math.isnan(solver.planned_soc) else solver.planned_soc
         ),
+        **lifelong,
     )
 
 

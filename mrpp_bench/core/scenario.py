@@ -411,3 +411,61 @@ def load_scen_cells(config: EnvConfig) -> tuple[np.ndarray, np.ndarray] | None:
     if len({tuple(s) for s in starts.tolist()}) < len(starts):
         raise ConfigError(f"{config.scen_path}: two of the first {len(starts)} starts coincide")
     return starts, goals
+
+
+class GoalStreams:
+    """The goals after the first of every robot, for ``on_goal="next"`` (lifelong).
+
+    Robot ``i`` draws from its own generator (the ``i``-th child of ``seed``), uniformly among
+    the cells where its first goal could lie (free cells of its start's connected component;
+    on ``warehouse`` maps only those in the side bands), never the goal it just reached. The
+    draws do not depend on where the robot or the others are, nor on when it arrives: every
+    method meets the same goals in the same order on the same seed. A goal may be a cell
+    another robot holds (it waits for it to leave).
+
+    Args:
+        config: The env config (its ``map_kind`` and ``band_width`` pick the cells).
+        scenario: The episode (its map, starts and first goals).
+        seed: The seed sequence of the streams.
+
+    Raises:
+        ConfigError: if a robot's component has no cell for a second goal.
+    """
+
+    def __init__(self, config: EnvConfig, scenario: Scenario, seed: np.random.SeedSequence) -> None:
+        obstacles = scenario.grid.obstacles
+        height, width = obstacles.shape
+        self.width = width
+        components, _ = connected_components(obstacles)
+        labels = components
+        if config.map_kind == "warehouse":
+            labels = np.where(warehouse_endpoints(height, width, config.band_width), labels, -1)
+        flat = labels.ravel()
+        starts = np.asarray(scenario.starts, dtype=np.int64).reshape(-1, 2)
+        start_labels = components[starts[:, 0], starts[:, 1]]
+        self._pools: list[np.ndarray] = []
+        by_label: dict[int, np.ndarray] = {}
+        for i, label in enumerate(start_labels.tolist()):
+            if label not in by_label:
+                by_label[label] = np.flatnonzero(flat == label)
+            pool = by_label[label]
+            if pool.size < 2:
+                raise ConfigError(
+                    f"robot_{i}'s part of the map has {pool.size} cell(s) for goals, and "
+                    "on_goal='next' needs two (consecutive goals differ): use a map whose free "
+                    "cells are connected (single_component=True) or another on_goal"
+                )
+            self._pools.append(pool)
+        self._rngs = [np.random.default_rng(child) for child in seed.spawn(len(starts))]
+
+    def draw(self, robot: int, current: np.ndarray) -> tuple[int, int]:
+        """Robot ``robot``'s next goal, a cell other than ``current`` (its goal just reached)."""
+        pool = self._pools[robot]
+        here = int(current[0]) * self.width + int(current[1])
+        at = int(np.searchsorted(pool, here))
+        if at < pool.size and pool[at] == here:
+            k = int(self._rngs[robot].integers(pool.size - 1))
+            k += k >= at  # skip the current goal: uniform over the others
+        else:  # a first goal from a .scen file may lie outside the pool
+            k = int(self._rngs[robot].integers(pool.size))
+        return divmod(int(pool[k]), self.width)

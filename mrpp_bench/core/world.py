@@ -12,7 +12,9 @@ One step, in this order:
    it would swap cells with another robot, or if its intended cell holds a robot that stays (kind
    ``robot``). Chains and rotations of three or more where everyone moves go through;
 5. a moving obstacle whose next cell now holds a robot stays (``bounce`` also reverses);
-6. a robot on its goal is done; ``on_goal="remove"`` takes it off the grid.
+6. a robot on its goal has arrived: it is done (``on_goal="remove"`` takes it off the grid,
+   ``"stay"`` leaves it there), or with ``on_goal="next"`` (lifelong) it stays live and gets its
+   next goal from its own stream (``GoalStreams``) at once.
 """
 
 from __future__ import annotations
@@ -23,7 +25,8 @@ import numba
 import numpy as np
 
 from mrpp_bench.core.config import EnvConfig
-from mrpp_bench.core.scenario import Scenario
+from mrpp_bench.core.scenario import GoalStreams, Scenario
+from mrpp_bench.core.search import pair_distances
 
 #: Directions as (d_row, d_col): 0 up, 1 down, 2 left, 3 right.
 DIRECTIONS = np.array([[-1, 0], [1, 0], [0, -1], [0, 1]], dtype=np.int64)
@@ -120,15 +123,30 @@ class World:
         config: Rules (``on_goal``, ``collision``, ``moving_model``).
         scenario: Map, starts, goals and moving obstacles.
         rng: Generator for the moving obstacles' random choices.
+        goal_seed: With ``on_goal="next"``, the seed of the robots' goal streams (one child
+            per robot); by default a child of ``rng``'s seed sequence, so the goals follow
+            the reset seed and never the actions.
+
+    Attributes (besides the positions and flags): ``goal_issued`` (the step each robot's
+    current goal was issued, 0 for the first), ``goal_lb`` (its lower bound: the BFS distance
+    from the robot's cell then; for the first goal the scenario's L*) and ``goals_reached``
+    (arrivals so far; at most 1 unless ``on_goal="next"``).
     """
 
-    def __init__(self, config: EnvConfig, scenario: Scenario, rng: np.random.Generator) -> None:
+    def __init__(
+        self,
+        config: EnvConfig,
+        scenario: Scenario,
+        rng: np.random.Generator,
+        goal_seed: np.random.SeedSequence | None = None,
+    ) -> None:
         self.config = config
         self.scenario = scenario
         self.obstacles = np.ascontiguousarray(scenario.grid.obstacles)
         self.height, self.width = self.obstacles.shape
         self.rng = rng
         self.remove_on_goal = config.on_goal == "remove"
+        self.next_goal = config.on_goal == "next"
         self.terminate_on_collision = config.collision == "terminate"
         self.random_walk = config.moving_model == "random_walk"
         n = len(scenario.starts)
@@ -140,6 +158,14 @@ class World:
         self.on_grid = np.ones(n, dtype=bool)
         self.reached = np.zeros(n, dtype=bool)
         self.steps = np.zeros(n, dtype=np.int64)
+        self.goal_issued = np.zeros(n, dtype=np.int64)
+        self.goal_lb = np.array(scenario.optimal_lengths, dtype=np.int64).reshape(n)
+        self.goals_reached = np.zeros(n, dtype=np.int64)
+        self.goal_streams: GoalStreams | None = None
+        if self.next_goal:
+            if goal_seed is None:
+                goal_seed = rng.bit_generator.seed_seq.spawn(1)[0]
+            self.goal_streams = GoalStreams(config, scenario, goal_seed)
         self.t = 0
         self.robot_grid = np.full((self.height, self.width), -1, dtype=np.int64)
         self.robot_grid[self.positions[:, 0], self.positions[:, 1]] = np.arange(n)
@@ -184,6 +210,7 @@ class World:
             draws,
             self.random_walk,
             self.remove_on_goal,
+            self.next_goal,
             self.terminate_on_collision,
             collision,
             moved,
@@ -191,7 +218,24 @@ class World:
         )
         self.reached |= reached
         self.t += 1
+        self._after_arrivals(reached)
         return StepOutcome(active=active, collision=collision, reached=reached, moved=moved)
+
+    def _after_arrivals(self, reached: np.ndarray) -> None:
+        """Count the arrivals of a step; with ``on_goal="next"`` issue the next goals."""
+        if not reached.any():
+            return
+        self.goals_reached += reached
+        if self.goal_streams is None:
+            return
+        robots = np.flatnonzero(reached)
+        for i in robots.tolist():
+            self.goals[i] = self.goal_streams.draw(i, self.goals[i])
+        self.goal_issued[robots] = self.t
+        # The robots stand on the goals they reached: the bound is from there.
+        self.goal_lb[robots] = pair_distances(
+            self.obstacles, self.positions[robots], self.goals[robots]
+        )
 
 
 _DR = DIRECTIONS[:, 0].copy()
@@ -231,6 +275,7 @@ def _step_kernel(
     draws,
     random_walk,
     remove_on_goal,
+    next_goal,
     terminate_on_collision,
     collision,
     moved,
@@ -362,6 +407,8 @@ def _step_kernel(
         steps[i] += 1
         if positions[i, 0] == goals[i, 0] and positions[i, 1] == goals[i, 1]:
             reached[i] = True
+            if next_goal:
+                continue  # lifelong: it stays live; World gives it its next goal
             live[i] = False
             if remove_on_goal:
                 robot_grid[positions[i, 0], positions[i, 1]] = -1
@@ -382,6 +429,9 @@ _STACKED = (
     "on_grid",
     "reached",
     "steps",
+    "goal_issued",
+    "goal_lb",
+    "goals_reached",
 )
 #: The config fields the step rules read (``StackedWorlds`` steps worlds that agree on them).
 _STEP_RULES = ("moving_model", "on_goal", "collision")
@@ -412,6 +462,7 @@ class StackedWorlds:
         self.config = config
         self.random_walk = config.moving_model == "random_walk"
         self.remove_on_goal = config.on_goal == "remove"
+        self.next_goal = config.on_goal == "next"
         self.terminate_on_collision = config.collision == "terminate"
         self.num_worlds, self.shape, self.num_robots = w, (h, wd), n
         self.worlds: list[World | None] = [None] * w
@@ -426,6 +477,9 @@ class StackedWorlds:
         self.on_grid = np.zeros((w, n), dtype=bool)
         self.reached = np.zeros((w, n), dtype=bool)
         self.steps = np.zeros((w, n), dtype=np.int64)
+        self.goal_issued = np.zeros((w, n), dtype=np.int64)
+        self.goal_lb = np.zeros((w, n), dtype=np.int64)
+        self.goals_reached = np.zeros((w, n), dtype=np.int64)
         self.moving_counts = np.zeros(w, dtype=np.int64)
         self._allocate_moving(0)
         # Per-step outcome, over every world (zero for worlds not stepped).
@@ -561,12 +615,16 @@ class StackedWorlds:
             self.draws,
             random_walk,
             self.remove_on_goal,
+            self.next_goal,
             self.terminate_on_collision,
             self.collision,
             self.moved,
             self.step_reached,
         )
         self.reached |= self.step_reached
+        # Arrival counts and next goals, world by world (as World.step does after its kernel).
+        for i in np.flatnonzero(self.step_reached.any(axis=1)).tolist():
+            self.worlds[i]._after_arrivals(self.step_reached[i])
 
 
 @numba.njit(cache=True, nogil=True)
@@ -589,6 +647,7 @@ def _step_worlds(
     draws,
     random_walk,
     remove_on_goal,
+    next_goal,
     terminate_on_collision,
     collision,
     moved,
@@ -615,6 +674,7 @@ def _step_worlds(
             draws[w, :m],
             random_walk,
             remove_on_goal,
+            next_goal,
             terminate_on_collision,
             collision[w],
             moved[w],

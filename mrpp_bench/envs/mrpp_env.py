@@ -259,6 +259,7 @@ class MultiRobotGridEnv(ParallelEnv):
         self.world: World | None = None
         self._relative = config.action_set == "relative"
         self._needs_relative = config.reward in ("paper", "paper_astar")
+        self._lifelong = config.on_goal == "next"
 
     # -- spaces -------------------------------------------------------------------------------
     def observation_space(self, agent: str) -> spaces.Box:
@@ -375,22 +376,33 @@ class MultiRobotGridEnv(ParallelEnv):
                 direction_to_relative(directions, headings_before) if self._needs_relative else None
             )
         prev_positions = world.positions.copy()
+        if self._lifelong:
+            # Arrivals are scored on the goal reached, its bound and the steps since its issue;
+            # the step replaces the goals of the robots that arrive.
+            goals, lengths = world.goals.copy(), world.goal_lb.copy()
+            issued = world.goal_issued.copy()
         outcome = world.step(directions)
         active = np.flatnonzero(outcome.active)
+        if self._lifelong:
+            steps = world.t - issued
+        else:
+            goals, lengths, steps = world.goals, world.scenario.optimal_lengths, world.steps
 
         collided = outcome.collision > 0
         reward = compute_rewards(
             self.config.reward,
             prev_positions,
             world.positions,
-            world.goals,
+            goals,
             np.maximum(relative_actions, 0) if relative_actions is not None else chosen,
             collided,
             outcome.reached,
-            world.steps,
-            world.scenario.optimal_lengths,
+            steps,
+            lengths,
         )
-        terminated = outcome.reached | (outcome.active & ~world.live)
+        # A lifelong robot's arrival does not end its episode.
+        arrived = outcome.reached if not self._lifelong else False
+        terminated = arrived | (outcome.active & ~world.live)
         truncated = np.zeros(n, dtype=bool)
         if world.t >= self.config.max_steps:
             truncated = outcome.active & ~terminated
@@ -436,9 +448,26 @@ class MultiRobotGridEnv(ParallelEnv):
         goals = world.goals.tolist()
         headings = world.headings.tolist()
         steps = world.steps.tolist()
-        optimal = world.scenario.optimal_lengths.tolist()
+        optimal = world.goal_lb.tolist()
         reached = world.reached.tolist()
         kinds = collision.tolist()
+        if self._lifelong:
+            done = world.goals_reached.tolist()
+            issued = world.goal_issued.tolist()
+            return {
+                names[i]: {
+                    "cell": tuple(positions[i]),
+                    "goal": tuple(goals[i]),
+                    "heading": headings[i],
+                    "steps": steps[i],
+                    "optimal_length": optimal[i],
+                    "collided": kinds[i],
+                    "reached": reached[i],
+                    "goals_reached": done[i],
+                    "goal_issued": issued[i],
+                }
+                for i in robots.tolist()
+            }
         return {
             names[i]: {
                 "cell": tuple(positions[i]),
@@ -474,7 +503,7 @@ class MultiRobotGridEnv(ParallelEnv):
         world = self.world
         chars = np.where(world.obstacles, "#", ".").astype("<U1")
         live = world.live
-        waiting = ~world.reached
+        waiting = ~world.reached | self._lifelong  # a lifelong robot always has a goal
         chars[world.goals[waiting, 0], world.goals[waiting, 1]] = "G"
         if len(world.moving_positions):
             chars[world.moving_positions[:, 0], world.moving_positions[:, 1]] = "o"
@@ -484,6 +513,7 @@ class MultiRobotGridEnv(ParallelEnv):
         header = (
             f"step {world.t}/{self.config.max_steps}  live {int(live.sum())}/{world.num_robots}"
             f"  reached {int(world.reached.sum())}"
+            + (f"  goals {int(world.goals_reached.sum())}" if self._lifelong else "")
         )
         rows = "\n".join("".join(row) for row in chars)
         return f"{header}\n{rows}\n{LEGEND}\n"
@@ -494,7 +524,8 @@ class MultiRobotGridEnv(ParallelEnv):
         image[world.obstacles] = (60, 60, 60)
         # Each waiting robot's goal in its (lighter) colour; a shared goal takes the colour of
         # the lowest-indexed robot still heading there (drawn last).
-        for i in np.flatnonzero(~world.reached)[::-1].tolist():
+        waiting = ~world.reached | self._lifelong
+        for i in np.flatnonzero(waiting)[::-1].tolist():
             image[world.goals[i, 0], world.goals[i, 1]] = GOAL_PALETTE[i % len(GOAL_PALETTE)]
         if len(world.moving_positions):
             image[world.moving_positions[:, 0], world.moving_positions[:, 1]] = (255, 127, 14)

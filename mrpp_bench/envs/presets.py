@@ -227,6 +227,65 @@ def hard_presets() -> tuple[Preset, ...]:
     return tuple(presets)
 
 
+#: The lifelong families (mrpp-bench 0.5, ``on_goal="next"``): a robot on its goal gets its
+#: next one at once, the episode runs ``max_steps`` steps and throughput is what counts.
+LIFELONG_FAMILIES = (
+    HardFamily(
+        "Warehouse",
+        "15x7 shelf blocks of 2x8, aisles 1 wide; goals in the 6-wide side bands (stations)",
+        _hard_base(
+            (64, 64),
+            256,
+            map_kind="warehouse",
+            shelf_length=8,
+            shelf_depth=2,
+            aisle_width=1,
+            band_width=6,
+        ),
+        (32, 128, 256),
+    ),
+    HardFamily(
+        "Random",
+        "density 0.2, goals anywhere in the robot's component",
+        _hard_base((32, 32), 256, map_kind="density", density=0.2),
+        (16, 64, 128),
+    ),
+    HardFamily(
+        "Rooms",
+        "4x4 rooms of 7x7, one door 1 wide in each shared wall (808 free cells)",
+        _hard_base((33, 33), 256, map_kind="rooms", room_size=7, door_width=1),
+        (16, 64, 128),
+    ),
+)
+
+
+def lifelong_presets() -> tuple[Preset, ...]:
+    """``mrpp/Lifelong{Family}[Moving]-{H}x{W}-{N}r-v0`` for every lifelong family and count."""
+    presets = []
+    for family in LIFELONG_FAMILIES:
+        base = family.config.replace(on_goal="next")
+        size = f"{base.height}x{base.width}"
+        moving = base.width // 8
+        for infix, changes, what in (
+            ("", {}, "no moving obstacles"),
+            (
+                "Moving",
+                {"num_moving": moving, "moving_model": "random_walk"},
+                f"plus {moving} random-walk moving obstacles",
+            ),
+        ):
+            for robots in family.robots:
+                presets.append(
+                    Preset(
+                        f"mrpp/Lifelong{family.name}{infix}-{size}-{robots}r-v0",
+                        f"lifelong {size} {family.what}, {robots} robots, {base.max_steps} "
+                        f"steps; {what}",
+                        base.replace(num_robots=robots, **changes),
+                    )
+                )
+    return tuple(presets)
+
+
 MOVINGAI_PRESET = Preset(
     "mrpp/MovingAI-v0",
     "a MovingAI .map file (map_path=, optional scen_path=), 4 robots, random goals, local view",
@@ -240,5 +299,6 @@ ALL_PRESETS: tuple[Preset, ...] = (
     *PAPER_PRESETS,
     *family_presets(),
     *hard_presets(),
+    *lifelong_presets(),
     MOVINGAI_PRESET,
 )

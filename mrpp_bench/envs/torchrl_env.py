@@ -126,6 +126,7 @@ class BatchedGridEnv(EnvBase):
         self._reward_kind = config.reward
         self._relative = config.action_set == "relative"
         self._needs_relative = config.reward in ("paper", "paper_astar")
+        self._lifelong = config.on_goal == "next"
         self._names = list(first.possible_agents)
         # The builder every world's env makes for itself (the same observations).
         self._observer = ObservationBuilder(
@@ -299,6 +300,11 @@ class BatchedGridEnv(EnvBase):
         active = acting.copy()  # robots live at the start of the step
         stepping = active.any(axis=1)  # a world whose episode is over is not stepped
         prev_positions[...] = stack.positions
+        if self._lifelong:
+            # As MultiRobotGridEnv.step: arrivals are scored on the goal reached (the step
+            # replaces it), its bound and the steps since its issue.
+            goals, lengths = stack.goals.copy(), stack.goal_lb.copy()
+            issued = stack.goal_issued.copy()
         stack.step(directions, stepping)
         positions, steps = stack.positions, stack.steps
         reached, collision = stack.step_reached, stack.collision
@@ -310,7 +316,7 @@ class BatchedGridEnv(EnvBase):
         self._observer.build_stacked(stack, active, obs)
 
         # The end of MultiRobotGridEnv.step, over all worlds at once.
-        terminated = reached | (active & ~live)
+        terminated = (active & ~live) if self._lifelong else reached | (active & ~live)
         truncated = np.zeros_like(terminated)
         for i in out_of_time:
             truncated[i] = active[i] & ~terminated[i]
@@ -323,19 +329,24 @@ class BatchedGridEnv(EnvBase):
             obs[stale] = 0
             self._obs_filled &= active
         collided = collision > 0
+        if self._lifelong:
+            clock = np.array([0 if w is None else w.t for w in stack.worlds], dtype=np.int64)
+            steps = clock[:, None] - issued
+        else:
+            goals, lengths = stack.goals, self._optimal
 
         reward = compute_rewards(
             self._reward_kind,
             prev_positions.reshape(-1, 2),
             positions.reshape(-1, 2),
-            stack.goals.reshape(-1, 2),
+            goals.reshape(-1, 2),
             np.maximum(relative_actions, 0).reshape(-1)
             if relative_actions is not None
             else chosen.reshape(-1),
             collided.reshape(-1),
             reached.reshape(-1),
             steps.reshape(-1),
-            self._optimal.reshape(-1),
+            lengths.reshape(-1),
         ).reshape(active.shape)
         reward = np.where(active, reward, 0.0).astype(np.float32)
 

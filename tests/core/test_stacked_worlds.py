@@ -23,6 +23,10 @@ STATE = (
     "steps",
     "robot_grid",
     "moving_grid",
+    "goals",
+    "goal_issued",
+    "goal_lb",
+    "goals_reached",
 )
 
 
@@ -40,7 +44,7 @@ def make_worlds(config: EnvConfig, seed: int, count: int) -> list[World]:
 @given(
     seed=st.integers(0, 2**31),
     moving_model=st.sampled_from(["bounce", "random_walk"]),
-    on_goal=st.sampled_from(["remove", "stay"]),
+    on_goal=st.sampled_from(["remove", "stay", "next"]),
     collision=st.sampled_from(["continue", "terminate"]),
     view=st.sampled_from(["global", "local"]),
 )

@@ -99,6 +99,13 @@ EQUIVALENCE_CASES = [
         },
         120,
     ),
+    # Lifelong: arrivals give new goals (their own streams) and score on the goal reached,
+    # with the study's reward scaled by the steps since the goal's issue.
+    (
+        "mrpp/Moving-16x16-4r-v0",
+        {"height": 6, "width": 7, "on_goal": "next", "reward": "paper_astar", "max_steps": 24},
+        96,
+    ),
 ]
 
 
@@ -117,7 +124,7 @@ def test_transitions_identical_to_pettingzoo_wrapper(env_id, overrides, steps):
     assert_same_state(td_b, td_a, [*obs_keys, *flag_keys], "reset")
 
     generator = torch.Generator().manual_seed(0)
-    arrival_among_live = truncation = world_resets = quirk = 0
+    arrival_among_live = truncation = world_resets = quirk = lifelong_arrivals = 0
     for t in range(steps):
         actions = torch.randint(0, 5, (num_worlds, n), generator=generator)
         td_b.set((GROUP, "action"), actions)
@@ -142,15 +149,21 @@ def test_transitions_identical_to_pettingzoo_wrapper(env_id, overrides, steps):
         # A robot arrived on the last step while another was truncated: root done only.
         root = [out_b["next", k][:, 0] for k in FLAGS]
         quirk += int((root[0] & ~root[1] & ~root[2]).sum())
+        # A shaped step earns at most 0.3; more is an arrival (lifelong: no robot finishes).
+        lifelong_arrivals += int((out_b["next", GROUP, "reward"][..., 0] > 0.3).sum())
         # Padding: robots done before the step.
         padded = ~acting
         assert not out_b["next", GROUP, "reward"][padded].any()
         assert not out_b["next", GROUP, "observation"][padded].any()
         assert done[padded].all() and term[padded].all() and trunc[padded].all()
 
-    assert arrival_among_live > 0, "no robot finished while another was live"
     assert truncation > 0, "no robot was truncated"
     assert world_resets > num_worlds, "too few world resets"
+    if overrides.get("on_goal") == "next":
+        assert lifelong_arrivals > 5, "too few lifelong arrivals"
+        assert arrival_among_live == 0, "a lifelong robot finished on arrival"
+        return
+    assert arrival_among_live > 0, "no robot finished while another was live"
     if overrides.get("collision") != "terminate":  # there, few robots live to the time limit
         assert quirk > 0, "no episode ended with an arrival and a truncation at once"
 

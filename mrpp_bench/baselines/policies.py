@@ -697,8 +697,8 @@ POLICIES: dict[str, type] = {
 
 def make_policy(name: str, **kwargs: Any) -> Policy:
     """A planner or solver policy by name: ``astar``, ``dstar_lite``, ``prioritized``,
-    ``windowed``, ``random``, or a MAPF solver of ``mrpp_bench.baselines.mapf`` (``lacam``, ``pibt``, ``cbs``,
-    ``lns``, ``pymapf_lacam``, ``pymapf_pibt``)."""
+    ``windowed``, ``random``, or a MAPF solver of ``mrpp_bench.baselines.mapf`` (``lacam``,
+    ``pibt``, ``cbs``, ``lns``, ``pymapf_lacam``, ``pymapf_pibt``)."""
     if name not in POLICIES:
         raise ValueError(f"unknown method {name!r}; choose one of {sorted(POLICIES)}")
     return POLICIES[name](**kwargs)

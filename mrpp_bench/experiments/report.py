@@ -66,6 +66,10 @@ REPORT_COLUMNS = [
     "solver_solved",
     "solver_ms",
     "solver_planned_soc",
+    "throughput",
+    "goals_per_robot",
+    "service_time",
+    "service_lb",
 ]
 #: The label of the optimal solver whose plans give ``soc_over_optimal``.
 OPTIMAL_METHOD = "cbs"
@@ -240,8 +244,21 @@ def method_table(
             ),
             "plan_found": Estimate.of(_column(episodes, "solver_solved")[e]),
             "solver_ms": Estimate.of(_column(episodes, "solver_ms")[e]),
+            # Lifelong (on_goal="next") episodes; NaN for the others.
+            "throughput": Estimate.of(_column(episodes, "throughput")[e]),
+            "goals_per_robot": Estimate.of(_column(episodes, "goals_per_robot")[e]),
+            "service_time": Estimate.of(_column(episodes, "service_time")[e]),
+            "service_lb": Estimate.of(_column(episodes, "service_lb")[e]),
+            "service_over_lb": Estimate.of(
+                _column(episodes, "service_time")[e] / _column(episodes, "service_lb")[e]
+            ),
         }
     return table
+
+
+def is_lifelong(table: dict[str, dict[str, Any]]) -> bool:
+    """Whether a ``method_table`` is of a lifelong env (its episodes have a throughput)."""
+    return any(t["throughput"].n > 0 for t in table.values())
 
 
 def _column(episodes: dict[str, np.ndarray], name: str) -> np.ndarray:
@@ -338,10 +355,18 @@ def write_report(out: str | Path) -> Path:
         summary = write_summary(out, tables)
         families = scaling_groups(list(tables))
         if families:
-            lines += ["", "## Scaling: success and sum of costs against robot count", ""]
+            lines += ["", "## Scaling against robot count", ""]
             lines += family_tables(summary, families)
-            figures += [_scaling_figure(out, summary, families)]
-        if len(manifest["envs"]) <= 12:  # one bar group per env: unreadable beyond
+            lifelong = {f: ids for f, ids in families.items() if is_lifelong(tables[ids[0][1]])}
+            one_shot = {f: ids for f, ids in families.items() if f not in lifelong}
+            if one_shot:
+                figures += [_scaling_figure(out, summary, one_shot)]
+            if lifelong:
+                # The congestion curve: where adding robots stops adding throughput.
+                figures += [_scaling_figure(out, summary, lifelong, LIFELONG_PANELS, "throughput")]
+        one_shot_envs = [t for t in tables.values() if not is_lifelong(t)]
+        # One bar group per env: unreadable beyond 12; lifelong robots are never home.
+        if one_shot_envs and len(manifest["envs"]) <= 12:
             figures += [_success_figure(out, manifest, rows, episodes)]
         lines += ["", "## Figures", ""]
         lines += [f"![{p.stem}]({p.relative_to(out).as_posix()})" for p in figures]
@@ -363,6 +388,10 @@ SUMMARY_FIELDS = (
     ("collisions_robot", "collisions_robot"),
     ("plan_found", "plan_found"),
     ("solver_ms", "solver_ms"),
+    ("throughput", "throughput"),
+    ("goals_per_robot", "goals_per_robot"),
+    ("service_time", "service_time"),
+    ("service_over_lb", "service_over_lb"),
 )
 
 
@@ -400,11 +429,17 @@ def scaling_groups(env_ids: list[str]) -> dict[str, list[tuple[int, str]]]:
 
 
 def family_tables(summary: pa.Table, families: dict[str, list[tuple[int, str]]]) -> list[str]:
-    """A markdown table per family: success (CSR) and SoC / LB per method and robot count."""
+    """A markdown table per family: success (CSR) and SoC / LB per method and robot count
+    (lifelong families: throughput and service time over its lower bound)."""
     data = summary.to_pylist()
     lines: list[str] = []
     for family, ids in families.items():
         methods = list(dict.fromkeys(r["method"] for r in data if r["env_id"] == ids[0][1]))
+        lifelong = any(
+            r.get("throughput") == r.get("throughput") and r.get("throughput") is not None
+            for r in data
+            if r["env_id"] == ids[0][1]
+        )
         header = ["method", *[f"{n} robots" for n, _ in ids]]
         body = []
         for method in methods:
@@ -415,18 +450,35 @@ def family_tables(summary: pa.Table, families: dict[str, list[tuple[int, str]]])
                 )
                 if row is None:
                     cells.append("-")
+                elif lifelong:
+                    tp, ratio = row["throughput"], row["service_over_lb"]
+                    cells.append(f"{tp:.2f} / {ratio:.2f}" if tp == tp else "-")
                 else:
                     soc = row["soc_over_lb"]
                     cells.append(f"{100 * row['success']:.0f}% / {soc:.2f}" if soc == soc else "-")
             body.append([f"`{method}`", *cells])
-        lines += [f"**{family}** (success / SoC over LB)", "", *_md_table(header, body), ""]
+        what = "throughput / service time over LB" if lifelong else "success / SoC over LB"
+        lines += [f"**{family}** ({what})", "", *_md_table(header, body), ""]
     return lines
 
 
+#: The two rows of panels of a scaling figure: (summary column, scale, axis label).
+SCALING_PANELS = (("success", 100.0, "success (CSR, %)"), ("soc_over_lb", 1.0, "SoC / lower bound"))
+LIFELONG_PANELS = (
+    ("throughput", 1.0, "throughput (goals / step)"),
+    ("service_over_lb", 1.0, "service time / lower bound"),
+)
+
+
 def _scaling_figure(
-    out: Path, summary: pa.Table, families: dict[str, list[tuple[int, str]]]
+    out: Path,
+    summary: pa.Table,
+    families: dict[str, list[tuple[int, str]]],
+    panels: tuple[tuple[str, float, str], ...] = SCALING_PANELS,
+    name: str = "scaling",
 ) -> Path:
-    """Success and SoC / LB against robot count, a panel per family, a line per method."""
+    """Two metrics (``panels``) against robot count, a panel per family, a line per method:
+    ``figures/{name}.png``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -452,7 +504,7 @@ def _scaling_figure(
             if not points:
                 continue
             counts = [n for n, _ in points]
-            for ax, key, scale in ((top, "success", 100.0), (bottom, "soc_over_lb", 1.0)):
+            for ax, (key, scale, _) in zip((top, bottom), panels, strict=True):
                 ax.errorbar(
                     counts,
                     [scale * r[key] for _, r in points],
@@ -464,13 +516,14 @@ def _scaling_figure(
                     label=method,
                 )
         top.set_title(family, fontsize=9)
-        top.set_ylim(-5, 105)
+        if panels[0][0] == "success":
+            top.set_ylim(-5, 105)
         top.set_xticks([n for n, _ in ids])
         bottom.set_xticks([n for n, _ in ids])
         bottom.set_xlabel("robots", fontsize=8)
         if j % cols == 0:
-            top.set_ylabel("success (CSR, %)", fontsize=8)
-            bottom.set_ylabel("SoC / lower bound", fontsize=8)
+            top.set_ylabel(panels[0][2], fontsize=8)
+            bottom.set_ylabel(panels[1][2], fontsize=8)
     for j in range(len(families), blocks * cols):
         axes[2 * (j // cols), j % cols].axis("off")
         axes[2 * (j // cols) + 1, j % cols].axis("off")
@@ -482,7 +535,7 @@ def _scaling_figure(
                 labels.append(label)
     fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8)
     fig.tight_layout(rect=(0, 0.03, 1, 1))
-    path = out / "figures" / "scaling.png"
+    path = out / "figures" / f"{name}.png"
     save_figure(fig, path, None)
     return path
 
@@ -530,7 +583,42 @@ def _header(manifest: dict[str, Any], out: Path) -> list[str]:
     ]
 
 
+def _lifelong_section(table: dict[str, dict[str, Any]]) -> list[str]:
+    header = [
+        "method",
+        "episodes",
+        "throughput (goals / step)",
+        "goals per robot",
+        "service time",
+        "its lower bound",
+        "service / LB",
+        "wall / obstacle / robot collisions per episode",
+        "decision ms per robot-step",
+    ]
+    rows = [
+        [
+            f"`{method}`",
+            str(t["episodes"]),
+            t["throughput"].text(3),
+            t["goals_per_robot"].text(2),
+            t["service_time"].text(2),
+            t["service_lb"].text(2),
+            t["service_over_lb"].text(3),
+            " / ".join(t[f"collisions_{k}"].text(2) for k in ("wall", "obstacle", "robot")),
+            f"{t['decision_ms_per_step']:.3f}",
+        ]
+        for method, t in table.items()
+    ]
+    intro = (
+        "Lifelong (docs/rules.md#lifelong): goals reached per step; service time from a goal's "
+        "issue to its arrival, over the goals reached, beside the BFS distance at issue:"
+    )
+    return ["", intro, "", *_md_table(header, rows)]
+
+
 def _method_section(table: dict[str, dict[str, Any]]) -> list[str]:
+    if is_lifelong(table):
+        return _lifelong_section(table)
     header = [
         "method",
         "episodes",

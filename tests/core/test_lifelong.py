@@ -3,6 +3,8 @@ the throughput and service-time metrics."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -29,10 +31,10 @@ LIFELONG = EnvConfig(
 
 def goal_sequences(env: MultiRobotGridEnv, seed: int, choose) -> dict[str, list[tuple]]:
     """Each robot's goals in the order they were issued, over a seeded episode."""
-    obs, infos = env.reset(seed=seed)
+    _obs, infos = env.reset(seed=seed)
     seen = {agent: [info["goal"]] for agent, info in infos.items()}
     while env.agents:
-        obs, rewards, terms, truncs, infos = env.step(choose(env, infos))
+        _obs, _rewards, _terms, _truncs, infos = env.step(choose(env, infos))
         for agent, info in infos.items():
             if info["goal"] != seen[agent][-1]:
                 seen[agent].append(info["goal"])
@@ -84,7 +86,7 @@ def test_consecutive_goals_differ_and_lie_in_the_robots_component(seed, robots):
     for k, agent in enumerate(env.possible_agents):
         goals = sequences[agent]
         start = tuple(world.scenario.starts[k])
-        assert all(a != b for a, b in zip(goals, goals[1:], strict=False))
+        assert all(a != b for a, b in itertools.pairwise(goals))
         for goal in goals:
             assert not world.obstacles[goal]
             assert labels[goal] == labels[start]
@@ -92,11 +94,11 @@ def test_consecutive_goals_differ_and_lie_in_the_robots_component(seed, robots):
 
 def test_arrival_scores_and_gives_the_next_goal_without_ending_the_robot():
     env = MultiRobotGridEnv(LIFELONG.replace(map_kind="open", num_robots=3, max_steps=200))
-    obs, infos = env.reset(seed=4)
+    _obs, infos = env.reset(seed=4)
     arrivals = 0
     while env.agents:
         before = {agent: info["goal"] for agent, info in infos.items()}
-        obs, rewards, terms, truncs, infos = env.step(toward_goal(env, infos))
+        _obs, rewards, terms, truncs, infos = env.step(toward_goal(env, infos))
         for agent, info in infos.items():
             if info["cell"] == before[agent]:
                 arrivals += 1
@@ -125,14 +127,14 @@ def test_throughput_and_service_time_by_hand_on_a_two_cell_corridor():
         max_steps=6,
     )
     env = MultiRobotGridEnv(config)
-    obs, infos = env.reset(seed=0)
+    _obs, infos = env.reset(seed=0)
     start, goal = infos["robot_0"]["cell"], infos["robot_0"]["goal"]
     towards = 4 if goal[1] > start[1] else 3  # right or left
     away = 7 - towards
     trace = EpisodeTrace(infos)
     rewards_seen = []
     for action in (0, towards, 0, 0, away, towards):
-        obs, rewards, terms, truncs, infos = env.step({"robot_0": action})
+        _obs, rewards, terms, truncs, infos = env.step({"robot_0": action})
         trace.record(infos, rewards)
         rewards_seen.append(rewards["robot_0"])
     assert rewards_seen == [0.0, 1.0, 0.0, 0.0, 1.0, 1.0]
@@ -146,11 +148,11 @@ def test_throughput_and_service_time_by_hand_on_a_two_cell_corridor():
 
 def test_service_lower_bound_is_the_distance_from_the_cell_at_issue():
     env = MultiRobotGridEnv(LIFELONG.replace(map_kind="open", num_robots=2, max_steps=150))
-    obs, infos = env.reset(seed=7)
+    _obs, infos = env.reset(seed=7)
     world = env.world
     checked = 0
     while env.agents:
-        obs, rewards, terms, truncs, infos = env.step(toward_goal(env, infos))
+        _obs, _rewards, _terms, _truncs, infos = env.step(toward_goal(env, infos))
         for k, agent in enumerate(env.possible_agents):
             info = infos[agent]
             if info["goal_issued"] == world.t and world.t > 0:
@@ -168,9 +170,9 @@ def test_lifelong_needs_random_goals():
 
 def test_other_rules_do_not_count_a_second_arrival():
     env = MultiRobotGridEnv(LIFELONG.replace(map_kind="open", on_goal="stay"))
-    obs, infos = env.reset(seed=1)
+    _obs, infos = env.reset(seed=1)
     assert "goals_reached" not in infos["robot_0"]
     while env.agents:
-        obs, rewards, terms, truncs, infos = env.step(toward_goal(env, infos))
+        _obs, _rewards, _terms, _truncs, infos = env.step(toward_goal(env, infos))
     assert env.world.goals_reached.max() <= 1
     assert np.array_equal(env.world.goals, env.world.scenario.goals)

@@ -53,6 +53,8 @@ EPISODE_COLUMNS = [
     "solver_solved",
     "solver_ms",
 ]
+#: Episode columns of lifelong ids (``on_goal="next"``), printed where they are filled.
+LIFELONG_COLUMNS = ["throughput", "goals_per_robot", "service_time", "service_lb"]
 #: The subcommands and their one-line help, in the order ``--help`` lists them.
 COMMANDS = {
     "envs": "list the registered environment ids",
@@ -335,6 +337,13 @@ def _cmd_record(args: argparse.Namespace) -> int:
     write_recording(out, env_id, args.seed, obstacles, traces)
     for method, result in results.items():
         e = result.episode
+        if e.throughput is not None:  # lifelong: success and makespan say little
+            print(
+                f"{method:<12} throughput {e.throughput:.3f}  goals per robot "
+                f"{e.goals_per_robot:.2f}  service time {e.service_time:.2f} (bound "
+                f"{e.service_lb:.2f})  search_range {e.search_range}"
+            )
+            continue
         print(
             f"{method:<12} success {e.success}  search_range {e.search_range}  "
             f"makespan {e.makespan}  sum_of_costs {e.sum_of_costs}"
@@ -401,7 +410,9 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         f"config {config_hash}"
     )
     print(f"{'metric':<24}{'n':>6}{'mean':>12}{'95% ±':>10}")
-    for row in summarize(table, ROBOT_COLUMNS, EPISODE_COLUMNS):
+    lifelong = "throughput" in table.column_names and table["throughput"].null_count < len(table)
+    columns = EPISODE_COLUMNS + (LIFELONG_COLUMNS if lifelong else [])
+    for row in summarize(table, ROBOT_COLUMNS, columns):
         print(f"{row.name:<24}{row.n:>6}{row.mean:>12.3f}{row.half_width:>10.3f}")
     if path is not None:
         print(f"wrote {table.num_rows} robot rows to {path}")

@@ -99,3 +99,32 @@ def move_to_action(
     if direction == _TURN_RIGHT[h]:
         return 2
     return 3
+
+
+#: ``_STEP_DIRECTION[dr + 1, dc + 1]``: the direction code of a unit move (-1: no move).
+_STEP_DIRECTION = np.array([[-1, 0, -1], [2, -1, 3], [-1, 1, -1]], dtype=np.int64)
+#: ``_RELATIVE[heading, direction]``: the relative action that moves in ``direction``.
+_RELATIVE = np.array(
+    [
+        [
+            0 if d == h else 1 if d == _TURN_LEFT[h] else 2 if d == _TURN_RIGHT[h] else 3
+            for d in range(4)
+        ]
+        for h in range(4)
+    ],
+    dtype=np.int64,
+)
+
+
+def moves_to_actions(
+    cells: np.ndarray, targets: np.ndarray, headings: np.ndarray, action_set: str
+) -> np.ndarray:
+    """``move_to_action`` for many robots at once: ``(n, 2)`` cells and neighbouring (or equal)
+    targets, ``(n,)`` headings; returns ``int64 (n,)`` actions."""
+    delta = np.asarray(targets, dtype=np.int64) - np.asarray(cells, dtype=np.int64)
+    direction = _STEP_DIRECTION[delta[:, 0] + 1, delta[:, 1] + 1]
+    stay = direction < 0
+    if action_set == "absolute":
+        return np.where(stay, 0, direction + 1)
+    relative = _RELATIVE[np.asarray(headings, dtype=np.int64), np.maximum(direction, 0)]
+    return np.where(stay, 4, relative)

@@ -28,15 +28,17 @@ methods that apply): a plan made once cannot see them.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from typing import Any
 
 import numpy as np
 
-from mrpp_bench.baselines.base import Policy, move_to_action
+from mrpp_bench.baselines.base import Policy, move_to_action, moves_to_actions
 from mrpp_bench.baselines.lacam import MAPFPlan, lacam
 from mrpp_bench.baselines.pibt import (
+    distance_rows,
     distance_tables,
     initial_priorities,
     neighbour_table,
@@ -64,6 +66,13 @@ def _seconds(name: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not value >= 0:
         raise ValueError(f"{name} must be a number of seconds >= 0, got {value!r}")
     return float(value)
+
+
+def _cells(infos: dict[str, dict], agents: list[str], key: str) -> np.ndarray:
+    """``int64 (n, 2)``: the ``(row, col)`` of ``infos[agent][key]`` for each agent (one flat
+    pass: ``np.array`` of a list of tuples costs several times more with hundreds of robots)."""
+    flat = itertools.chain.from_iterable(infos[a][key] for a in agents)
+    return np.fromiter(flat, dtype=np.int64, count=2 * len(agents)).reshape(-1, 2)
 
 
 class _MAPFPolicy(Policy):
@@ -152,7 +161,7 @@ class _OneShotPolicy(_MAPFPolicy):
                 if agent not in agents:
                     obstacles[tuple(info["cell"])] = True
         starts = np.array([infos[a]["cell"] for a in agents], dtype=np.int64).reshape(-1, 2)
-        goals = np.array([infos[a]["goal"] for a in agents], dtype=np.int64).reshape(-1, 2)
+        goals = _cells(infos, agents, "goal")
         begin = time.perf_counter()
         paths, nodes, soc = self._search(obstacles, starts, goals)
         self._runtime += time.perf_counter() - begin
@@ -320,16 +329,16 @@ class PIBTPolicy(_MAPFPolicy):
         self._occ_nxt = np.full(height * width, -1, dtype=np.int64)
         self._runtime += time.perf_counter() - begin
 
-    def _follow_new_goals(self, agents: list[str], infos: dict[str, dict]) -> None:
+    def _follow_new_goals(self, agents: list[str], rows: np.ndarray, infos: dict[str, dict]):
         """Robots given a new goal (``on_goal="next"``) get its distance table."""
-        width = self._width
-        for agent in agents:
-            k = self._index[agent]
-            r, c = infos[agent]["goal"]
-            if r * width + c != self._goal_flat[k]:
-                self._goals[k] = (r, c)
-                self._goal_flat[k] = r * width + c
-                self._dist[k] = distance_tables(self._static, self._goals[k : k + 1])[0]
+        goals = _cells(infos, agents, "goal")
+        flat = goals[:, 0] * self._width + goals[:, 1]
+        changed = flat != self._goal_flat[rows]
+        if changed.any():
+            k = rows[changed]
+            self._goals[k] = goals[changed]
+            self._goal_flat[k] = flat[changed]
+            distance_rows(self._nbr, flat[changed], k, self._dist)
 
     def _tables(self, obstacles: np.ndarray) -> None:
         self._nbr = neighbour_table(obstacles)
@@ -348,12 +357,11 @@ class PIBTPolicy(_MAPFPolicy):
                     walls[tuple(infos[agent]["cell"])] = True
                 self._tables(walls)
         width = self._width
-        if self._lifelong:
-            self._follow_new_goals(agents, infos)
         rows = np.array([self._index[a] for a in agents], dtype=np.int64)
-        now = np.array(
-            [infos[a]["cell"][0] * width + infos[a]["cell"][1] for a in agents], dtype=np.int64
-        )
+        if self._lifelong:
+            self._follow_new_goals(agents, rows, infos)
+        cells = _cells(infos, agents, "cell")
+        now = cells[:, 0] * width + cells[:, 1]
         blocked = self._blocked_static.copy()
         moving = np.argwhere(self._env.state()[1] > 0)
         if len(moving):
@@ -382,9 +390,14 @@ class PIBTPolicy(_MAPFPolicy):
         at_goal[rows] = nxt == self._goal_flat[rows]
         self._prio[rows] = update_priorities(self._prio[rows], at_goal[rows])
         self._nodes += 1
-        targets = {a: divmod(int(v), width) for a, v in zip(agents, nxt.tolist(), strict=True)}
+        targets = np.stack(np.divmod(nxt, width), axis=1)
+        if self._action_set == "relative":
+            headings = np.array([infos[a]["heading"] for a in agents], dtype=np.int64)
+        else:
+            headings = np.zeros(len(agents), dtype=np.int64)
+        actions = moves_to_actions(cells, targets, headings, self._action_set)
         self._runtime += time.perf_counter() - begin
-        return self._actions(infos, targets)
+        return dict(zip(agents, actions.tolist(), strict=True))
 
     @property
     def solver_record(self) -> SolverRecord:

@@ -56,6 +56,32 @@ def distance_tables(obstacles: np.ndarray, goals: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True)
+def distance_rows(nbr: np.ndarray, goals: np.ndarray, rows: np.ndarray, dist: np.ndarray) -> None:
+    """Fill ``dist[rows[k]]`` with the BFS distance of every cell to the flat cell ``goals[k]``
+    over the neighbour table (``H*W + 1`` where it cannot be reached), as ``distance_tables``
+    does; compiled for online use, where robots get new goals every step (lifelong)."""
+    cells = nbr.shape[0]
+    unreachable = cells + 1
+    queue = np.empty(cells, dtype=np.int64)
+    for k in range(goals.shape[0]):
+        row = dist[rows[k]]
+        row[:] = unreachable
+        row[goals[k]] = 0
+        queue[0] = goals[k]
+        head, tail = 0, 1
+        while head < tail:
+            u = queue[head]
+            head += 1
+            d = row[u] + 1
+            for a in range(4):
+                v = nbr[u, a]
+                if v >= 0 and row[v] == unreachable:
+                    row[v] = d
+                    queue[tail] = v
+                    tail += 1
+
+
+@numba.njit(cache=True, nogil=True)
 def _decide(i, now, nxt, occ_now, occ_nxt, rows, dist, nbr, blocked, tie):
     """PIBT's recursive step for robot ``i``; True if it got a cell other robots allow."""
     here = now[i]

@@ -491,6 +491,7 @@ class PrioritizedPolicy(_PlannerBase):
         self._remove = config.on_goal == "remove"
         # Robots that stay on their goals hold them for good; lifelong ones move on.
         self._stays = config.on_goal == "stay"
+        self._lifelong = config.on_goal == "next"
         self._horizon = config.max_steps
         self._goal_of = {agent: infos[agent]["goal"] for agent in infos}
         self._plan(infos, list(infos), state)
@@ -601,6 +602,9 @@ class PrioritizedPolicy(_PlannerBase):
         new_goal = [a for a in agents if infos[a]["goal"] != self._goal_of[a]]
         for agent in new_goal:
             self._goal_of[agent] = infos[agent]["goal"]
+        if self._lifelong:
+            # A lifelong robot whose last plan failed tries again (the traffic moves on).
+            new_goal += [a for a in agents if not self._paths[a] and a not in new_goal]
         due = self.period is not None and self._t >= self.period
         state = self._env.state()
         if off_schedule or due:

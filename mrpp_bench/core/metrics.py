@@ -44,6 +44,8 @@ class RobotTrace:
     #: Lifelong: the current goal's issue step and lower bound.
     goal_issued: int = 0
     goal_lb: int = 0
+    #: Lifelong: the robot's goal at every step (step 0 first), for recordings.
+    goal_cells: list[Cell] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -96,6 +98,7 @@ class EpisodeTrace:
                 optimal_length=int(info["optimal_length"]),
                 cells=[cell],
                 goal_lb=int(info["optimal_length"]),
+                goal_cells=[tuple(info["goal"])] if self.lifelong else [],
             )
 
     def record_decision(
@@ -131,6 +134,8 @@ class EpisodeTrace:
             robot.cells.append(tuple(info["cell"]))
             robot.steps = int(info["steps"])
             robot.reached = bool(info["reached"])
+            if self.lifelong:
+                robot.goal_cells.append(tuple(info["goal"]))
             if self.lifelong and int(info["goals_reached"]) > robot.goals_reached:
                 # It reached the goal it had (issued at goal_issued, bound goal_lb).
                 robot.services.append((self.length - robot.goal_issued, robot.goal_lb))
@@ -207,10 +212,10 @@ class EpisodeMetrics:
     solver_ms: float | None = None
     solver_nodes: int = 0
     solver_planned_soc: float | None = None
-    throughput: float = math.nan
-    goals_per_robot: float = math.nan
-    service_time: float = math.nan
-    service_lb: float = math.nan
+    throughput: float | None = None
+    goals_per_robot: float | None = None
+    service_time: float | None = None
+    service_lb: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -277,7 +282,8 @@ def episode_metrics(trace: EpisodeTrace) -> EpisodeMetrics:
     all robots together), ``goals_per_robot``, and over the goals reached, ``service_time``
     (mean steps from a goal's issue to its arrival) and ``service_lb`` (the mean of their lower
     bounds, the BFS distance from the robot's cell at issue). Goals still open at the end are
-    not in the service means. These are NaN for other episodes.
+    not in the service means (NaN if no goal was reached). These are None (null in results
+    files) for other episodes.
     """
     robots = list(trace.robots.values())
     rows = robot_metrics(trace)

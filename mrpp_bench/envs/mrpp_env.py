@@ -115,12 +115,17 @@ class MultiRobotGridEnv(ParallelEnv):
         else -0.2; then +0.1 forward, -0.1 turn, -0.2 back or wait (absolute moves are read
         relative to the heading); then -10 on a collision, else +100 on arrival.
         ``paper_astar``: the same with arrival worth ``100 * min(1, L*/T)`` (L* the robot's A*
-        length from its start, T its steps). ``sparse``: +1 on arrival, else 0.
+        length from its start, T its steps). ``sparse``: +1 on arrival, else 0. Lifelong
+        (``on_goal="next"``): every arrival scores; ``paper_astar`` takes L as the goal's lower
+        bound and T as the steps since its issue.
 
     Episode end:
         A robot is terminated when it reaches its goal (``on_goal="remove"`` takes it off the
         grid, ``"stay"`` leaves it as an obstacle) or, with ``collision="terminate"``, when it
-        collides. All live robots are truncated after ``max_steps`` steps. Robots finish at
+        collides. With ``on_goal="next"`` (lifelong) an arrival ends nothing: the robot gets its
+        next goal at once (from its own stream, seeded by the reset seed and never by the
+        actions: ``docs/rules.md#lifelong``) and every robot runs until truncation. All live
+        robots are truncated after ``max_steps`` steps. Robots finish at
         different times. Once ``agents`` is empty, ``step()`` returns five empty dicts (as
         PettingZoo's own wrappers do) until the next ``reset()``; ``step()`` before any
         ``reset()`` raises ``RuntimeError``. A robot whose start is its goal (only a ``.scen``
@@ -176,6 +181,10 @@ class MultiRobotGridEnv(ParallelEnv):
     ``mrpp/Dense-32x32-{N}r-v0``             density 0.3, largest component only        32-160
     ``mrpp/{Family}Moving-...``              a hard id plus W/8 moving obstacles        as it
     ``mrpp/{Family}MAPF-...``                a hard id with ``on_goal="stay"``          as it
+    ``mrpp/LifelongWarehouse-64x64-{N}r-v0``  lifelong (``on_goal="next"``), goals in bands  32-256
+    ``mrpp/LifelongRandom-32x32-{N}r-v0``     lifelong, density 0.2                       16-128
+    ``mrpp/LifelongRooms-33x33-{N}r-v0``      lifelong, 4x4 rooms of 7x7                  16-128
+    ``mrpp/Lifelong{Family}Moving-...``       a lifelong id plus W/8 moving obstacles      as it
     ``mrpp/MovingAI-v0``                     a MovingAI ``.map`` (``map_path=``)        4
     ======================================  =========================================  ========
 
@@ -184,6 +193,8 @@ class MultiRobotGridEnv(ParallelEnv):
     2 left, 3 right; names in ``HEADING_NAMES``), ``steps``, ``optimal_length`` (L*),
     ``collided`` (int code: 0 none, 1 wall, 2 obstacle, 3 robot; names in ``COLLISION_KINDS``,
     constants ``NO_COLLISION``, ``WALL``, ``OBSTACLE``, ``ROBOT``) and ``reached`` (bool).
+    Lifelong envs add ``goals_reached`` (arrivals so far) and ``goal_issued`` (the step the
+    current goal was issued); their ``optimal_length`` is the current goal's lower bound.
 
     Version history:
         v0: first release (mrpp-bench 0.1). The rules are unchanged since, so the ids stay
@@ -206,6 +217,10 @@ class MultiRobotGridEnv(ParallelEnv):
         with their ``Moving`` and ``MAPF`` variants, all ``-v0``) and the ``maze``,
         ``warehouse`` and ``rooms`` map kinds; the earlier ids and their configs' hashes are
         unchanged.
+
+        mrpp-bench 0.5 adds ``on_goal="next"`` (lifelong) and the ``Lifelong*`` ids (``-v0``,
+        new); the rules of every earlier id are unchanged (``info`` of the other ids keeps its
+        keys; ``optimal_length`` there is still ``L*``).
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -354,13 +369,20 @@ class MultiRobotGridEnv(ParallelEnv):
                 self._check_agent(agent)
             return {}, {}, {}, {}, {}
         n = self.config.num_robots
-        chosen = np.full(n, -1, dtype=np.int64)
+        picked = [-1] * n
+        is_live = world.live.tolist()
+        index = self._agent_index
         for agent, action in actions.items():
-            idx = self._agent_index.get(agent)
+            idx = index.get(agent)
             if idx is None:
                 self._check_agent(agent)
-            if world.live[idx]:
-                chosen[idx] = self._check_action(agent, action)
+            if is_live[idx]:
+                # Plain ints in range are what most callers send: checked inline.
+                if type(action) is int and 0 <= action < NUM_ACTIONS:
+                    picked[idx] = action
+                else:
+                    picked[idx] = self._check_action(agent, action)
+        chosen = np.array(picked, dtype=np.int64)
         live = world.live
         if (chosen[live] < 0).any():
             missing = [self.possible_agents[i] for i in np.flatnonzero(live & (chosen < 0))]
@@ -408,11 +430,12 @@ class MultiRobotGridEnv(ParallelEnv):
             truncated = outcome.active & ~terminated
             world.live[:] = False
         names = self.possible_agents
-        self.agents = [names[i] for i in np.flatnonzero(world.live)]
-        obs = self._observations(active)
-        rewards = {names[i]: float(reward[i]) for i in active}
-        terms = {names[i]: bool(terminated[i]) for i in active}
-        truncs = {names[i]: bool(truncated[i]) for i in active}
+        self.agents = [names[i] for i in np.flatnonzero(world.live).tolist()]
+        acted = [names[i] for i in active.tolist()]
+        obs = dict(zip(acted, self._observer.build(world, active), strict=True))
+        rewards = dict(zip(acted, reward[active].tolist(), strict=True))
+        terms = dict(zip(acted, terminated[active].tolist(), strict=True))
+        truncs = dict(zip(acted, truncated[active].tolist(), strict=True))
         infos = self._infos(active, outcome.collision)
         return obs, rewards, terms, truncs, infos
 

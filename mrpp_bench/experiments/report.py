@@ -534,7 +534,7 @@ def _scaling_figure(
                 handles.append(handle)
                 labels.append(label)
     fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8)
-    fig.tight_layout(rect=(0, 0.03, 1, 1))
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
     path = out / "figures" / f"{name}.png"
     save_figure(fig, path, None)
     return path

@@ -3,7 +3,9 @@
 Layout of a recording (application id ``mrpp-bench``, recording id ``"{env_id}@seed={seed}"``):
 
 - ``/map`` (static): the static map as a ``SegmentationImage`` with an ``AnnotationContext``;
-- ``/goals`` (static): the goal cells;
+- ``/goals`` (static): the goal cells; on lifelong ids (``on_goal="next"``), where goals change
+  on arrival, ``/{method}/goals/robot_i`` instead: the robot's goal on the ``step`` timeline,
+  in its colour;
 - ``/{method}/robots/robot_i``: the robot's cell on the ``step`` timeline (label ``robot_i``);
 - ``/{method}/paths/robot_i``: one segment per step (shown accumulated up to the time cursor);
 - ``/{method}/obstacles``: the moving obstacles per step;
@@ -132,12 +134,13 @@ def _write(
     rec.log("/map", rr.AnnotationContext(_MAP_CLASSES), static=True)
     rec.log("/map", rr.SegmentationImage(np.asarray(obstacles, dtype=np.uint8)), static=True)
     first = next(iter(traces.values()))
-    goals = np.array([robot.goal for robot in first.robots.values()])
-    rec.log(
-        "/goals",
-        rr.Points2D(_xy(goals), radii=0.45, colors=[44, 160, 44], labels="goal"),
-        static=True,
-    )
+    if not first.lifelong:
+        goals = np.array([robot.goal for robot in first.robots.values()])
+        rec.log(
+            "/goals",
+            rr.Points2D(_xy(goals), radii=0.45, colors=[44, 160, 44], labels="goal"),
+            static=True,
+        )
     for method, trace in traces.items():
         _log_method(rec, method, trace, np.asarray(obstacles).shape)
     rec.flush()
@@ -169,6 +172,18 @@ def _log_method(
                 indexes=[rr.TimeColumn(TIMELINE, sequence=steps[1:])],
                 columns=rr.LineStrips2D.columns(
                     strips=list(segments), colors=np.tile(color, (len(segments), 1))
+                ),
+            )
+        if robot.goal_cells:  # lifelong: the goal moves on at each arrival
+            goals = np.array(robot.goal_cells, dtype=np.int64)
+            rec.send_columns(
+                f"{root}/goals/{agent}",
+                indexes=[rr.TimeColumn(TIMELINE, sequence=np.arange(len(goals)))],
+                columns=rr.Boxes2D.columns(
+                    centers=_xy(goals),
+                    half_sizes=np.full((len(goals), 2), 0.4),
+                    colors=np.tile(color, (len(goals), 1)),
+                    labels=[f"goal of {agent}"] * len(goals),
                 ),
             )
         if robot.rewards:

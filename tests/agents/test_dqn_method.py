@@ -76,3 +76,16 @@ def test_eval_and_record_with_a_checkpoint(trained, tmp_path, capsys):
 def test_a_missing_checkpoint_is_one_line(capsys):
     assert main(["eval", "--env", "mrpp/PaperStatic-v0", "--method", "dqn:nope.pt"]) == 2
     assert "checkpoint nope.pt does not exist" in capsys.readouterr().err
+
+
+def test_a_checkpoint_plays_a_lifelong_variant_of_its_env(trained):
+    config, out, _ = trained
+    env = make(config.env_id, **{**config.env, "on_goal": "next", "goal_mode": "random"})
+    policy = DQNPolicy.load(out / CHECKPOINT_FILE)
+    result = run_episode(env, policy, 3)
+    episode = result.episode
+    # Every robot acts until the time limit (a lifelong robot never leaves), and the
+    # lifelong columns are filled.
+    assert episode.length == env.config.max_steps
+    assert all(len(r.cells) == env.config.max_steps + 1 for r in result.trace.robots.values())
+    assert episode.throughput is not None and episode.goals_per_robot >= 0

@@ -110,6 +110,11 @@ def test_whole_episode_with_robots_finishing_at_different_times(env_id, movingai
     done = td["next", "agents", "done"][..., 0]  # [T, n]
     assert done[-1].all(), "the root is done when every robot is"
     assert not done[:-1].all(dim=1).any()
+    if raw.config.on_goal == "next":
+        # Lifelong: every robot runs to the time limit, arriving at goals on the way.
+        assert len(td) == max_steps and not done[:-1].any()
+        assert raw.world.goals_reached.sum() > 0
+        return
     # Some robot is done at a step where another one is still going.
     assert (done.any(dim=1) & ~done.all(dim=1)).any()
     finish = done.int().argmax(dim=0)

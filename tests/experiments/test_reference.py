@@ -125,7 +125,8 @@ def test_scaling_groups_gather_ids_that_differ_in_robot_count():
 def test_the_reference_experiment_covers_every_generated_id_with_what_applies():
     experiment = load_experiment(ROOT / "experiments/reference.toml")
     ids = {entry.id for entry in experiment.envs}
-    assert ids == set(mrpp_bench.registered_ids()) - {"mrpp/MovingAI-v0"}
+    lifelong = {i for i in mrpp_bench.registered_ids() if i.startswith("mrpp/Lifelong")}
+    assert ids == set(mrpp_bench.registered_ids()) - {"mrpp/MovingAI-v0"} - lifelong
     for k, entry in enumerate(experiment.envs):
         playing = [label for label, _, why in env_methods(experiment, k) if why is None]
         assert {"astar", "prioritized", "pibt"} <= set(playing), entry.id
@@ -134,3 +135,13 @@ def test_the_reference_experiment_covers_every_generated_id_with_what_applies():
         elif not entry.id.startswith("mrpp/Paper"):
             assert "lacam" in playing
     assert experiment.size("paper").maps >= 64
+
+
+def test_the_lifelong_experiment_covers_every_lifelong_id_with_the_methods_that_follow_goals():
+    experiment = load_experiment(ROOT / "experiments/lifelong.toml")
+    ids = {entry.id for entry in experiment.envs}
+    assert ids == {i for i in mrpp_bench.registered_ids() if i.startswith("mrpp/Lifelong")}
+    for k, entry in enumerate(experiment.envs):
+        playing = [label for label, _, why in env_methods(experiment, k) if why is None]
+        assert {"pibt", "windowed", "astar"} <= set(playing), entry.id
+        assert ("dstar_lite" in playing) == ("Moving" in entry.id)

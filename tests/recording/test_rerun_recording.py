@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import shutil
 import subprocess
 import sys
@@ -169,3 +170,22 @@ def test_figure_command(tmp_path, capsys):
     assert main([*args, "-o", str(out)]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     capsys.readouterr()
+
+
+def test_lifelong_goals_follow_each_arrival(tmp_path):
+    env_id = "mrpp/LifelongRandom-32x32-16r-v0"
+    obstacles, results = run_methods(env_id, 1, ["pibt"], overrides={"max_steps": 60})
+    path = tmp_path / "lifelong.rrd"
+    write_recording(path, env_id, 1, obstacles, {m: r.trace for m, r in results.items()})
+    chunks = chunks_by_entity(path)
+    assert "/goals" not in chunks  # first goals only would mislead
+    trace = results["pibt"].trace
+    changed = 0
+    for agent, robot in trace.robots.items():
+        batches = chunks[f"/pibt/goals/{agent}"]
+        rows = sorted(zip(column(batches, "step"), column(batches, "Boxes2D:centers"), strict=True))
+        assert [step for step, _ in rows] == list(range(trace.length + 1))
+        drawn = [(int(c[0][1] - 0.5), int(c[0][0] - 0.5)) for _, c in rows]
+        assert drawn == robot.goal_cells
+        changed += sum(a != b for a, b in itertools.pairwise(drawn))
+    assert changed == sum(r.goals_reached for r in trace.robots.values()) > 0

@@ -13,6 +13,7 @@ import ast
 import hashlib
 import os
 import re
+import signal
 import sys
 import tempfile
 from collections.abc import Sequence
@@ -651,7 +652,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
         disable=None,  # no bar when the output is not a terminal (logs stay short)
     )
 
+    reached = {"frames": 0}  # for the interrupt message (a bar off a terminal counts nothing)
+
     def progress(status: dict[str, float]) -> None:
+        reached["frames"] = int(status["frames"])
         bar.set_postfix(
             eps=f"{status['epsilon']:.3f}",
             goal=f"{status['goal_rate']:.2f}",
@@ -660,7 +664,27 @@ def _cmd_train(args: argparse.Namespace) -> int:
         )
         bar.update(int(status["frames"]) - bar.n)
 
-    result = train(config, out, resume=args.resume, on_progress=progress)
+    with _InterruptGuard() as guard:
+        try:
+            result = train(config, out, resume=args.resume, on_progress=progress)
+        except BaseException:
+            if guard.received is None:
+                raise
+            interrupted = True
+        else:
+            interrupted = False
+    if interrupted:
+        bar.close()
+        again = f"mrpp-bench train {args.config} --out {out} --resume"
+        if args.seed is not None:
+            again += f" --seed {args.seed}"
+        print(
+            f"\nmrpp-bench: training interrupted at frame {reached['frames']}; "
+            f"{_last_checkpoint(out)}; "
+            f"continue with: {again}",
+            file=sys.stderr,
+        )
+        return 130
     bar.close()
     for row in result.evaluations[-3:]:
         print(
@@ -679,6 +703,23 @@ def _cmd_train(args: argparse.Namespace) -> int:
         f"{out / 'checkpoint.pt'} (use it as --method dqn:{out / 'checkpoint.pt'})"
     )
     return 0
+
+
+def _last_checkpoint(out: Path) -> str:
+    """Where a stopped training run can go on from, for the interrupt message."""
+    from mrpp_bench.agents.dqn import CHECKPOINT_FILE, EVAL_LOG, RESUME_FILE
+
+    if not (out / RESUME_FILE).is_file():
+        return "no checkpoint yet (the first is written at the first evaluation)"
+    frame = "?"
+    log = out / EVAL_LOG
+    if log.is_file():
+        lines = log.read_text(encoding="utf-8").strip().splitlines()
+        if len(lines) > 1:
+            header, last = lines[0].split(","), lines[-1].split(",")
+            if "frame" in header:
+                frame = last[header.index("frame")]
+    return f"last checkpoint {out / CHECKPOINT_FILE} at frame {frame}"
 
 
 def _cmd_select(args: argparse.Namespace) -> int:
@@ -707,16 +748,30 @@ def _cmd_select(args: argparse.Namespace) -> int:
             flush=True,  # one row a minute or so at 500 episodes: show each as it comes
         )
 
-    selection = reselect(
-        run,
-        average=args.average,
-        episodes=args.episodes,
-        seed=args.seed,
-        last=args.last,
-        epsilon=args.epsilon,
-        out=target,
-        on_row=show,
-    )
+    scored = []
+    with _InterruptGuard() as guard:
+        try:
+            selection = reselect(
+                run,
+                average=args.average,
+                episodes=args.episodes,
+                seed=args.seed,
+                last=args.last,
+                epsilon=args.epsilon,
+                out=target,
+                on_row=lambda row: (scored.append(row), show(row)),
+            )
+        except BaseException:
+            if guard.received is None:
+                raise
+            selection = None
+    if selection is None:
+        print(
+            f"\nmrpp-bench: select interrupted after scoring {len(scored)} point(s); nothing "
+            f"was written ({target} is as it was): run the same command again",
+            file=sys.stderr,
+        )
+        return 130
     best = selection.best
     parts = "one snapshot" if best["averaged"] == 1 else f"mean of {best['averaged']} snapshots"
     print(
@@ -728,13 +783,53 @@ def _cmd_select(args: argparse.Namespace) -> int:
     return 0
 
 
+class _InterruptGuard:
+    """SIGINT and SIGTERM raise ``KeyboardInterrupt`` and are remembered (``received``).
+
+    Libraries can turn a ``KeyboardInterrupt`` raised deep inside them into another error
+    (tensordict's module context does: a ``RuntimeError``); with the signal remembered, a
+    command knows that whatever ended it was the interrupt.
+    """
+
+    def __init__(self) -> None:
+        self.received: int | None = None
+        self._previous: dict[int, Any] = {}
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        self.received = signum
+        raise KeyboardInterrupt
+
+    def __enter__(self) -> _InterruptGuard:
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            self._previous[signum] = signal.signal(signum, self._handle)
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+
+
+def _terminate_as_interrupt(signum: int, frame: Any) -> None:
+    # SIGTERM (a scheduler, `kill`) stops a command the way Ctrl-C does: the same cleanup,
+    # the same one-line message, the same resume hint.
+    raise KeyboardInterrupt
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status."""
+    """Run the command line; returns the exit status (130 when interrupted by Ctrl-C or
+    SIGTERM)."""
+    import threading
+
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminate_as_interrupt) if in_main_thread else None
     try:
         args = build_parser().parse_args(argv)
         status = int(args.func(args))
         sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
         return status
+    except KeyboardInterrupt:
+        print("\nmrpp-bench: interrupted", file=sys.stderr)
+        return 130
     except BrokenPipeError:
         # The reader went away (`mrpp-bench envs | head -1`): stop quietly. Python's "Note on
         # SIGPIPE": point stdout at devnull so that the final flush at exit cannot fail again.
@@ -747,6 +842,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         message = err.args[0] if isinstance(err, KeyError) and len(err.args) == 1 else err
         print(f"mrpp-bench: error: {message}", file=sys.stderr)
         return 2
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -339,6 +339,9 @@ def _lockstep(chunk: Chunk, policy: Any) -> list[tuple[EpisodeResult, int, int, 
 
 def _init_worker(driver_pid: int) -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    # Ctrl-C in a terminal reaches the whole process group: the driver alone handles it (it
+    # stops the workers), so no worker prints a traceback of its own.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     if sys.platform.startswith("linux"):
         # Die with the driver (killed, even by SIGKILL) instead of playing on orphaned.
         libc = c_library()
@@ -636,17 +639,34 @@ def _progress(chunks: list[Chunk], todo: list[Chunk], show: bool):
 def _run_pool(todo: list[Chunk], workers: int, finished: Callable[[Chunk, pa.Table], None]):
     # spawn, not fork: numba and torch hold threads a fork would copy half-made.
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(
+    pool = ProcessPoolExecutor(
         workers, mp_context=context, initializer=_init_worker, initargs=(os.getpid(),)
-    ) as pool:
-        futures = {pool.submit(run_chunk, chunk): chunk for chunk in todo}
-        try:
-            for future in as_completed(futures):
-                finished(futures[future], future.result())
-        except BaseException:
-            # Ctrl-C or a failed chunk: drop what is queued, do not wait for running chunks.
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
+    )
+    futures = {pool.submit(run_chunk, chunk): chunk for chunk in todo}
+    try:
+        for future in as_completed(futures):
+            finished(futures[future], future.result())
+    except BaseException:
+        # Ctrl-C, SIGTERM or a failed chunk: the finished chunks are on disk already; stop
+        # the workers now rather than wait for chunks whose results would be thrown away.
+        _stop_workers(pool)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _stop_workers(pool: ProcessPoolExecutor, grace_s: float = 2.0) -> None:
+    """Terminate a pool's worker processes and release the pool without waiting on them."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    deadline = time.monotonic() + grace_s
+    for process in processes:
+        process.join(max(deadline - time.monotonic(), 0.0))
+        if process.is_alive():
+            process.kill()
+            process.join(1.0)
 
 
 def _run_ray(

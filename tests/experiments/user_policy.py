@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 from mrpp_bench.baselines.base import Policy
@@ -98,3 +99,20 @@ class MissingRobotPolicy(PlainPolicy):
         actions = super().act(observations, infos)
         del actions[self.env.agents[0]]
         return actions
+
+
+class SleepyPolicy(WaitingPolicy):
+    """Waits, slowly: its first episode in a process takes 0.02 s a step, later ones 1 s a step
+    (chunks that are still running when a test interrupts the sweep)."""
+
+    name = "sleepy"
+    episodes_in_this_process = 0
+
+    def reset(self, env: Any, observations: dict, infos: dict, seed: int | None = None) -> None:
+        super().reset(env, observations, infos, seed)
+        type(self).episodes_in_this_process += 1
+        self._pause = 0.02 if type(self).episodes_in_this_process == 1 else 1.0
+
+    def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
+        time.sleep(self._pause)
+        return super().act(observations, infos)

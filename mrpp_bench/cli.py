@@ -410,11 +410,16 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         f"{env_id}  method {args.method}  episodes {args.episodes}  seeds {args.seed}..{last}  "
         f"config {config_hash}"
     )
-    print(f"{'metric':<24}{'n':>6}{'mean':>12}{'95% ±':>10}")
+    clustered = {
+        "episode": "robot rows clustered by episode",
+        "map": "clustered by map",
+        "none": "robot rows taken as independent",
+    }[args.cluster]
+    print(f"{'metric':<24}{'n':>6}{'mean':>10}  95% interval (rates: Wilson; {clustered})")
     lifelong = "throughput" in table.column_names and table["throughput"].null_count < len(table)
     columns = EPISODE_COLUMNS + (LIFELONG_COLUMNS if lifelong else [])
-    for row in summarize(table, ROBOT_COLUMNS, columns):
-        print(f"{row.name:<24}{row.n:>6}{row.mean:>12.3f}{row.half_width:>10.3f}")
+    for row in summarize(table, ROBOT_COLUMNS, columns, cluster=args.cluster):
+        print(f"{row.name:<24}{row.n:>6}{row.mean:>10.3f}  {row.interval(3)}")
     if path is not None:
         print(f"wrote {table.num_rows} robot rows to {path}")
     if args.record_first:
@@ -483,6 +488,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="record the first K episodes (needs --record-dir)",
     )
     ev.add_argument("--record-dir", default=None, metavar="DIR", help="folder for the recordings")
+    ev.add_argument(
+        "--cluster",
+        choices=("episode", "map", "none"),
+        default="episode",
+        help="intervals of robot-level metrics clustered by episode (default: the robots of an "
+        "episode share its map and traffic), by map, or none (robots as independent draws)",
+    )
     ev.set_defaults(func=_cmd_eval)
 
     for name, suffix, func in (("record", ".rrd", _cmd_record), ("figure", ".png", _cmd_figure)):

@@ -425,3 +425,26 @@ def test_the_version_is_the_same_everywhere():
     # The env's version history says what this release changed for users.
     history = MultiRobotGridEnv.__doc__.split("Version history:")[1]
     assert f"mrpp-bench {minor}" in history
+
+
+def test_eval_prints_rates_with_wilson_intervals_and_clusters_robot_rows(capsys):
+    from mrpp_bench.experiments.stats import wilson
+
+    args = ["eval", "--env", "mrpp/Random-16x16-4r-v0", "--method", "random", "--episodes", "20"]
+    assert main(args) == 0
+    clustered = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()}
+    low, high = wilson(0, 20)
+    # No random episode succeeds: a Wilson interval, not "0.000 ± 0.000".
+    assert clustered["success"].split()[2:] == ["0.000", f"[{low:.3f},", f"{high:.3f}]"]
+    assert main([*args, "--cluster", "none"]) == 0
+    independent = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()}
+    assert independent["success"] == clustered["success"]  # one value per episode anyway
+
+    def width(line: str) -> float:
+        low, high = line.split("[")[1].rstrip("]").split(",")
+        return float(high) - float(low)
+
+    # Robots of an episode share its map: clustered, their interval is not the narrower one.
+    assert width(clustered["reached"]) >= width(independent["reached"])
+    assert "clustered by episode" in clustered["metric"]
+    assert "independent" in independent["metric"]

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +25,7 @@ import pyarrow.parquet as pq
 
 from mrpp_bench.core.files import atomic_output
 from mrpp_bench.core.metrics import situation_classes
+from mrpp_bench.experiments.stats import Estimate
 from mrpp_bench.experiments.sweep import read_results
 
 #: The 2019 study's published numbers (README, "The 2019 study"): (A* or D*, learned) per row.
@@ -73,31 +73,6 @@ REPORT_COLUMNS = [
 ]
 #: The label of the optimal solver whose plans give ``soc_over_optimal``.
 OPTIMAL_METHOD = "cbs"
-
-
-@dataclass(frozen=True)
-class Estimate:
-    """A mean with its 95% interval half-width over ``n`` values (NaN where undefined)."""
-
-    mean: float
-    half: float
-    n: int
-
-    @classmethod
-    def of(cls, values: Any) -> Estimate:
-        values = np.asarray(values, dtype=float)
-        values = values[~np.isnan(values)]
-        n = len(values)
-        mean = float(values.mean()) if n else math.nan
-        half = float(1.96 * values.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
-        return cls(mean, half, n)
-
-    def text(self, digits: int = 1) -> str:
-        if math.isnan(self.mean):
-            return "-"
-        if math.isnan(self.half):
-            return f"{self.mean:.{digits}f}"
-        return f"{self.mean:.{digits}f} ± {self.half:.{digits}f}"
 
 
 def episode_table(rows: pa.Table) -> dict[str, np.ndarray]:
@@ -212,8 +187,19 @@ def method_table(
     optimum = _optimum_by_episode(episodes, on_env)
     # Robot rows of this env and config, filtered in Arrow (a full sweep has millions).
     mask = pc.and_(pc.equal(rows["env_id"], env_id), pc.equal(rows["config_hash"], config_hash))
-    robots = rows.select(["method", "reached", "path_ratio", "steps", "decision_ms"]).filter(mask)
+    robots = rows.select(
+        ["method", "reached", "path_ratio", "steps", "decision_ms", "map_seed", "run"]
+    ).filter(mask)
     robot_method = _array(robots["method"])
+    # Robot-level intervals are clustered by episode: the robots of one episode share its map,
+    # starts and traffic (mrpp_bench.experiments.stats).
+    episode_of = np.array(
+        [
+            f"{m}/{r}"
+            for m, r in zip(_array(robots["map_seed"]), _array(robots["run"]), strict=True)
+        ],
+        dtype=object,
+    )
     reached = _array(robots["reached"])
     ratio = _array(robots["path_ratio"])
     steps = _array(robots["steps"])
@@ -226,9 +212,9 @@ def method_table(
         r = robot_method == method
         table[method] = {
             "episodes": int(e.sum()),
-            "success": Estimate.of(_numeric(episodes["success"][e])),
-            "reached": Estimate.of(reached[r]),
-            "path_ratio": Estimate.of(ratio[r & (reached > 0)]),
+            "success": Estimate.of_rate(_numeric(episodes["success"][e])),
+            "reached": Estimate.of_rate(reached[r], episode_of[r]),
+            "path_ratio": Estimate.of(ratio[r & (reached > 0)], episode_of[r & (reached > 0)]),
             "makespan": Estimate.of(_numeric(episodes["makespan"][e])),
             "search_range": Estimate.of(_numeric(episodes["search_range"][e])),
             "collisions_wall": Estimate.of(_numeric(episodes["episode_collisions_wall"][e])),
@@ -242,7 +228,7 @@ def method_table(
             "soc_over_optimal": Estimate.of(
                 _column(episodes, "sum_of_costs")[e] / _optimum_of(episodes, e, optimum)
             ),
-            "plan_found": Estimate.of(_column(episodes, "solver_solved")[e]),
+            "plan_found": Estimate.of_rate(_column(episodes, "solver_solved")[e]),
             "solver_ms": Estimate.of(_column(episodes, "solver_ms")[e]),
             # Lifelong (on_goal="next") episodes; NaN for the others.
             "throughput": Estimate.of(_column(episodes, "throughput")[e]),
@@ -297,23 +283,9 @@ def _md_table(header: list[str], rows: list[list[str]]) -> list[str]:
     return lines
 
 
-def wilson(successes: float, n: int, z: float = 1.96) -> tuple[float, float]:
-    """The Wilson score interval of a rate (stays inside [0, 1], sensible at 0% and 100%)."""
-    if n == 0:
-        return math.nan, math.nan
-    p = successes / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    # Clamped: at 0% or 100% rounding leaves the bound a hair outside (a printed -0.0).
-    return max(centre - half, 0.0), min(centre + half, 1.0)
-
-
 def _pct(e: Estimate) -> str:
     """A rate with its 95% Wilson interval: ``87.8% [86.4, 89.1]``."""
-    if math.isnan(e.mean):
-        return "-"
-    low, high = wilson(e.mean * e.n, e.n)
-    return f"{100 * e.mean:.1f}% [{100 * low:.1f}, {100 * high:.1f}]"
+    return e.percent()
 
 
 def write_report(out: str | Path) -> Path:
@@ -576,10 +548,11 @@ def _header(manifest: dict[str, Any], out: Path) -> list[str]:
         ),
         f"- mrpp-bench {manifest['version']}, git commit {manifest['git_commit']}"
         + (" (with local changes)" if manifest.get("git_dirty") else ""),
-        "- Intervals (95%): rates with the Wilson score interval, means ± 1.96 standard "
-        "errors. Robot rows are taken as independent (the robots of an episode and the runs "
-        "of a map are not quite), so robot-level intervals are somewhat narrow. Path ratio "
-        "and mean path are over robots that reached their goal.",
+        "- Intervals (95%, `mrpp_bench.experiments.stats`): rates with the Wilson score "
+        "interval, means ± 1.96 standard errors; robot-level ones (robots home, path ratio) "
+        "clustered by episode, as the robots of an episode share its map and traffic (the "
+        "runs of a map are taken as independent). Path ratio and mean path are over robots "
+        "that reached their goal.",
     ]
 
 

@@ -41,6 +41,7 @@ from mrpp_bench.core.metrics import (
     robot_metrics,
 )
 from mrpp_bench.envs.registration import make
+from mrpp_bench.experiments.stats import Estimate
 
 #: Suffix of a summary row taken over the robots that reached their goal only.
 ARRIVED = " (arrived)"
@@ -789,22 +790,49 @@ def write_parquet(table: pa.Table, path: str | Path) -> Path:
 
 @dataclass(frozen=True)
 class Summary:
-    """Mean and 95% interval (normal approximation) of one column."""
+    """One column's mean and 95% interval (``mrpp_bench.experiments.stats``): a rate (a
+    boolean column) with its Wilson interval, any other column mean ± 1.96 standard errors."""
 
     name: str
     n: int
     mean: float
     half_width: float
+    low: float = math.nan
+    high: float = math.nan
+    rate: bool = False
+
+    def interval(self, digits: int = 3) -> str:
+        """``[low, high]`` for a rate, ``± half`` for a mean (``-`` where undefined)."""
+        if self.rate:
+            if math.isnan(self.low):
+                return "-"
+            return f"[{self.low:.{digits}f}, {self.high:.{digits}f}]"
+        return "-" if math.isnan(self.half_width) else f"± {self.half_width:.{digits}f}"
+
+
+#: How ``summarize`` may cluster robot rows: by episode (the robots of one episode share its
+#: map and traffic) or by map (``map_seed``, where runs share maps), or not at all.
+CLUSTERS = ("episode", "map", "none")
 
 
 def summarize(
-    table: pa.Table, robot_columns: Sequence[str], episode_columns: Sequence[str]
+    table: pa.Table,
+    robot_columns: Sequence[str],
+    episode_columns: Sequence[str],
+    cluster: str = "none",
 ) -> list[Summary]:
     """Means with 95% intervals: robot columns over robots, episode columns over episodes.
 
     A robot column named with the suffix ``ARRIVED`` (``"path_length (arrived)"``) is taken
-    over the robots that reached their goal only, and its summary keeps that name.
+    over the robots that reached their goal only, and its summary keeps that name. With
+    ``cluster="episode"`` (or ``"map"``) the intervals of robot columns are clustered by
+    episode (or map), and with ``"map"`` those of episode columns by map too.
+
+    Raises:
+        ValueError: for a ``cluster`` other than ``CLUSTERS``.
     """
+    if cluster not in CLUSTERS:
+        raise ValueError(f"cluster={cluster!r} is not valid; choose one of {CLUSTERS}")
     out = []
     episodes = _episode_view(table)
     arrived = table.filter(pa.array([bool(v) for v in table["reached"].to_pylist()]))
@@ -819,12 +847,36 @@ def summarize(
             # Episode columns that share a robot column's name are stored prefixed.
             column = prefix + column if prefix + column in rows.column_names else column
             values = np.array(rows[column].to_pylist(), dtype=float)
-            values = values[~np.isnan(values)]
-            n = len(values)
-            mean = float(values.mean()) if n else math.nan
-            half = float(1.96 * values.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
-            out.append(Summary(name, n, mean, half))
+            labels = _cluster_labels(rows, cluster if prefix == "" else _map_only(cluster))
+            is_rate = pa.types.is_boolean(rows[column].type)
+            estimate = (Estimate.of_rate if is_rate else Estimate.of)(values, labels)
+            out.append(
+                Summary(
+                    name,
+                    estimate.n,
+                    estimate.mean,
+                    estimate.half,
+                    estimate.low,
+                    estimate.high,
+                    is_rate,
+                )
+            )
     return out
+
+
+def _map_only(cluster: str) -> str:
+    # Episode columns have one value per episode: only a map clustering groups them.
+    return "map" if cluster == "map" else "none"
+
+
+def _cluster_labels(rows: pa.Table, cluster: str) -> np.ndarray | None:
+    if cluster == "none":
+        return None
+    keys = ["method", "seed"]
+    if cluster == "map":
+        keys = ["method", "map_seed"] if "map_seed" in rows.column_names else keys
+    parts = [rows[k].to_pylist() for k in keys if k in rows.column_names]
+    return np.array(["/".join(map(str, key)) for key in zip(*parts, strict=True)], dtype=object)
 
 
 def _episode_view(table: pa.Table) -> pa.Table:

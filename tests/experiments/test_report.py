@@ -19,7 +19,6 @@ from mrpp_bench.cli import main
 from mrpp_bench.core.metrics import EpisodeMetrics, situation_class, situation_classes
 from mrpp_bench.experiments import sweep as sweep_module
 from mrpp_bench.experiments.report import (
-    Estimate,
     bypass_tables,
     episode_table,
     method_table,
@@ -212,20 +211,6 @@ def test_method_table_of_the_hand_made_rows():
     assert table["astar"]["path_ratio"].mean == pytest.approx(1.25)
     assert table["astar"]["collisions_robot"].mean == 2.0
     assert table["astar"]["decision_ms_per_step"] == pytest.approx(2.0 / 10.5)
-
-
-def test_estimate_of_is_the_mean_and_1_96_standard_errors():
-    values = [3.0, 5.0, 10.0, NAN, 2.0]
-    e = Estimate.of(values)
-    kept = [3.0, 5.0, 10.0, 2.0]
-    assert e.n == 4
-    assert e.mean == pytest.approx(5.0)
-    assert e.half == pytest.approx(1.96 * np.std(kept, ddof=1) / 2.0)
-    assert e.text(1) == f"5.0 ± {e.half:.1f}"
-    one = Estimate.of([7])
-    assert (one.mean, one.n) == (7.0, 1) and math.isnan(one.half) and one.text(2) == "7.00"
-    empty = Estimate.of([NAN])
-    assert empty.n == 0 and math.isnan(empty.mean) and empty.text() == "-"
 
 
 # -- situation classes -----------------------------------------------------------------------------
@@ -482,19 +467,6 @@ def test_the_report_command(static_sweep, tmp_path, capsys):
     assert "holds no sweep results" in capsys.readouterr().err
     with pytest.raises(FileNotFoundError):
         write_report(tmp_path / "nothing")
-
-
-def test_wilson_interval_matches_its_formula_and_stays_in_bounds():
-    from mrpp_bench.experiments.report import wilson
-
-    low, high = wilson(0, 20)
-    assert low == pytest.approx(0.0, abs=1e-12) and high == pytest.approx(0.1611, abs=1e-4)
-    low, high = wilson(20, 20)
-    assert high == pytest.approx(1.0, abs=1e-12) and low == pytest.approx(0.8389, abs=1e-4)
-    low, high = wilson(45, 100)
-    assert (low, high) == pytest.approx((0.3561, 0.5475), abs=1e-4)
-    for n in range(1, 200):  # never a hair outside [0, 1] (printed as -0.0 once)
-        assert wilson(0, n)[0] >= 0.0 and wilson(n, n)[1] <= 1.0
 
 
 def test_the_report_counts_only_the_chunk_files_it_could_read(static_sweep, tmp_path):

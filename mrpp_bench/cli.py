@@ -54,8 +54,19 @@ EPISODE_COLUMNS = [
     "solver_solved",
     "solver_ms",
 ]
-#: Episode columns of lifelong ids (``on_goal="next"``), printed where they are filled.
-LIFELONG_COLUMNS = ["throughput", "goals_per_robot", "service_time", "service_lb"]
+#: What ``eval`` prints for lifelong ids (``on_goal="next"``): throughput and service time,
+#: not the first-goal metrics (success, makespan, sum of costs), which say little there.
+LIFELONG_ROBOT_COLUMNS = ["cells_visited", "expansions", "replans", "decision_ms"]
+LIFELONG_COLUMNS = [
+    "throughput",
+    "goals_per_robot",
+    "service_time",
+    "service_lb",
+    "collisions_wall",
+    "collisions_obstacle",
+    "collisions_robot",
+    "search_range",
+]
 #: The subcommands and their one-line help, in the order ``--help`` lists them.
 COMMANDS = {
     "envs": "list the registered environment ids",
@@ -222,6 +233,18 @@ def _cmd_play(args: argparse.Namespace) -> int:
     if args.render:
         print(env.render())
     episode = result.episode
+    if episode.throughput is not None:  # lifelong: throughput and service, not first goals
+        print(
+            f"{env_id}  seed {args.seed}  method {args.method}  steps {episode.length}  "
+            f"throughput {episode.throughput:.3f}  goals per robot {episode.goals_per_robot:.2f}"
+            f"  service time {episode.service_time:.2f} (bound {episode.service_lb:.2f})  "
+            f"collisions {episode.collisions_wall}/{episode.collisions_obstacle}/"
+            f"{episode.collisions_robot} (wall/obstacle/robot)"
+        )
+        goals = {r: t.goals_reached for r, t in result.trace.robots.items()}
+        print("goals reached: " + "  ".join(f"{r} {n}" for r, n in goals.items()))
+        env.close()
+        return 0
     print(
         f"{env_id}  seed {args.seed}  method {args.method}  steps {episode.length}  "
         f"success {episode.success}  makespan {episode.makespan}  "
@@ -313,7 +336,7 @@ def _require_record_extra() -> None:
 def _play_methods(args: argparse.Namespace, suffix: str):
     """Check the inputs and output path, then play the (env, seed) episode with every method."""
     env_id = _env_id(args)
-    loaded = _load_methods(_parse_methods(args.methods))
+    loaded = _load_methods(_parse_methods(",".join(args.methods or ["astar,dstar_lite"])))
     # Label each method by its name (``dqn:checkpoint.pt``, not the whole path) where unique.
     names = [getattr(policy, "name", spec) for spec, policy in loaded.items()]
     unique = len(set(names)) == len(names)
@@ -417,8 +440,9 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     }[args.cluster]
     print(f"{'metric':<24}{'n':>6}{'mean':>10}  95% interval (rates: Wilson; {clustered})")
     lifelong = "throughput" in table.column_names and table["throughput"].null_count < len(table)
-    columns = EPISODE_COLUMNS + (LIFELONG_COLUMNS if lifelong else [])
-    for row in summarize(table, ROBOT_COLUMNS, columns, cluster=args.cluster):
+    robot_columns = LIFELONG_ROBOT_COLUMNS if lifelong else ROBOT_COLUMNS
+    columns = LIFELONG_COLUMNS if lifelong else EPISODE_COLUMNS
+    for row in summarize(table, robot_columns, columns, cluster=args.cluster):
         print(f"{row.name:<24}{row.n:>6}{row.mean:>10.3f}  {row.interval(3)}")
     if path is not None:
         print(f"wrote {table.num_rows} robot rows to {path}")
@@ -502,8 +526,12 @@ def build_parser() -> argparse.ArgumentParser:
         _add_env_and_seed(cmd)
         cmd.add_argument(
             "--methods",
-            default="astar,dstar_lite",
-            help=f"comma-separated, from {METHOD_HELP} (default astar,dstar_lite)",
+            "--method",
+            dest="methods",
+            action="append",
+            default=None,
+            help=f"comma-separated, from {METHOD_HELP} (default astar,dstar_lite); repeatable: "
+            "--method pibt --method windowed records both",
         )
         cmd.add_argument(
             "-o", "--out", "--output", dest="out", required=True, help=f"output file ({suffix})"

@@ -448,3 +448,22 @@ def test_eval_prints_rates_with_wilson_intervals_and_clusters_robot_rows(capsys)
     assert width(clustered["reached"]) >= width(independent["reached"])
     assert "clustered by episode" in clustered["metric"]
     assert "independent" in independent["metric"]
+
+
+def test_record_takes_a_repeated_method_option(tmp_path, capsys):
+    out = tmp_path / "two.rrd"
+    args = ["record", "--env", "mrpp/Random-16x16-4r-v0", "--method", "pibt"]
+    assert main([*args, "--method", "astar", "-o", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines[:2]] == ["pibt", "astar"]
+
+
+def test_play_and_eval_of_a_lifelong_id_report_throughput_not_first_goal_metrics(capsys):
+    env = ["--env", "mrpp/LifelongRooms-33x33-16r-v0", "--set", "max_steps=40"]
+    assert main(["play", *env, "--method", "pibt"]) == 0
+    played = capsys.readouterr().out
+    assert "throughput" in played and "makespan" not in played
+    assert main(["eval", *env, "--method", "pibt", "--episodes", "2"]) == 0
+    rows = {line.split()[0] for line in capsys.readouterr().out.splitlines()[2:]}
+    assert {"throughput", "goals_per_robot", "service_time", "service_lb"} <= rows
+    assert not rows & {"success", "makespan", "sum_of_costs", "path_ratio"}

@@ -540,9 +540,14 @@ class PrioritizedPolicy(_PlannerBase):
             self._pending[agent] = plan.expanded
             self.stats[agent].expansions += plan.expansions
 
-    def _replan_alone(self, movers: list[str], infos: dict[str, dict], state: np.ndarray) -> None:
-        """Plan ``movers`` one by one (index order) around the others' schedules from now."""
+    def _replan_alone(
+        self, movers: list[str], infos: dict[str, dict], state: np.ndarray
+    ) -> list[str]:
+        """Plan ``movers`` one by one (in this order) around the others' schedules from now;
+        returns those that found no plan (they wait where they are; the others' schedules may
+        run through their cells unless a full plan held them there)."""
         t0 = self._t
+        failed = []
         reservations = Reservations()
         moving_now = set(movers)
         for agent in self._env.agents:
@@ -581,7 +586,8 @@ class PrioritizedPolicy(_PlannerBase):
             if path:
                 reservations.add_path(path, self._stays and path[-1] == goal)
             else:
-                reservations.forever[cell] = 0  # it waits here
+                failed.append(agent)
+                reservations.forever[cell] = 0  # it waits here: the movers after it know
             # Schedules are indexed by the time since the last full plan.
             self._paths[agent] = [cell] * t0 + path if path else []
             expanded = plan.expanded.reshape(-1, 2)
@@ -589,6 +595,7 @@ class PrioritizedPolicy(_PlannerBase):
                 expanded = np.concatenate([expanded, np.argwhere(distance >= 0)])
             self._pending[agent] = np.concatenate([self._pending.get(agent, _EMPTY), expanded])
             self.stats[agent].expansions += plan.expansions
+        return failed
 
     def _scheduled(self, agent: str, t: int, cell: tuple[int, int]) -> tuple[int, int]:
         path = self._paths[agent]
@@ -602,19 +609,27 @@ class PrioritizedPolicy(_PlannerBase):
         new_goal = [a for a in agents if infos[a]["goal"] != self._goal_of[a]]
         for agent in new_goal:
             self._goal_of[agent] = infos[agent]["goal"]
+        retry = []
         if self._lifelong:
-            # A lifelong robot whose last plan failed tries again (the traffic moves on).
-            new_goal += [a for a in agents if not self._paths[a] and a not in new_goal]
+            # A lifelong robot whose last plan failed is held where it is (the others' plans
+            # go around it); it tries again each step, as the traffic moves on.
+            retry = [a for a in agents if not self._paths[a] and a not in new_goal]
         due = self.period is not None and self._t >= self.period
         state = self._env.state()
         if off_schedule or due:
             for agent in agents:
                 self.stats[agent].replans += 1
             self._plan(infos, agents, state)
-        elif new_goal:
+        elif new_goal or retry:
             for agent in new_goal:
                 self.stats[agent].replans += 1
-            self._replan_alone(new_goal, infos, state)
+            failed = self._replan_alone(new_goal + retry, infos, state)
+            if set(failed) & set(new_goal):
+                # A robot found no way around the others' schedules: it would wait where they
+                # pass. Everyone plans again, the robots without a plan held where they are.
+                for agent in agents:
+                    self.stats[agent].replans += 1
+                self._plan(infos, agents, state)
         moving = state[1] > 0
         actions = {}
         for agent in agents:

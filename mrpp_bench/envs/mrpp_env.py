@@ -124,7 +124,8 @@ class MultiRobotGridEnv(ParallelEnv):
         grid, ``"stay"`` leaves it as an obstacle) or, with ``collision="terminate"``, when it
         collides. With ``on_goal="next"`` (lifelong) an arrival ends nothing: the robot gets its
         next goal at once (from its own stream, seeded by the reset seed and never by the
-        actions: ``docs/rules.md#lifelong``) and every robot runs until truncation. All live
+        actions: ``docs/rules.md#lifelong``) and every robot runs until truncation (or, with
+        ``collision="terminate"``, until it collides). All live
         robots are truncated after ``max_steps`` steps. Robots finish at
         different times. Once ``agents`` is empty, ``step()`` returns five empty dicts (as
         PettingZoo's own wrappers do) until the next ``reset()``; ``step()`` before any
@@ -182,7 +183,7 @@ class MultiRobotGridEnv(ParallelEnv):
     ``mrpp/{Family}Moving-...``              a hard id plus W/8 moving obstacles        as it
     ``mrpp/{Family}MAPF-...``                a hard id with ``on_goal="stay"``          as it
     ``mrpp/LifelongWarehouse-64x64-{N}r-v0``  lifelong (``on_goal="next"``), goals in bands  32-256
-    ``mrpp/LifelongRandom-32x32-{N}r-v0``     lifelong, density 0.2                       16-128
+    ``mrpp/LifelongRandom-32x32-{N}r-v0``     lifelong, density 0.2, largest component    16-128
     ``mrpp/LifelongRooms-33x33-{N}r-v0``      lifelong, 4x4 rooms of 7x7                  16-128
     ``mrpp/Lifelong{Family}Moving-...``       a lifelong id plus W/8 moving obstacles      as it
     ``mrpp/MovingAI-v0``                     a MovingAI ``.map`` (``map_path=``)        4

@@ -232,7 +232,8 @@ def hard_presets() -> tuple[Preset, ...]:
 LIFELONG_FAMILIES = (
     HardFamily(
         "Warehouse",
-        "15x7 shelf blocks of 2x8, aisles 1 wide; goals in the 6-wide side bands (stations)",
+        "21x5 shelf blocks of 2x8, aisles 1 wide (2416 free cells); goals in the 6-wide side "
+        "bands (stations)",
         _hard_base(
             (64, 64),
             256,
@@ -246,8 +247,8 @@ LIFELONG_FAMILIES = (
     ),
     HardFamily(
         "Random",
-        "density 0.2, goals anywhere in the robot's component",
-        _hard_base((32, 32), 256, map_kind="density", density=0.2),
+        "density 0.2, largest free component only (no pocket where a robot scores at will)",
+        _hard_base((32, 32), 256, map_kind="density", density=0.2, single_component=True),
         (16, 64, 128),
     ),
     HardFamily(
@@ -281,6 +282,8 @@ def lifelong_presets() -> tuple[Preset, ...]:
                         f"lifelong {size} {family.what}, {robots} robots, {base.max_steps} "
                         f"steps; {what}",
                         base.replace(num_robots=robots, **changes),
+                        # A lifelong id stays lifelong (another on_goal is another id's task).
+                        fixed=(("on_goal", "next"),),
                     )
                 )
     return tuple(presets)

@@ -5,9 +5,10 @@ from __future__ import annotations
 
 import pytest
 
+import mrpp_bench
 from mrpp_bench.baselines import make_policy
 from mrpp_bench.baselines.prioritized import Reservations, space_time_astar
-from mrpp_bench.core.config import EnvConfig
+from mrpp_bench.core.config import ConfigError, EnvConfig
 from mrpp_bench.envs import MultiRobotGridEnv
 from mrpp_bench.experiments.runner import run_episode
 
@@ -80,3 +81,18 @@ def test_windowed_replans_every_period():
     replans = [stats.replans for stats in policy.stats.values()]
     # Full replans every 3 steps over 80 steps: at least 26 each, new-goal replans on top.
     assert min(replans) >= 80 // 3 - 1
+
+
+@pytest.mark.parametrize("method", ["windowed", "prioritized"])
+def test_planned_schedules_never_run_through_a_robot_that_found_no_plan(method):
+    # With many robots, a robot given a new goal sometimes finds no way around the others'
+    # schedules; it then waits, and everyone plans again holding it: no robot collides.
+    env = mrpp_bench.make("mrpp/LifelongRandom-32x32-64r-v0", max_steps=120)
+    result = run_episode(env, make_policy(method), seed=0)
+    assert result.episode.collisions_robot == 0
+    assert result.episode.goals_per_robot > 2
+
+
+def test_a_lifelong_id_stays_lifelong():
+    with pytest.raises(ConfigError, match="fixes on_goal='next'"):
+        mrpp_bench.make("mrpp/LifelongRooms-33x33-16r-v0", on_goal="remove")

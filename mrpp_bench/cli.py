@@ -392,6 +392,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
     env_id = _env_id(args)
     policy = _load_methods([args.method])[args.method]
+    args.seed = _evaluation_seed(args, policy)
     if args.out is not None:
         _check_output_file(args.out, ".parquet")
     on_recorded = None
@@ -452,9 +453,35 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_env_and_seed(cmd: argparse.ArgumentParser, required: bool = True) -> None:
+def _evaluation_seed(args: argparse.Namespace, policy: Any) -> int:
+    """The first seed of ``eval``: the given one, or for a learned method with a seed split
+    (``dqn:``) its first held-out seed; seeds its training or selection used are refused
+    unless ``--allow-training-seeds``."""
+    split = getattr(policy, "seed_split", None)
+    if split is None:
+        return 0 if args.seed is None else args.seed
+    seed = split.held_out if args.seed is None else args.seed
+    clash = split.overlap(range(seed, seed + args.episodes))
+    if clash is not None and not args.allow_training_seeds:
+        part, seeds = clash
+        raise ValueError(
+            f"seeds {seeds.start}..{seeds.stop - 1} are {args.method}'s {part} seeds (training "
+            f"{split.training.start}..{split.training.stop - 1}, validation "
+            f"{split.validation.start}..{split.validation.stop - 1}): evaluate on held-out "
+            f"seeds, from --seed {split.held_out} (the default for this checkpoint), or pass "
+            "--allow-training-seeds to score it where it learned"
+        )
+    return seed
+
+
+def _add_env_and_seed(
+    cmd: argparse.ArgumentParser,
+    required: bool = True,
+    seed_default: int | None = 0,
+    seed_help: str = "reset seed, >= 0 (default 0)",
+) -> None:
     cmd.add_argument("--env", required=required, help="a registered id, e.g. mrpp/PaperStatic-v0")
-    cmd.add_argument("--seed", type=_seed, default=0, help="reset seed, >= 0 (default 0)")
+    cmd.add_argument("--seed", type=_seed, default=seed_default, help=seed_help)
 
 
 def _add_set(cmd: argparse.ArgumentParser) -> None:
@@ -492,8 +519,19 @@ def build_parser() -> argparse.ArgumentParser:
     play.set_defaults(func=_cmd_play)
 
     ev = sub.add_parser("eval", help=COMMANDS["eval"], description=COMMANDS["eval"])
-    _add_env_and_seed(ev)
+    _add_env_and_seed(
+        ev,
+        seed_default=None,
+        seed_help="first reset seed, >= 0 (default 0; for a dqn: checkpoint its first held-out "
+        "seed, e.g. 2000000 for the shipped ones)",
+    )
     ev.add_argument("--method", required=True, help=METHOD_HELP)
+    ev.add_argument(
+        "--allow-training-seeds",
+        action="store_true",
+        help="let a dqn: checkpoint be scored on seeds its training or selection used "
+        "(refused by default)",
+    )
     ev.add_argument("--episodes", type=_positive, default=100, help="episodes, >= 1 (default 100)")
     ev.add_argument(
         "-o",

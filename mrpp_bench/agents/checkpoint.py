@@ -73,6 +73,44 @@ class EnvSignature:
             )
 
 
+#: Seeds from ``eval_seed`` on that are kept for validation and selection (``select``).
+VALIDATION_SEEDS = 1_000_000
+
+
+@dataclass(frozen=True)
+class SeedSplit:
+    """The reset seeds a training run used, and those it left for final evaluation.
+
+    Training worlds are reset with seeds below ``eval_seed`` (``world_seed_base`` refuses a
+    config whose worlds would reach it); ``eval_seed .. eval_seed + VALIDATION_SEEDS - 1`` are
+    the validation seeds (the run's evaluations, ``select``'s re-scoring); everything from
+    ``held_out`` on was never played during training or selection.
+    """
+
+    training: range
+    validation: range
+
+    @property
+    def held_out(self) -> int:
+        """The first seed neither training nor selection used."""
+        return self.validation.stop
+
+    @classmethod
+    def of(cls, config: Any) -> SeedSplit:
+        """The split of a ``TrainConfig``."""
+        start = config.train.eval_seed
+        return cls(range(0, start), range(start, start + VALIDATION_SEEDS))
+
+    def overlap(self, seeds: range) -> tuple[str, range] | None:
+        """The first part (``"training"`` or ``"validation"``) ``seeds`` reach into, with the
+        overlap, or None when all of them are held out."""
+        for name, part in (("training", self.training), ("validation", self.validation)):
+            low, high = max(seeds.start, part.start), min(seeds.stop, part.stop)
+            if low < high:
+                return name, range(low, high)
+        return None
+
+
 @dataclass(frozen=True)
 class Checkpoint:
     """A loaded checkpoint."""

@@ -9,7 +9,12 @@ from typing import Any
 import numpy as np
 import torch
 
-from mrpp_bench.agents.checkpoint import CheckpointError, EnvSignature, load_checkpoint
+from mrpp_bench.agents.checkpoint import (
+    CheckpointError,
+    EnvSignature,
+    SeedSplit,
+    load_checkpoint,
+)
 from mrpp_bench.agents.qnet import MultiRobotQNet
 from mrpp_bench.baselines.base import Policy
 
@@ -82,6 +87,8 @@ class DQNPolicy(Policy):
         name = f"dqn:{Path(path).name}" + (f"@eps={epsilon:g}" if epsilon else "")
         policy = cls(qnet, checkpoint.signature, epsilon, name, path)
         policy._frozen_nets = qnet.robot_networks()
+        #: The seeds its training and selection used (``eval`` refuses them by default).
+        policy.seed_split = SeedSplit.of(checkpoint.config)
         return policy
 
     def reset(

@@ -18,6 +18,7 @@ from typing import Any
 from mrpp_bench.agents.checkpoint import (
     Checkpoint,
     CheckpointError,
+    SeedSplit,
     load_checkpoint,
     save_checkpoint,
 )
@@ -145,6 +146,12 @@ def reselect(
         raise ValueError(
             f"seed {seed} is below the run's eval_seed {train.eval_seed}: training drew its "
             f"worlds from seeds below it; use {train.eval_seed} or higher"
+        )
+    held_out = SeedSplit.of(config).held_out
+    if seed + episodes > held_out:
+        raise ValueError(
+            f"seeds {seed}..{seed + episodes - 1} reach the held-out seeds {held_out}.. (kept "
+            f"for final evaluation, never for selection): select on seeds below {held_out}"
         )
     scoring = config.replace_train(
         eval_episodes=episodes,

@@ -7,6 +7,7 @@ import pyarrow.parquet as pq
 import pytest
 from rerun.chunk import RrdReader
 
+from mrpp_bench.agents.checkpoint import VALIDATION_SEEDS
 from mrpp_bench.agents.dqn import CHECKPOINT_FILE
 from mrpp_bench.agents.policy import DQNPolicy, parse_dqn_method
 from mrpp_bench.cli import main
@@ -57,6 +58,9 @@ def test_eval_and_record_with_a_checkpoint(trained, tmp_path, capsys):
     assert main([*argv, *overrides(config), "-o", str(results)]) == 0
     table = pq.read_table(results)
     assert set(table["method"].to_pylist()) == {"dqn:checkpoint.pt"}
+    # By default on held-out seeds: from the end of the validation seeds on.
+    held_out = config.train.eval_seed + VALIDATION_SEEDS
+    assert sorted(set(table["seed"].to_pylist())) == list(range(held_out, held_out + 5))
     rrd = tmp_path / "dqn.rrd"
     argv = ["record", "--env", config.env_id, "--methods", f"astar,{method}", "-o", str(rrd)]
     assert main([*argv, *overrides(config)]) == 0
@@ -89,3 +93,20 @@ def test_a_checkpoint_plays_a_lifelong_variant_of_its_env(trained):
     assert episode.length == env.config.max_steps
     assert all(len(r.cells) == env.config.max_steps + 1 for r in result.trace.robots.values())
     assert episode.throughput is not None and episode.goals_per_robot >= 0
+
+
+def test_eval_refuses_the_seeds_a_checkpoint_learned_or_was_selected_on(trained, capsys):
+    config, out, _ = trained
+    method = f"dqn:{out / CHECKPOINT_FILE}"
+    argv = ["eval", "--env", config.env_id, "--method", method, "--episodes", "3"]
+    eval_seed = config.train.eval_seed
+    for seed, part in ((0, "training"), (eval_seed - 1, "training"), (eval_seed + 7, "validation")):
+        assert main([*argv, *overrides(config), "--seed", str(seed)]) == 2
+        err = capsys.readouterr().err
+        assert f"{part} seeds" in err and f"--seed {eval_seed + VALIDATION_SEEDS}" in err
+    assert main([*argv, *overrides(config), "--seed", "0", "--allow-training-seeds"]) == 0
+    assert "seeds 0..2" in capsys.readouterr().out
+    # Planners have no training seeds: their default stays 0.
+    plain = ["eval", "--env", config.env_id, "--method", "astar", "--episodes", "1"]
+    assert main([*plain, *overrides(config)]) == 0
+    assert "seeds 0..0" in capsys.readouterr().out

@@ -8,7 +8,12 @@ import shutil
 import pytest
 import torch
 
-from mrpp_bench.agents.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from mrpp_bench.agents.checkpoint import (
+    VALIDATION_SEEDS,
+    CheckpointError,
+    load_checkpoint,
+    save_checkpoint,
+)
 from mrpp_bench.agents.config import load_train_config
 from mrpp_bench.agents.dqn import SNAPSHOT_DIR, train
 from mrpp_bench.agents.policy import DQNPolicy
@@ -76,6 +81,9 @@ def test_bad_requests_name_the_problem(trained, tmp_path):
     config, out, _ = trained
     with pytest.raises(ValueError, match="below the run's eval_seed"):
         reselect(out, seed=config.train.eval_seed - 1, episodes=2)
+    held_out = config.train.eval_seed + VALIDATION_SEEDS
+    with pytest.raises(ValueError, match=f"reach the held-out seeds {held_out}"):
+        reselect(out, seed=held_out - 1, episodes=2)
     with pytest.raises(ValueError, match="average must be at least 1"):
         reselect(out, average=0, episodes=2)
     with pytest.raises(ValueError, match="last must be at least 1"):

@@ -49,6 +49,11 @@ def _not_applicable(config: EnvConfig, name: str) -> str | None:
             f"map_text is only read with map_kind='ascii', but map_kind={config.map_kind!r}: "
             "add map_kind='ascii', or drop map_text"
         )
+    if name == "scen_offset" and config.scen_path is None:
+        return (
+            f"scen_offset={config.scen_offset!r} picks .scen entries, but there is no "
+            "scen_path: add scen_path=FILE.scen (with mrpp/MovingAI-v0), or drop scen_offset"
+        )
     if name == "view_radius" and config.view != "local":
         return (
             f"view_radius={config.view_radius} only applies to view='local', but "
@@ -98,7 +103,10 @@ _GENERATOR_FIELDS = {
 }
 #: Fields added after configs were first hashed: left out of ``to_json`` while at their
 #: default, so the configs (and results) of earlier versions keep their hashes.
-_LATER_FIELDS = tuple(name for fields in _GENERATOR_FIELDS.values() for name in fields)
+_LATER_FIELDS = (
+    *(name for fields in _GENERATOR_FIELDS.values() for name in fields),
+    "scen_offset",
+)
 
 
 @dataclass(frozen=True)
@@ -132,8 +140,11 @@ class EnvConfig:
             robots start and where their goals lie.
         map_text: ASCII map for ``map_kind="ascii"`` (`.` free, `#`/`@` blocked).
         map_path: MovingAI ``.map`` file for ``map_kind="movingai"``.
-        scen_path: Optional MovingAI ``.scen`` file; its first ``num_robots`` entries give the
-            starts and goals instead of random ones.
+        scen_path: Optional MovingAI ``.scen`` file; its entries ``scen_offset ..
+            scen_offset + num_robots - 1`` give the starts and goals instead of random ones
+            (``mrpp/MovingAI-v0`` with ``scen_path`` and no ``num_robots`` takes every entry
+            from the offset on). The same entries every reset: only moving obstacles differ.
+        scen_offset: The first ``.scen`` entry used (0-based), to play other entries.
         num_robots: Number of robots ``robot_0 .. robot_{n-1}``.
         goal_mode: ``upper_right`` (every robot's goal is ``(0, W-1)``, the study) or ``random``
             (distinct random goals, each reachable from its robot's start).
@@ -173,6 +184,7 @@ class EnvConfig:
     map_text: str | None = None
     map_path: str | None = None
     scen_path: str | None = None
+    scen_offset: int = 0
     num_robots: int = 4
     goal_mode: GoalMode = "upper_right"
     num_moving: int | tuple[int, int] = 0
@@ -208,6 +220,12 @@ class EnvConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ConfigError(f"{name} must be a positive integer, got {value!r}")
+        if (
+            not isinstance(self.scen_offset, int)
+            or isinstance(self.scen_offset, bool)
+            or self.scen_offset < 0
+        ):
+            raise ConfigError(f"scen_offset must be an integer >= 0, got {self.scen_offset!r}")
         if not isinstance(self.single_component, bool):
             raise ConfigError(
                 f"single_component must be True or False, got {self.single_component!r}"

@@ -379,7 +379,8 @@ def _sample_moving(
 
 
 def load_scen_cells(config: EnvConfig) -> tuple[np.ndarray, np.ndarray] | None:
-    """Starts and goals from the config's ``.scen`` file (its first ``num_robots`` entries).
+    """Starts and goals from the config's ``.scen`` file (``num_robots`` entries from
+    ``scen_offset`` on).
 
     Raises:
         ConfigError: if the file's map size differs from ``map_path``'s, it has fewer than
@@ -400,12 +401,16 @@ def load_scen_cells(config: EnvConfig) -> tuple[np.ndarray, np.ndarray] | None:
                     f"{config.map_path} has width {width} and height {height}: give the .scen "
                     "file that belongs to this map"
                 )
-    if len(entries) < config.num_robots:
+    first, count = config.scen_offset, config.num_robots
+    if len(entries) < first + count:
+        offset = f" from scen_offset={first}" if first else ""
         raise ConfigError(
-            f"{config.scen_path} has {len(entries)} entries but num_robots={config.num_robots}: "
-            "lower num_robots or use a larger scenario file"
+            f"{config.scen_path} has {len(entries)} entries but num_robots={count}{offset} "
+            f"needs {first + count}: lower num_robots"
+            + (" or scen_offset" if first else "")
+            + ", or use a larger scenario file"
         )
-    chosen = entries[: config.num_robots]
+    chosen = entries[first : first + count]
     starts = np.array([e.start for e in chosen], dtype=np.int64)
     goals = np.array([e.goal for e in chosen], dtype=np.int64)
     if len({tuple(s) for s in starts.tolist()}) < len(starts):

@@ -36,6 +36,13 @@ class Preset:
                 f"{self.env_id} needs {', '.join(f'{m}=...' for m in missing)}: {self.description}"
             )
         fixed = dict(self.fixed)
+        if (
+            fixed.get("map_kind") == "movingai"
+            and overrides.get("scen_path") is not None
+            and "num_robots" not in overrides
+        ):
+            # A .scen file says how many robots it holds: take its entries from the offset on.
+            overrides = {**overrides, "num_robots": _scen_robots(overrides)}
         for name, value in overrides.items():
             if name in fixed and value != fixed[name]:
                 raise ConfigError(
@@ -43,6 +50,20 @@ class Preset:
                     f"(got {name}={value!r}): drop it, or use an id whose {name} fits"
                 )
         return self.config.replace(**{**fixed, **overrides})
+
+
+def _scen_robots(overrides: dict[str, object]) -> int:
+    """Robots a ``.scen`` file gives from ``scen_offset`` on (at least 1, so that a file that
+    is missing or too short fails where it is read, with its own message)."""
+    from mrpp_bench.core.maps import MapFormatError, load_movingai_scen
+
+    path = str(overrides["scen_path"])
+    offset = overrides.get("scen_offset", 0)
+    try:
+        entries = len(load_movingai_scen(path))
+    except (OSError, MapFormatError):
+        return 1
+    return max(entries - offset, 1) if isinstance(offset, int) else 1
 
 
 #: The study's setting: 32x32, four robots, shared upper-right goal, relative actions, global view.

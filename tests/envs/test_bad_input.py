@@ -177,3 +177,26 @@ def test_a_scen_goal_walled_off_from_its_start_is_named(tmp_path):
     )
     with pytest.raises(ConfigError, match=r"entry 1's goal cannot be reached from its start"):
         env.reset(seed=0)
+
+
+def test_a_scen_file_gives_the_robot_count_and_scen_offset_picks_its_entries(movingai_files):
+    map_path, scen_path = movingai_files
+    files = {"map_path": str(map_path), "scen_path": str(scen_path)}
+    env = mrpp_bench.make("mrpp/MovingAI-v0", **files)
+    assert env.config.num_robots == 5  # every entry of the file
+    _, infos = env.reset(seed=0)
+    assert infos["robot_0"]["cell"] == (0, 0) and infos["robot_4"]["cell"] == (2, 1)
+    shifted = mrpp_bench.make("mrpp/MovingAI-v0", **files, scen_offset=2)
+    assert shifted.config.num_robots == 3
+    _, infos = shifted.reset(seed=0)
+    # Entry 2 (0-based) starts at x=4, y=0 and ends at x=4, y=5.
+    assert infos["robot_0"]["cell"] == (0, 4) and infos["robot_0"]["goal"] == (5, 4)
+    two = mrpp_bench.make("mrpp/MovingAI-v0", **files, scen_offset=1, num_robots=2)
+    _, infos = two.reset(seed=0)
+    assert [infos[a]["cell"] for a in two.possible_agents] == [(0, 8), (0, 4)]
+    with pytest.raises(ConfigError, match=r"5 entries but num_robots=3 from scen_offset=4"):
+        mrpp_bench.make("mrpp/MovingAI-v0", **files, scen_offset=4, num_robots=3)
+    with pytest.raises(ConfigError, match="scen_offset must be an integer >= 0"):
+        mrpp_bench.make("mrpp/MovingAI-v0", **files, scen_offset=-1)
+    with pytest.raises(ConfigError, match="there is no scen_path"):
+        mrpp_bench.make("mrpp/MovingAI-v0", map_path=str(map_path), scen_offset=1)

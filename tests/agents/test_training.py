@@ -200,6 +200,14 @@ def test_learning_rate_decays_to_its_end_and_resumes_exactly_with_soft_targets_a
         ),
         ("[train]\naverage_last = 0\n", "average_last must be >= 1"),
         ("[train]\ntarget_tau = 1.5\n", r"target_tau must be in \[0, 1\)"),
+        # The open bound: tau = 1 would copy the online network every update (no target).
+        ("[train]\ntarget_tau = 1.0\n", r"target_tau must be in \[0, 1\)"),
+        ("[train]\ngamma = 0.0\n", r"gamma must be in \(0, 1\]"),
+        # TOML booleans are not integers (Python's bool is one: `seed = true` would be 1).
+        ("[train]\nseed = true\n", "seed must be an integer, got True"),
+        ("[train]\nnum_worlds = false\n", "num_worlds must be an integer, got False"),
+        ("[train]\nlr = true\n", "lr must be a number, got True"),
+        ("[train]\nskip_padding = 1\n", "skip_padding must be true or false, got 1"),
         ("[train]\noptimizer_eps = 0.0\n", "optimizer_eps must be > 0"),
         ("[network]\nchannels = [8, -1]\n", "channels"),
         (
@@ -332,3 +340,62 @@ def test_a_checkpoint_with_a_field_from_a_newer_version_says_so(trained, tmp_pat
     torch.save(payload, tmp_path / "newer.pt")
     with pytest.raises(CheckpointError, match=r"written by a newer mrpp-bench than .*; upgrade"):
         load_checkpoint(tmp_path / "newer.pt")
+
+
+class _Planted:
+    """An object whose unpickling runs code: what weights-only loading must never do."""
+
+    def __init__(self, marker: str) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def test_loading_is_weights_only_a_pickled_object_is_refused_unrun(trained, tmp_path):
+    _, out, _ = trained
+    payload = torch.load(out / CHECKPOINT_FILE, map_location="cpu", weights_only=True)
+    marker = tmp_path / "ran.txt"
+    payload["state_dict"] = {**payload["state_dict"], "extra": _Planted(str(marker))}
+    planted = tmp_path / "planted.pt"
+    torch.save(payload, planted)
+    with pytest.raises(CheckpointError, match="cannot be read"):
+        load_checkpoint(planted)
+    assert not marker.exists()
+
+
+def test_a_checkpoint_for_the_other_action_set_is_refused_by_name(trained):
+    from mrpp_bench.agents.checkpoint import EnvSignature
+
+    _, out, _ = trained
+    trained_for = load_checkpoint(out / CHECKPOINT_FILE).signature
+    other = dataclasses.replace(
+        trained_for, action_set="relative" if trained_for.action_set == "absolute" else "absolute"
+    )
+    assert isinstance(other, EnvSignature)
+    with pytest.raises(CheckpointError, match=r": action_set differ"):
+        trained_for.check_matches(other, "x.pt")
+    trained_for.check_matches(trained_for, "x.pt")  # the same env passes
+
+
+def test_a_failed_checkpoint_write_leaves_the_previous_one_whole(trained, tmp_path, monkeypatch):
+    from mrpp_bench.agents import checkpoint as checkpoint_module
+
+    _, out, _ = trained
+    loaded = load_checkpoint(out / CHECKPOINT_FILE)
+    target = tmp_path / "checkpoint.pt"
+    checkpoint_module.save_checkpoint(target, loaded.config, loaded.signature, loaded.state_dict)
+    before = target.read_bytes()
+
+    def half_then_fail(obj, path):
+        with open(path, "wb") as f:
+            f.write(b"PK\x03\x04 half a checkpoint")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(checkpoint_module.torch, "save", half_then_fail)
+    with pytest.raises(OSError, match="disk full"):
+        checkpoint_module.save_checkpoint(
+            target, loaded.config, loaded.signature, loaded.state_dict
+        )
+    assert target.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint.pt"]

@@ -190,3 +190,26 @@ def test_bad_shapes_and_double_binding_are_refused_before_anything_changes():
     out = np.zeros((2, 3, *builder.shape(6, 9)), dtype=np.uint8)
     with pytest.raises(ValueError, match=r"robots must be \(2, 3\)"):
         builder.build_stacked(stack, np.ones((1, 3), dtype=bool), out)
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"on_goal": "stay"},
+        {"on_goal": "next"},
+        {"collision": "terminate"},
+        {"num_moving": 1, "moving_model": "random_walk"},
+    ],
+    ids=["on_goal stay", "on_goal next", "collision", "moving_model"],
+)
+def test_bind_refuses_a_world_for_each_rule_the_stack_steps_by(change):
+    # The stack steps every row with its own rules: a world under another one must not join.
+    base = EnvConfig(
+        height=6, width=9, num_robots=2, map_kind="open", goal_mode="random", num_moving=1
+    )
+    stack = StackedWorlds(base, 1, 6, 9, 2)
+    other = make_worlds(base.replace(**change), 0, 1)[0]
+    (name,) = [k for k in change if k != "num_moving"]
+    with pytest.raises(ValueError, match=rf"other rules than the stack: {name}="):
+        stack.bind(0, other)
+    assert stack.worlds[0] is None

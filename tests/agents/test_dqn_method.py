@@ -110,3 +110,21 @@ def test_eval_refuses_the_seeds_a_checkpoint_learned_or_was_selected_on(trained,
     plain = ["eval", "--env", config.env_id, "--method", "astar", "--episodes", "1"]
     assert main([*plain, *overrides(config)]) == 0
     assert "seeds 0..0" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("epsilon", [0.1, 0.3])
+def test_epsilon_explores_about_that_share_of_the_steps(trained, epsilon):
+    # Over many decisions on one observation, a uniform random action replaces the greedy one
+    # with probability epsilon, and lands on another action 4 times in 5: E * 4/5 differ.
+    config, out, _ = trained
+    env = make(config.env_id, **config.env)
+    observations, infos = env.reset(seed=1)
+    greedy = DQNPolicy.load(out / CHECKPOINT_FILE)
+    greedy.reset(env, observations, infos, 0)
+    best = greedy.act(observations, infos)
+    noisy = parse_dqn_method(f"dqn:{out / CHECKPOINT_FILE}@eps={epsilon}")
+    noisy.reset(env, observations, infos, 0)
+    draws = 4000
+    differ = sum(noisy.act(observations, infos) != best for _ in range(draws))
+    expected = epsilon * 4 / 5
+    assert abs(differ / draws - expected) < 4 * np.sqrt(expected * (1 - expected) / draws)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import platform
 import sys
+from pathlib import Path
 
 import pytest
 import torch
@@ -399,3 +400,40 @@ def test_a_failed_checkpoint_write_leaves_the_previous_one_whole(trained, tmp_pa
         )
     assert target.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint.pt"]
+
+
+def test_every_training_world_of_a_segment_stays_below_the_evaluation_seeds():
+    from mrpp_bench.agents.dqn import world_seed_base
+
+    config = load_train_config(TINY)  # 8 worlds
+    # Seed 1, segment 0: worlds 8000..8007. With eval_seed 8004 the first world is below it,
+    # the last four are not: refused, not only when world 0 reaches it.
+    clash = config.replace_train(seed=1, eval_seed=8004)
+    with pytest.raises(ValueError, match="reach the evaluation seeds 8004"):
+        world_seed_base(clash, 0)
+    fits = config.replace_train(seed=1, eval_seed=8008)
+    assert world_seed_base(fits, 0) == 8000
+    with pytest.raises(ValueError, match="segment 1 reach"):
+        world_seed_base(fits, 1)
+
+
+def test_train_seed_option_overrides_the_config_and_names_the_default_folder(
+    tmp_path, monkeypatch, capsys
+):
+    from mrpp_bench import cli
+
+    seen = {}
+
+    def fake_train(config, out, resume=False, on_progress=None):
+        seen["seed"], seen["out"] = config.train.seed, Path(out)
+        raise ValueError("stop here")  # the command turns it into one line, exit 2
+
+    monkeypatch.setattr("mrpp_bench.agents.dqn.train", fake_train)
+    monkeypatch.chdir(tmp_path)
+    config = tmp_path / "mine.toml"  # its own seed is 3: --seed 0 must still win
+    config.write_text(TINY.read_text().replace("seed = 0", "seed = 3"))
+    assert cli.main(["train", str(config), "--seed", "0"]) == 2
+    assert seen == {"seed": 0, "out": Path("runs/mine-seed0")}
+    assert cli.main(["train", str(config)]) == 2
+    assert seen == {"seed": 3, "out": Path("runs/mine-seed3")}
+    assert "stop here" in capsys.readouterr().err

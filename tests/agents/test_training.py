@@ -437,3 +437,24 @@ def test_train_seed_option_overrides_the_config_and_names_the_default_folder(
     assert cli.main(["train", str(config)]) == 2
     assert seen == {"seed": 3, "out": Path("runs/mine-seed3")}
     assert "stop here" in capsys.readouterr().err
+
+
+def test_the_best_checkpoint_and_its_score_survive_resume(trained, tmp_path):
+    import shutil
+
+    from mrpp_bench.agents.dqn import BEST_FILE, RESUME_FILE
+
+    config, out, _ = trained
+    run = tmp_path / "run"
+    shutil.copytree(out, run)
+    # As if an earlier evaluation had scored higher than any the resumed run will reach.
+    state = torch.load(run / RESUME_FILE, map_location="cpu", weights_only=False)
+    state["best_score"] = 10.0
+    torch.save(state, run / RESUME_FILE)
+    best = (run / BEST_FILE).read_bytes()
+    longer = config.replace_train(total_frames=config.train.total_frames + config.train.eval_every)
+    train(longer, run, resume=True)
+    assert (run / BEST_FILE).read_bytes() == best  # a worse evaluation did not replace it
+    assert torch.load(run / RESUME_FILE, map_location="cpu", weights_only=False)[
+        "best_score"
+    ] == pytest.approx(10.0)

@@ -678,3 +678,22 @@ def test_toml_arrays_in_overrides_are_tuples(tmp_path):
     assert dict(experiment.envs[1].overrides)["num_moving"] == (1, 2)
     outcome = run(experiment, tmp_path / "out")
     assert outcome.chunks_run == outcome.chunks_total
+
+
+def test_resume_lists_a_whole_chunk_the_manifest_missed(tmp_path):
+    # A sweep killed between a chunk's rename and the manifest write leaves a whole file the
+    # manifest does not list: resume keeps it (not played again) and writes it to the manifest.
+    out = tmp_path / "out"
+    experiment = planners(tmp_path)
+    run(experiment, out)
+    manifest = json.loads((out / MANIFEST).read_text())
+    key, entry = next(iter(manifest["chunks"].items()))
+    del manifest["chunks"][key]
+    (out / MANIFEST).write_text(json.dumps(manifest))
+    kept = (out / entry["file"]).stat().st_mtime_ns
+    outcome = run(experiment, out, resume=True)
+    assert outcome.chunks_run == 0
+    assert (out / entry["file"]).stat().st_mtime_ns == kept
+    again = json.loads((out / MANIFEST).read_text())
+    assert again["chunks"][key]["sha256"] == entry["sha256"]
+    assert again["chunks"][key]["rows"] == entry["rows"]

@@ -132,3 +132,13 @@ def test_select_command(trained, tmp_path, capsys):
     rows = [row for seed in seeds for row in run_episode(env, policy, seed).robots]
     kept = load_checkpoint(target).meta["eval"]["reached"]
     assert sum(row.reached for row in rows) / len(rows) == kept
+
+
+def test_equal_scores_go_to_the_earliest_point(trained, tmp_path, monkeypatch):
+    _, out, _ = trained
+    same = {"reached": 0.5, "success": 0.25, "path_ratio_arrived": 1.1}
+    monkeypatch.setattr("mrpp_bench.agents.selection.evaluate", lambda *args: dict(same))
+    selection = reselect(out, episodes=2, out=tmp_path / "tie.pt")
+    frames = [row["frame"] for row in selection.rows]
+    assert len(frames) >= 2 and len({row["score"] for row in selection.rows}) == 1
+    assert selection.best["frame"] == min(frames)

@@ -308,3 +308,17 @@ def test_eval_plays_a_dqn_in_lockstep_as_one_episode_at_a_time(dqn_batches, opti
             if key not in timing:
                 assert a[key] == b[key] or (a[key] != a[key] and b[key] != b[key]), key
     assert len({(r["steps"], r["reached"]) for r in got}) > 1  # the episodes differ
+
+
+@pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
+def test_a_copy_installed_inside_another_projects_repository_records_no_commit(tmp_path):
+    # e.g. a project that keeps its virtual environment inside its own git checkout.
+    package = tmp_path / ".venv" / "lib" / "site-packages" / "mrpp_bench"
+    package.mkdir(parents=True)
+    (package / "__init__.py").write_text("x = 1\n")
+    (tmp_path / "theirs.py").write_text("y = 1\n")
+    _git(tmp_path, "init", "-q")
+    _git(tmp_path, "add", "theirs.py", ".venv/lib/site-packages/mrpp_bench/__init__.py")
+    _git(tmp_path, "commit", "-q", "-m", "their project")
+    assert runner.git_commit(package) is None
+    assert runner.git_dirty(package) is None

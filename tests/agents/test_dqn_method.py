@@ -128,3 +128,38 @@ def test_epsilon_explores_about_that_share_of_the_steps(trained, epsilon):
     differ = sum(noisy.act(observations, infos) != best for _ in range(draws))
     expected = epsilon * 4 / 5
     assert abs(differ / draws - expected) < 4 * np.sqrt(expected * (1 - expected) / draws)
+
+
+def test_a_per_robot_checkpoint_plays_each_robot_with_its_own_weights(trained, tmp_path):
+    import dataclasses
+
+    import torch
+
+    from mrpp_bench.agents.checkpoint import EnvSignature, save_checkpoint
+    from mrpp_bench.agents.policy import build_qnet
+
+    config, _, _ = trained
+    per_robot = dataclasses.replace(
+        config,
+        env={**config.env, "num_robots": 2},
+        network=dataclasses.replace(config.network, share_params=False),
+    )
+    env = make(per_robot.env_id, **per_robot.env)
+    signature = EnvSignature.of(env, per_robot.env_id)
+    state = build_qnet(per_robot, signature).state_dict()
+    weights = [k for k, v in state.items() if v.ndim == 3 and v.shape[1] == 5]
+    biases = [k for k, v in state.items() if v.ndim == 2 and v.shape == (2, 5)]
+    (last_weight,), (last_bias,) = weights[-1:], biases[-1:]
+    # Output layers that ignore the observation: robot 0 always prefers action 1, robot 1
+    # action 3 (a loader that gave every robot robot 0's weights would make both pick 1).
+    state[last_weight] = torch.zeros_like(state[last_weight])
+    state[last_bias] = torch.zeros_like(state[last_bias])
+    state[last_bias][0, 1] = 1.0
+    state[last_bias][1, 3] = 1.0
+    path = save_checkpoint(tmp_path / "two.pt", per_robot, signature, state)
+    policy = DQNPolicy.load(path)
+    observations, infos = env.reset(seed=0)
+    policy.reset(env, observations, infos, 0)
+    assert policy.act(observations, infos) == {"robot_0": 1, "robot_1": 3}
+    result = run_episode(env, policy, 0)
+    assert result.episode.length > 0

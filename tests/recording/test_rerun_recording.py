@@ -94,12 +94,14 @@ def rrd_compare(a: Path, b: Path) -> int:
 
 
 def contents(path: Path) -> list:
-    """Chunks without their random row ids, in a stable order."""
+    """Every logged row (entity, static flag, values without the random row ids), in a stable
+    order: the same whatever the chunks' batching (Rerun batches rows by timing)."""
     out = []
     for chunk in RrdReader(path).stream().to_chunks():
         batch = chunk.to_record_batch()
         keep = [n for n in batch.schema.names if not n.startswith("rerun.controls")]
-        out.append((chunk.entity_path, chunk.is_static, batch.select(keep).to_pylist()))
+        for row in batch.select(keep).to_pylist():
+            out.append((chunk.entity_path, chunk.is_static, sorted(row.items())))
     return sorted(out, key=repr)
 
 

@@ -24,7 +24,8 @@ import mrpp_bench
 from mrpp_bench.baselines.policies import POLICIES
 from mrpp_bench.core.metrics import format_robot_metrics
 from mrpp_bench.envs.registration import PRESETS, check_env_id, make, registered_ids
-from mrpp_bench.experiments.runner import ARRIVED, PolicyError, load_method
+from mrpp_bench.experiments.runner import ARRIVED, load_method
+from mrpp_bench.rollout import PolicyError
 
 METHODS = tuple(POLICIES)
 #: Summary rows of ``eval``; path means are over the robots that reached their goal.
@@ -218,7 +219,7 @@ def _env_id(args: argparse.Namespace) -> str:
 
 
 def _cmd_play(args: argparse.Namespace) -> int:
-    from mrpp_bench.experiments.runner import run_episode
+    from mrpp_bench.rollout import run_episode
 
     env_id = _env_id(args)
     policy = _load_methods([args.method])[args.method]

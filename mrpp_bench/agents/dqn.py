@@ -260,7 +260,7 @@ def evaluate(
     forward passes round differently from one episode at a time in the last float bits, so
     runs from before 0.3 (one at a time) may differ where two actions tied exactly.
     """
-    from mrpp_bench.experiments.runner import play_seeded
+    from mrpp_bench.rollout import play_seeded
 
     train = config.train
     policy = DQNPolicy(qnet, signature, train.eval_epsilon)

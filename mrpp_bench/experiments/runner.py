@@ -1,6 +1,7 @@
 """Run methods on episodes and collect the metric rows; write them to Parquet.
 
-``run_episode`` plays one seeded episode with a policy and returns typed rows; ``run_episodes``
+``run_episode`` (from ``mrpp_bench.rollout``, where playing lives) plays one seeded episode
+with a policy and returns typed rows; ``run_episodes``
 plays many (seed, seed+1, ...) and returns a pyarrow table of per-robot rows with the episode
 columns alongside, the resolved config in its schema metadata; ``write_parquet`` writes it
 atomically. ``load_method`` turns a method name or ``package.module:Class`` into a policy.
@@ -16,7 +17,6 @@ import inspect
 import json
 import math
 import subprocess
-import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,23 +25,27 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-from gymnasium.spaces import Discrete
 
 import mrpp_bench
-from mrpp_bench.baselines.base import Policy
 from mrpp_bench.baselines.policies import POLICIES, make_policy
-from mrpp_bench.core.config import EnvConfig
 from mrpp_bench.core.files import atomic_output
-from mrpp_bench.core.metrics import (
-    EpisodeMetrics,
-    EpisodeTrace,
-    RobotMetrics,
-    SolverRecord,
-    episode_metrics,
-    robot_metrics,
-)
 from mrpp_bench.envs.registration import make
 from mrpp_bench.experiments.stats import Estimate
+
+# Playing episodes lives in mrpp_bench.rollout (below agents and experiments, which both use
+# it); its names stay importable from here.
+from mrpp_bench.rollout import (  # noqa: F401
+    LOCKSTEP_EPISODES,
+    EpisodePlay,
+    EpisodeResult,
+    PolicyCrash,
+    PolicyError,
+    check_policy,
+    play_lockstep,
+    play_seeded,
+    plays_in_lockstep,
+    run_episode,
+)
 
 #: Suffix of a summary row taken over the robots that reached their goal only.
 ARRIVED = " (arrived)"
@@ -56,135 +60,6 @@ METADATA_KEYS = (
     "git_commit",
     "git_dirty",
 )
-
-
-class PolicyError(TypeError):
-    """A policy object cannot be used: no ``act``, or ``act`` returned no ``{agent: action}``
-    or a bad action (wrong type, out of range, a live robot missing, an unknown agent)."""
-
-
-class PolicyCrash(RuntimeError):
-    """A user's policy raised an exception in its own ``reset`` or ``act``.
-
-    Raised ``from`` the policy's exception, so the traceback shows the policy's own frames.
-    """
-
-
-def _is_ours(policy: Any) -> bool:
-    # The package's own methods (planners, DQN) raise errors meant for the user as they are
-    # (a CheckpointError is a one-line message); everyone else's are bugs to trace.
-    module = type(policy).__module__ or ""
-    return module == "mrpp_bench" or module.startswith("mrpp_bench.")
-
-
-def _call_policy(policy: Any, name: str, method: str, *args: Any) -> Any:
-    """``policy.<method>(*args)``; a user's policy's exception becomes a ``PolicyCrash``."""
-    function = getattr(policy, method)
-    if _is_ours(policy):
-        return function(*args)
-    try:
-        return function(*args)
-    except Exception as err:
-        raise PolicyCrash(
-            f"{name}.{method} raised {type(err).__name__}: {err} (in the policy's own code, "
-            "not mrpp-bench's; its traceback is above)"
-        ) from err
-
-
-def _action_ranges(env: Any) -> dict[str, tuple[int, int]]:
-    """``{agent: (low, high)}``: the integer actions ``low .. high - 1`` of ``Discrete`` spaces."""
-    ranges = {}
-    for agent in getattr(env, "possible_agents", env.agents):
-        space = env.action_space(agent)
-        if isinstance(space, Discrete):
-            ranges[agent] = (int(space.start), int(space.start + space.n))
-    return ranges
-
-
-def _check_actions(
-    env: Any,
-    name: str,
-    actions: Mapping[str, Any],
-    known: frozenset[str],
-    ranges: Mapping[str, tuple[int, int]],
-) -> None:
-    """Raise ``PolicyError`` naming the robot and the action unless ``actions`` are valid.
-
-    Valid: an action for every live robot, only agents of the env (``known``, empty when the
-    env does not tell its ``possible_agents``), and for ``Discrete``
-    spaces (``ranges``, from ``_action_ranges``) integers (Python or numpy, or a one-element
-    integer array) in the space's range.
-    """
-    if known and not known.issuperset(actions):
-        unknown = next(agent for agent in actions if agent not in known)
-        possible = env.possible_agents
-        raise PolicyError(
-            f"{name}.act returned an action for {unknown!r}, which is not an agent of this env "
-            f"(its agents are {possible[0]} .. {possible[-1]}): return actions for env.agents "
-            "only"
-        )
-    for agent in env.agents:
-        if agent not in actions:
-            missing = [a for a in env.agents if a not in actions]
-            raise PolicyError(
-                f"{name}.act returned no action for live robot(s) {', '.join(missing)}: "
-                "return an action for every robot in env.agents"
-            )
-        action = actions[agent]
-        low, high = ranges.get(agent, (None, None))
-        if low is None or (type(action) is int and low <= action < high):
-            continue  # not a Discrete space (the env checks), or the common case
-        if isinstance(action, np.ndarray) and action.size == 1 and action.dtype.kind in "iu":
-            value = int(action.reshape(()))
-        elif type(action) is int or isinstance(action, np.integer):
-            value = int(action)
-        else:
-            raise PolicyError(
-                f"{name}.act returned action {action!r} ({type(action).__name__}) for {agent}: "
-                f"an action is an integer in {_action_help(env, low, high)}"
-            )
-        if not low <= value < high:
-            raise PolicyError(
-                f"{name}.act returned action {value} for {agent}, outside "
-                f"{_action_help(env, low, high)}"
-            )
-
-
-#: What the actions of each action set mean, for messages.
-_ACTION_NAMES = {
-    "absolute": "0 stay, 1 up, 2 down, 3 left, 4 right",
-    "relative": "0 forward, 1 turn left and move, 2 turn right and move, 3 turn back and move, "
-    "4 wait",
-}
-
-
-def _action_help(env: Any, low: int, high: int) -> str:
-    """``"0..4 (relative: 0 forward, ...)"``: the valid actions, named where the env says."""
-    config = getattr(getattr(env, "unwrapped", env), "config", None)
-    action_set = getattr(config, "action_set", None)
-    names = _ACTION_NAMES.get(action_set) if isinstance(action_set, str) else None
-    return f"{low}..{high - 1}" + (f" ({action_set}: {names})" if names else "")
-
-
-def _policy_name(policy: Any) -> str:
-    name = getattr(policy, "name", None)
-    # Policy.name is a placeholder: a subclass that keeps it is named by its class.
-    if (
-        not isinstance(name, str)
-        or not name
-        or (name == Policy.name and type(policy) is not Policy)
-    ):
-        return type(policy).__name__
-    return name
-
-
-def check_policy(policy: Any) -> None:
-    """Raise ``PolicyError`` unless ``policy`` has a callable ``act``."""
-    if not callable(getattr(policy, "act", None)):
-        raise PolicyError(
-            f"{type(policy).__name__} is not a policy: it has no act(observations, infos) "
-            "method; subclass mrpp_bench.baselines.base.Policy and implement act"
-        )
 
 
 def _method_options(name: str, text: str) -> dict[str, Any]:
@@ -293,308 +168,6 @@ def load_method(spec: str) -> Any:
             "method; subclass mrpp_bench.baselines.base.Policy and implement act"
         )
     return policy
-
-
-@dataclass(frozen=True)
-class EpisodeResult:
-    """One episode of one method.
-
-    Attributes:
-        config_hash: ``EnvConfig.config_hash()`` of the env played (None for other envs).
-        map_seed: The ``map_seed`` reset option of the episode (None without one).
-    """
-
-    env_id: str
-    method: str
-    seed: int
-    robots: list[RobotMetrics]
-    episode: EpisodeMetrics
-    trace: EpisodeTrace
-    config_hash: str | None = None
-    map_seed: int | None = None
-
-    def rows(self) -> list[dict[str, Any]]:
-        """Per-robot rows with the episode columns (prefixed ``episode_`` where names clash)."""
-        episode = self.episode.as_dict()
-        robot_names = set(RobotMetrics.__dataclass_fields__)
-        shared = {(f"episode_{k}" if k in robot_names else k): v for k, v in episode.items()}
-        base = {
-            "env_id": self.env_id,
-            "method": self.method,
-            "seed": self.seed,
-            "map_seed": self.map_seed,
-            "config_hash": self.config_hash,
-        }
-        return [base | robot.as_dict() | shared for robot in self.robots]
-
-
-def _mapping(policy: Any, name: str) -> Mapping[str, Any]:
-    value = getattr(policy, name, None)
-    return value if isinstance(value, Mapping) else {}
-
-
-class EpisodePlay:
-    """One episode in progress: the env, its trace, and the checks on each step's actions.
-
-    ``run_episode`` drives one with one policy; the sweep's lockstep runner drives many with
-    one batched policy. Both record the same trace, so both give the same rows.
-
-    Args:
-        env: The env (already made).
-        env_id: The id for the rows.
-        seed: The reset seed.
-        options: Reset options (``{"map_seed": m}``).
-        keep_world: Keep the moving obstacles per step (recordings and figures).
-    """
-
-    def __init__(
-        self,
-        env: Any,
-        env_id: str,
-        seed: int,
-        options: Mapping[str, Any] | None = None,
-        keep_world: bool = False,
-    ) -> None:
-        self.env = env
-        self.env_id = env_id
-        self.seed = seed
-        self.map_seed = None if not options else options.get("map_seed")
-        self.keep_world = keep_world
-        config = getattr(env.unwrapped, "config", None)
-        self.config_hash = config.config_hash() if isinstance(config, EnvConfig) else None
-        self.observations, infos = env.reset(seed=seed, options=dict(options) if options else None)
-        self.reset_infos = infos
-        self.trace = EpisodeTrace(infos)
-        if keep_world:
-            self.trace.moving.append(np.argwhere(env.state()[1] > 0))
-        self.infos = dict(infos)  # every robot's latest info, finished robots' too
-        self._known = frozenset(getattr(env, "possible_agents", ()))
-        self._ranges = _action_ranges(env)
-
-    @property
-    def live(self) -> list[str]:
-        """The robots still acting."""
-        return list(self.env.agents)
-
-    def step(
-        self,
-        name: str,
-        actions: Any,
-        elapsed_s: float,
-        searched: Mapping[str, Any] | None = None,
-        q_values: Mapping[str, Any] | None = None,
-    ) -> None:
-        """Check ``actions`` (``PolicyError``), record the decision, and step the env.
-
-        ``elapsed_s`` is the decision's wall time, shared equally among the live robots.
-        """
-        agents = self.live
-        if not isinstance(actions, Mapping):
-            raise PolicyError(
-                f"{name}.act returned a {type(actions).__name__}; it must return a dict "
-                "{agent: action} with an action for every live robot (env.agents)"
-            )
-        _check_actions(self.env, name, actions, self._known, self._ranges)
-        share = elapsed_s / len(agents)
-        searched = searched or {}
-        self.trace.record_decision(
-            {a: searched.get(a, ()) for a in agents}, dict.fromkeys(agents, share)
-        )
-        if q_values and self.keep_world:
-            # Learned policies' action values, for recordings (step = the decision's step).
-            self.trace.record_q_values(q_values)
-        self.observations, rewards, _, _, infos = self.env.step(dict(actions))
-        self.infos.update(infos)
-        self.trace.record(infos, rewards)
-        if self.keep_world:
-            self.trace.moving.append(np.argwhere(self.env.state()[1] > 0))
-
-    def result(self, method: str, policy: Any = None) -> EpisodeResult:
-        """The finished episode's rows (planner counters taken from ``policy.stats``)."""
-        for agent, stats in _mapping(policy, "stats").items():
-            if agent in self.trace.robots:
-                self.trace.set_planner_stats(
-                    agent,
-                    int(getattr(stats, "expansions", 0)),
-                    int(getattr(stats, "replans", 0)),
-                    int(getattr(stats, "bypasses", 0)),
-                )
-        record = getattr(policy, "solver_record", None)
-        if isinstance(record, SolverRecord):
-            self.trace.set_solver_stats(record)
-        return EpisodeResult(
-            env_id=self.env_id,
-            method=method,
-            seed=self.seed,
-            robots=robot_metrics(self.trace),
-            episode=episode_metrics(self.trace),
-            trace=self.trace,
-            config_hash=self.config_hash,
-            map_seed=self.map_seed,
-        )
-
-
-def run_episode(
-    env: Any,
-    policy: Any,
-    seed: int,
-    env_id: str | None = None,
-    on_step: Callable[[EpisodeTrace], None] | None = None,
-    keep_world: bool = False,
-    options: Mapping[str, Any] | None = None,
-    policy_seed: int | None = None,
-) -> EpisodeResult:
-    """Play one episode of ``env`` (an env or a registered id) with ``policy`` from ``seed``.
-
-    ``policy`` is best a ``mrpp_bench.baselines.base.Policy``; any object with ``act`` works:
-    a missing ``reset`` is skipped, a missing ``searched`` or ``stats`` counts as nothing
-    searched and no planner work.
-
-    Decision time is the wall time of ``policy.act``, shared equally among the robots it acted
-    for (planners do their work inside ``act``, and the first ``act`` reports the plans made at
-    ``reset``, whose time is counted too).
-
-    Args:
-        options: Reset options, e.g. ``{"map_seed": m}`` (the map drawn from ``m`` alone).
-        policy_seed: The seed handed to ``policy.reset`` (default ``seed``).
-
-    Raises:
-        PolicyError: if ``policy`` has no ``act`` or ``act`` returns something other than a
-            mapping ``{agent: action}`` with a valid action for every live robot.
-        PolicyCrash: if a policy from outside mrpp-bench raises in its ``reset`` or ``act``
-            (chained to that exception).
-    """
-    check_policy(policy)
-    if isinstance(env, str):
-        env_id, env = env, make(env)
-    env_id = env_id or getattr(env.unwrapped, "env_id", None) or type(env).__name__
-    name = _policy_name(policy)
-    play = EpisodePlay(env, env_id, seed, options, keep_world)
-    start = time.perf_counter()
-    if callable(getattr(policy, "reset", None)):
-        reset_seed = seed if policy_seed is None else policy_seed
-        _call_policy(policy, name, "reset", env, play.observations, play.reset_infos, reset_seed)
-    pending_s = time.perf_counter() - start  # the reset's planning, counted with the first act
-    while env.agents:
-        start = time.perf_counter()
-        actions = _call_policy(policy, name, "act", play.observations, play.infos)
-        elapsed = time.perf_counter() - start + pending_s
-        pending_s = 0.0
-        play.step(
-            name,
-            actions,
-            elapsed,
-            _mapping(policy, "searched"),
-            getattr(policy, "q_values", None),
-        )
-        if on_step is not None:
-            on_step(play.trace)
-    return play.result(name, policy)
-
-
-#: Episodes a batched policy plays at once in ``play_lockstep``.
-LOCKSTEP_EPISODES = 64
-
-
-def plays_in_lockstep(policy: Any) -> bool:
-    """True for policies that can play many episodes with one call a step (``fork`` and
-    ``act_together``, as ``DQNPolicy``: one forward pass for every live robot of them all)."""
-    return callable(getattr(policy, "fork", None)) and callable(
-        getattr(policy, "act_together", None)
-    )
-
-
-def play_lockstep(
-    make_env: Callable[[], Any],
-    policy: Any,
-    episodes: Iterable[tuple[int, Mapping[str, Any] | None, int]],
-    env_id: str,
-    finish: Callable[[Any, EpisodeResult], Any] | None = None,
-    slots: int = LOCKSTEP_EPISODES,
-) -> list[Any]:
-    """Play ``episodes`` ``(seed, options, policy_seed)`` ``slots`` at a time with a batched
-    policy (``plays_in_lockstep``): each step, one ``act_together`` call for every episode in
-    play, each episode its own env and its own ``policy.fork()`` (with its own exploration
-    generator, so an episode's actions do not depend on its neighbours). Each episode's rows
-    are those ``run_episode`` gives for it, up to the last float bits of batched forward passes
-    (which could flip an exact tie between two actions); decision time is the call's wall time
-    shared equally among the robots it decided for.
-
-    Args:
-        make_env: Makes one env (one per slot).
-        policy: The batched policy.
-        episodes: What ``run_episode(env, policy, seed, options=..., policy_seed=...)`` takes.
-        env_id: The id for the rows.
-        finish: ``finish(env, result)`` is stored for an episode instead of its result, called
-            as it ends (before its env starts another episode).
-        slots: Episodes in play at once.
-
-    Returns:
-        One entry per episode, in the order of ``episodes``.
-    """
-    pending = iter(enumerate(episodes))
-    results: dict[int, Any] = {}
-    name = _policy_name(policy)
-    together = type(policy).act_together
-
-    def begin(slot: _Slot, entry: tuple[int, tuple[int, Mapping[str, Any] | None, int]]) -> None:
-        slot.index, (seed, options, reset_seed) = entry
-        slot.play = EpisodePlay(slot.env, env_id, seed, options)
-        slot.policy.reset(slot.env, slot.play.observations, slot.play.reset_infos, reset_seed)
-
-    in_play: list[_Slot] = []
-    for entry in pending:
-        slot = _Slot(make_env(), policy.fork())
-        begin(slot, entry)
-        in_play.append(slot)
-        if len(in_play) >= slots:
-            break
-    while in_play:
-        began = time.perf_counter()
-        actions = together([s.policy for s in in_play], [s.play.observations for s in in_play])
-        elapsed = time.perf_counter() - began
-        live = [len(s.play.live) for s in in_play]
-        total = sum(live)
-        still = []
-        for slot, action, n in zip(in_play, actions, live, strict=True):
-            slot.play.step(name, action, elapsed * n / total, _mapping(slot.policy, "searched"))
-            if slot.env.agents:
-                still.append(slot)
-                continue
-            result = slot.play.result(name, slot.policy)
-            results[slot.index] = result if finish is None else finish(slot.env, result)
-            entry = next(pending, None)
-            if entry is not None:
-                begin(slot, entry)
-                still.append(slot)
-        in_play = still
-    return [results[k] for k in range(len(results))]
-
-
-def play_seeded(
-    make_env: Callable[[], Any],
-    policy: Any,
-    seeds: Iterable[int],
-    env_id: str,
-    env: Any | None = None,
-) -> list[EpisodeResult]:
-    """One episode per seed ``s``, reset with ``s`` and the policy seeded ``s``: a batched
-    policy (``plays_in_lockstep``: a DQN) plays ``LOCKSTEP_EPISODES`` at once
-    (``play_lockstep``), any other one episode at a time on ``env`` (``make_env()`` if None)."""
-    if plays_in_lockstep(policy):
-        return play_lockstep(make_env, policy, ((s, None, s) for s in seeds), env_id)
-    env = env if env is not None else make_env()
-    return [run_episode(env, policy, s, env_id=env_id) for s in seeds]
-
-
-@dataclass
-class _Slot:
-    """One episode of ``play_lockstep`` in play: its env, its policy twin, its progress."""
-
-    env: Any
-    policy: Any
-    play: EpisodePlay | None = None
-    index: int = -1
 
 
 def check_episodes(episodes: int, seed: int, record_first: int = 0) -> None:

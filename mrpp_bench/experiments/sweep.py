@@ -40,17 +40,15 @@ from mrpp_bench.core.config import ConfigError
 from mrpp_bench.core.files import atomic_output
 from mrpp_bench.core.libc import c_library
 from mrpp_bench.envs.registration import PRESETS, check_env_id, make
-from mrpp_bench.experiments.runner import (
+from mrpp_bench.experiments.runner import git_commit, git_dirty, load_method
+from mrpp_bench.experiments.spec import Experiment, ExperimentError, _line_of
+from mrpp_bench.rollout import (
     LOCKSTEP_EPISODES,
     EpisodeResult,
-    git_commit,
-    git_dirty,
-    load_method,
     play_lockstep,
     plays_in_lockstep,
     run_episode,
 )
-from mrpp_bench.experiments.spec import Experiment, ExperimentError, _line_of
 
 MANIFEST = "manifest.json"
 CHUNK_DIR = "chunks"

@@ -219,3 +219,25 @@ def test_skip_padding_with_per_robot_networks_is_refused_however_the_config_is_m
         TrainConfigError, match=r"skip_padding = true needs \[network\] share_params"
     ):
         make_learner(per_robot, env, signature)
+
+
+@pytest.mark.parametrize(
+    ("view", "pools", "flat"),
+    [
+        # (H, W) of the observation: pools until the image is 1 cell wide, then stops.
+        ((11, 11), 3, 32 * 1 * 1),  # 11 -> 5 -> 2 -> 1: three pools
+        ((5, 5), 2, 32 * 1 * 1),  # 5 -> 2 -> 1, then the third block keeps 1x1
+        ((3, 3), 1, 32 * 1 * 1),  # 3 -> 1, then no pool at all
+        ((1, 1), 0, 32),  # already one cell: never pools
+        ((7, 3), 1, 32 * 3 * 1),  # a non-square view stops on its narrow side
+    ],
+)
+def test_small_views_stop_pooling_at_one_cell(view, pools, flat):
+    from mrpp_bench.agents.qnet import GridQNet
+
+    net = GridQNet((5, *view), num_actions=5, channels=(8, 16, 32), hidden=(16,))
+    kinds = [type(layer).__name__ for layer in net.features]
+    assert kinds.count("Conv2d") == 3 and kinds.count("MaxPool2d") == pools
+    assert net.head[0].in_features == flat
+    q = net(torch.zeros(4, 5, *view))
+    assert q.shape == (4, 5)

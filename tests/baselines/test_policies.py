@@ -184,3 +184,31 @@ def test_dstar_lite_reports_its_reset_plan_in_the_first_step():
 def test_planner_policies_refuse_8_connected_plans_the_world_cannot_follow(cls):
     with pytest.raises(ValueError, match="connectivity=8: the world moves robots in 4"):
         cls(connectivity=8)
+
+
+@pytest.mark.parametrize("method", ["astar", "dstar_lite"])
+def test_head_on_the_larger_index_swerves_after_exactly_patience_steps(method, tmp_path):
+    # Two robots meet head-on in the top row of a 2x4 grid. Both wait; after PATIENCE steps
+    # without progress the larger index (robot_1) plans around, the other keeps its path.
+    from mrpp_bench.baselines.policies import _SingleRobotPlanner
+
+    (tmp_path / "g.map").write_text("type octile\nheight 2\nwidth 4\nmap\n....\n....\n")
+    (tmp_path / "g.map.scen").write_text(
+        "version 1\n0\tg.map\t4\t2\t0\t0\t3\t0\t3\n0\tg.map\t4\t2\t3\t0\t0\t0\t3\n"
+    )
+    env = mrpp_bench.make(
+        "mrpp/MovingAI-v0",
+        map_path=str(tmp_path / "g.map"),
+        scen_path=str(tmp_path / "g.map.scen"),
+        max_steps=40,
+    )
+    result = run_episode(env, make_policy(method), 0)
+    assert result.episode.success
+    first, second = result.trace.robots["robot_0"].cells, result.trace.robots["robot_1"].cells
+    patience = _SingleRobotPlanner.PATIENCE
+    # Step 1 both advance; then robot_1 waits PATIENCE steps and steps down at the next.
+    assert second[1 : 2 + patience] == [(0, 2)] * (1 + patience)
+    assert second[2 + patience] == (1, 2)
+    assert all(cell[0] == 0 for cell in first)  # robot_0 never leaves its row
+    robots = {m.agent: m for m in result.robots}
+    assert robots["robot_0"].replans == 0 and robots["robot_1"].replans == 1

@@ -212,3 +212,20 @@ def test_head_on_the_larger_index_swerves_after_exactly_patience_steps(method, t
     assert all(cell[0] == 0 for cell in first)  # robot_0 never leaves its row
     robots = {m.agent: m for m in result.robots}
     assert robots["robot_0"].replans == 0 and robots["robot_1"].replans == 1
+
+
+def test_give_way_takes_the_free_neighbour_farthest_from_moving_obstacles_ties_in_order():
+    policy = AStarPolicy()
+    state = np.zeros((4, 5, 5), dtype=np.float32)
+    # Nothing moves: every free neighbour ties, the first of up, down, left, right wins.
+    assert policy._give_way((2, 2), state) == (1, 2)
+    state[0, 1, 2] = 1.0  # a wall above
+    assert policy._give_way((2, 2), state) == (3, 2)
+    state[2, 3, 2] = 1.0  # a robot below
+    assert policy._give_way((2, 2), state) == (2, 1)
+    # A moving obstacle at (0, 0): left (2, 1) is 3 from it, right (2, 3) is 5 away.
+    state[1, 0, 0] = 1.0
+    assert policy._give_way((2, 2), state) == (2, 3)
+    # Every neighbour held or threatened: stay.
+    state[2, 2, 1] = state[2, 2, 3] = 1.0
+    assert policy._give_way((2, 2), state) == (2, 2)

@@ -458,3 +458,17 @@ def test_the_best_checkpoint_and_its_score_survive_resume(trained, tmp_path):
     assert torch.load(run / RESUME_FILE, map_location="cpu", weights_only=False)[
         "best_score"
     ] == pytest.approx(10.0)
+
+
+def test_epsilon_anneals_linearly_over_eps_frames_of_world_steps(tmp_path):
+    # The schedule counts frames (world steps), not batches: a loop that stepped it once a
+    # batch would anneal 32x slower here and still learn a little.
+    config = load_train_config(TINY).replace_train(total_frames=1600, eps_frames=800)
+    seen = []
+    train(config, tmp_path / "run", on_progress=lambda s: seen.append((s["frames"], s["epsilon"])))
+    start, end = config.train.eps_start, config.train.eps_end
+    assert len(seen) >= 10
+    for frames, epsilon in seen:
+        want = max(end, start - (start - end) * frames / config.train.eps_frames)
+        assert epsilon == pytest.approx(want, abs=1e-5), frames  # float32 steps
+    assert seen[-1][1] == pytest.approx(end)

@@ -13,6 +13,7 @@ import pyarrow.parquet as pq
 import pytest
 
 import mrpp_bench
+from mrpp_bench import rollout
 from mrpp_bench.experiments import runner
 from mrpp_bench.experiments.runner import (
     PolicyCrash,
@@ -125,7 +126,8 @@ def test_a_policy_whose_act_returns_no_dict_is_named():
 
 def test_decision_time_of_a_call_is_split_among_its_robots(monkeypatch):
     now = [0.0]
-    monkeypatch.setattr(runner, "time", SimpleNamespace(perf_counter=lambda: now[0]))
+    # The playing loop lives in mrpp_bench.rollout (runner re-exports run_episode).
+    monkeypatch.setattr(rollout, "time", SimpleNamespace(perf_counter=lambda: now[0]))
 
     class Timed(PlainPolicy):
         def reset(self, env, observations, infos, seed=None):

@@ -888,42 +888,48 @@ class _InterruptGuard:
             signal.signal(signum, handler)
 
 
-def _terminate_as_interrupt(signum: int, frame: Any) -> None:
-    # SIGTERM (a scheduler, `kill`) stops a command the way Ctrl-C does: the same cleanup,
-    # the same one-line message, the same resume hint.
-    raise KeyboardInterrupt
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status (130 when interrupted by Ctrl-C or
     SIGTERM)."""
+    import contextlib
     import threading
 
     in_main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _terminate_as_interrupt) if in_main_thread else None
-    try:
-        args = build_parser().parse_args(argv)
-        status = int(args.func(args))
-        sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
-        return status
-    except KeyboardInterrupt:
-        print("\nmrpp-bench: interrupted", file=sys.stderr)
-        return 130
-    except BrokenPipeError:
+    # Signals can only be handled in the main thread (main() called from another one keeps
+    # Python's defaults).
+    guard = _InterruptGuard() if in_main_thread else None
+    with guard if guard is not None else contextlib.nullcontext():
+        try:
+            args = build_parser().parse_args(argv)
+            status = int(args.func(args))
+            sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+            return status
+        except Exception as err:
+            if guard is not None and guard.received is not None:
+                # A library turned the interrupt into another error (tensordict does).
+                print("\nmrpp-bench: interrupted", file=sys.stderr)
+                return 130
+            return _error_status(err)
+        except KeyboardInterrupt:
+            print("\nmrpp-bench: interrupted", file=sys.stderr)
+            return 130
+
+
+def _error_status(err: Exception) -> int:
+    """One line for a user's mistake (exit 2) or a closed pipe (1); anything else re-raised."""
+    if isinstance(err, BrokenPipeError):
         # The reader went away (`mrpp-bench envs | head -1`): stop quietly. Python's "Note on
         # SIGPIPE": point stdout at devnull so that the final flush at exit cannot fail again.
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 1
-    except (ValueError, KeyError, OSError, PolicyError) as err:
+    if isinstance(err, ValueError | KeyError | OSError | PolicyError):
         # Bad input (ids, configs, files, methods): one line that says what is wrong. A
         # KeyError's str() is the repr of its message: print the message itself.
         message = err.args[0] if isinstance(err, KeyError) and len(err.args) == 1 else err
         print(f"mrpp-bench: error: {message}", file=sys.stderr)
         return 2
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+    raise err
 
 
 if __name__ == "__main__":

@@ -76,3 +76,19 @@ def test_an_interrupted_selection_writes_nothing_and_says_so(trained, tmp_path):
     (line,) = [line for line in message.splitlines() if line.startswith("mrpp-bench:")]
     assert "select interrupted after scoring" in line and "run the same command again" in line
     assert not target.exists()
+
+
+def test_an_interrupted_dqn_evaluation_is_one_line(tmp_path):
+    # The interrupt lands inside torch and tensordict, which may turn it into another error:
+    # still one line and exit status 130.
+    stderr = tmp_path / "stderr.txt"
+    method = f"dqn:{ROOT / 'checkpoints' / 'paper_static_shared.pt'}"
+    process = start(
+        ["eval", "--env", "mrpp/PaperStatic-v0", "--method", method, "--episodes", "5000"], stderr
+    )
+    time.sleep(8.0)  # past the imports, inside the lockstep episodes
+    assert process.poll() is None
+    assert interrupt(process) == 130
+    message = stderr.read_text()
+    assert "Traceback" not in message, message
+    assert message.strip().splitlines()[-1] == "mrpp-bench: interrupted"

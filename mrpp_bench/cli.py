@@ -225,8 +225,13 @@ def _cmd_play(args: argparse.Namespace) -> int:
     policy = _load_methods([args.method])[args.method]
     env = make(env_id, render_mode=args.render, **dict(args.set or []))
 
-    def show(_: object) -> None:
-        if args.render and args.every_step:
+    every = 1 if args.every_step else args.every
+    if every is not None and not args.render:
+        raise ValueError("--every and --every-step show frames: add --render ansi")
+
+    def show(trace: Any) -> None:
+        # The last frame is printed after the episode: not twice.
+        if every is not None and trace.length % every == 0 and env.agents:
             print(env.render())
 
     _announce_compilation([policy])
@@ -515,6 +520,13 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--render", choices=("ansi",), default=None, help="print the last frame")
     play.add_argument(
         "--every-step", action="store_true", help="render every step, not only the last"
+    )
+    play.add_argument(
+        "--every",
+        type=_positive,
+        default=None,
+        metavar="N",
+        help="render every N-th step (and the last); --every 1 is --every-step",
     )
     _add_set(play)
     play.set_defaults(func=_cmd_play)

@@ -467,3 +467,16 @@ def test_play_and_eval_of_a_lifelong_id_report_throughput_not_first_goal_metrics
     rows = {line.split()[0] for line in capsys.readouterr().out.splitlines()[2:]}
     assert {"throughput", "goals_per_robot", "service_time", "service_lb"} <= rows
     assert not rows & {"success", "makespan", "sum_of_costs", "path_ratio"}
+
+
+def test_play_renders_every_nth_frame_and_the_last(capsys):
+    args = ["play", "--env", "mrpp/Random-16x16-4r-v0", "--render", "ansi", "--seed", "3"]
+    assert main([*args, "--set", "max_steps=25", "--every", "10"]) == 0
+    headers = [line for line in capsys.readouterr().out.splitlines() if line.startswith("step ")]
+    steps = [int(line.split()[1].split("/")[0]) for line in headers]
+    assert steps[:-1] == [10, 20] and steps[-1] > 20  # then the last frame, once
+    assert main([*args, "--set", "max_steps=5", "--every-step"]) == 0
+    headers = [line for line in capsys.readouterr().out.splitlines() if line.startswith("step ")]
+    assert [int(h.split()[1].split("/")[0]) for h in headers] == [1, 2, 3, 4, 5]
+    assert main(["play", "--env", "mrpp/Random-16x16-4r-v0", "--every", "2"]) == 2
+    assert "add --render ansi" in capsys.readouterr().err

@@ -766,7 +766,12 @@ def _cmd_train(args: argparse.Namespace) -> int:
             interrupted = False
     if interrupted:
         bar.close()
-        again = f"mrpp-bench train {args.config} --out {out} --resume"
+        from mrpp_bench.agents.dqn import RESUME_FILE
+
+        # Before the first checkpoint there is nothing to resume: start again.
+        again = f"mrpp-bench train {args.config} --out {out}"
+        if (out / RESUME_FILE).is_file():
+            again += " --resume"
         if args.seed is not None:
             again += f" --seed {args.seed}"
         print(

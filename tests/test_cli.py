@@ -448,6 +448,10 @@ def test_eval_prints_rates_with_wilson_intervals_and_clusters_robot_rows(capsys)
     assert width(clustered["reached"]) >= width(independent["reached"])
     assert "clustered by episode" in clustered["metric"]
     assert "independent" in independent["metric"]
+    # eval draws a map per seed: clustering by map is clustering by episode there.
+    assert main([*args, "--cluster", "map"]) == 0
+    by_map = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()}
+    assert by_map["reached"] == clustered["reached"]
 
 
 def test_record_takes_a_repeated_method_option(tmp_path, capsys):

@@ -402,6 +402,11 @@ def load_scen_cells(config: EnvConfig) -> tuple[np.ndarray, np.ndarray] | None:
                     "file that belongs to this map"
                 )
     first, count = config.scen_offset, config.num_robots
+    if first >= len(entries):
+        raise ConfigError(
+            f"scen_offset={first} is past the last entry of {config.scen_path}, which has "
+            f"{len(entries)} entries: use a scen_offset in 0..{len(entries) - 1}"
+        )
     if len(entries) < first + count:
         offset = f" from scen_offset={first}" if first else ""
         raise ConfigError(
@@ -414,7 +419,10 @@ def load_scen_cells(config: EnvConfig) -> tuple[np.ndarray, np.ndarray] | None:
     starts = np.array([e.start for e in chosen], dtype=np.int64)
     goals = np.array([e.goal for e in chosen], dtype=np.int64)
     if len({tuple(s) for s in starts.tolist()}) < len(starts):
-        raise ConfigError(f"{config.scen_path}: two of the first {len(starts)} starts coincide")
+        raise ConfigError(
+            f"{config.scen_path}: two starts of entries {first}..{first + count - 1} coincide "
+            "(robots need distinct starts): use other entries (scen_offset, num_robots)"
+        )
     return starts, goals
 
 

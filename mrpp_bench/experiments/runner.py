@@ -446,8 +446,11 @@ def _cluster_labels(rows: pa.Table, cluster: str) -> np.ndarray | None:
     if cluster == "none":
         return None
     keys = ["method", "seed"]
-    if cluster == "map":
-        keys = ["method", "map_seed"] if "map_seed" in rows.column_names else keys
+    # Rows played without a map seed (eval's reset(seed=s)) draw a map per seed: there a map is
+    # an episode.
+    has_maps = "map_seed" in rows.column_names and rows["map_seed"].null_count < len(rows)
+    if cluster == "map" and has_maps:
+        keys = ["method", "map_seed"]
     parts = [rows[k].to_pylist() for k in keys if k in rows.column_names]
     return np.array(["/".join(map(str, key)) for key in zip(*parts, strict=True)], dtype=object)
 

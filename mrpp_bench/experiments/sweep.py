@@ -17,12 +17,14 @@ robot of ``LOCKSTEP_EPISODES`` episodes.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import multiprocessing
 import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -558,6 +560,13 @@ def sweep(
     bar = _progress(chunks, todo, progress)
 
     def finished(chunk: Chunk, table: pa.Table) -> None:
+        # The chunk's file and its manifest entry are written as one step: an interrupt that
+        # arrives meanwhile waits until both are on disk.
+        with _signals_held():
+            _record(chunk, table)
+        bar.update(chunk.episodes)
+
+    def _record(chunk: Chunk, table: pa.Table) -> None:
         path = chunk_path(out, chunk)
         played = (table.schema.metadata or {}).get(WALL_KEY)
         table = table.replace_schema_metadata({b"mrpp_bench.chunk": json.dumps(chunk.key).encode()})
@@ -572,7 +581,6 @@ def sweep(
         if played is not None:  # the worker's wall time for the chunk (for planning sweeps)
             manifest["chunks"][chunk.key]["wall_s"] = round(float(played), 2)
         _write_json(manifest_path, manifest)
-        bar.update(chunk.episodes)
 
     try:
         if backend == "ray":
@@ -596,6 +604,33 @@ def sweep(
         wall_s=time.perf_counter() - began,
         recordings=recordings,
     )
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM back for the block: one that arrives meanwhile is handled as it
+    would have been (the handler in place before, or the default action) when the block ends.
+    In the main thread only (elsewhere Python cannot handle signals; the block runs as is)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received: list[int] = []
+    previous = {
+        signum: signal.signal(signum, lambda signum, frame: received.append(signum))
+        for signum in (signal.SIGINT, signal.SIGTERM)
+    }
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        if received:
+            signum = received[0]
+            handler = previous[signum]
+            if callable(handler):
+                handler(signum, None)
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(signum)
 
 
 class _LogLines:

@@ -196,6 +196,8 @@ def test_a_scen_file_gives_the_robot_count_and_scen_offset_picks_its_entries(mov
     assert [infos[a]["cell"] for a in two.possible_agents] == [(0, 8), (0, 4)]
     with pytest.raises(ConfigError, match=r"5 entries but num_robots=3 from scen_offset=4"):
         mrpp_bench.make("mrpp/MovingAI-v0", **files, scen_offset=4, num_robots=3)
+    with pytest.raises(ConfigError, match=r"scen_offset=5 is past the last entry .* 0\.\.4"):
+        mrpp_bench.make("mrpp/MovingAI-v0", **files, scen_offset=5)
     with pytest.raises(ConfigError, match="scen_offset must be an integer >= 0"):
         mrpp_bench.make("mrpp/MovingAI-v0", **files, scen_offset=-1)
     with pytest.raises(ConfigError, match="there is no scen_path"):

@@ -697,3 +697,31 @@ def test_resume_lists_a_whole_chunk_the_manifest_missed(tmp_path):
     again = json.loads((out / MANIFEST).read_text())
     assert again["chunks"][key]["sha256"] == entry["sha256"]
     assert again["chunks"][key]["rows"] == entry["rows"]
+
+
+def test_an_interrupt_while_a_chunk_is_recorded_waits_until_the_manifest_lists_it(
+    tmp_path, monkeypatch
+):
+    import os
+    import signal
+
+    from mrpp_bench.experiments import sweep as sweep_module
+
+    out = tmp_path / "out"
+    experiment = planners(tmp_path)
+    writes = []
+    real_write = sweep_module._write_json
+
+    def interrupted_write(path, data):
+        writes.append(len(data.get("chunks", {})))
+        if len(writes) == 3:  # the manifest write right after the first chunk's file
+            os.kill(os.getpid(), signal.SIGINT)  # arrives between the file and its entry
+        real_write(path, data)
+
+    monkeypatch.setattr(sweep_module, "_write_json", interrupted_write)
+    with pytest.raises(KeyboardInterrupt):
+        run(experiment, out)
+    manifest = json.loads((out / MANIFEST).read_text())
+    on_disk = {p.name for p in (out / "chunks").glob("*.parquet")}
+    assert on_disk and on_disk == {Path(c["file"]).name for c in manifest["chunks"].values()}
+    assert not list(out.rglob("*.tmp"))

@@ -22,8 +22,6 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from mrpp_bench.core.search import bfs_distances
-
 NONE = -1
 
 
@@ -45,21 +43,20 @@ def neighbour_table(obstacles: np.ndarray) -> np.ndarray:
 
 def distance_tables(obstacles: np.ndarray, goals: np.ndarray) -> np.ndarray:
     """``int64 (N, H*W)``: BFS distance of every cell to each goal on ``obstacles`` (a large
-    number where the goal cannot be reached, so such cells sort last)."""
+    number, ``H*W + 1``, where the goal cannot be reached, so such cells sort last)."""
     height, width = obstacles.shape
+    goals = np.asarray(goals, dtype=np.int64).reshape(-1, 2)
     tables = np.empty((len(goals), height * width), dtype=np.int64)
-    unreachable = height * width + 1
-    for i, (r, c) in enumerate(np.asarray(goals).tolist()):
-        dist = bfs_distances(obstacles, (int(r), int(c))).ravel()
-        tables[i] = np.where(dist < 0, unreachable, dist)
+    flat = goals[:, 0] * width + goals[:, 1]
+    distance_rows(neighbour_table(obstacles), flat, np.arange(len(goals)), tables)
     return tables
 
 
 @numba.njit(cache=True, nogil=True)
 def distance_rows(nbr: np.ndarray, goals: np.ndarray, rows: np.ndarray, dist: np.ndarray) -> None:
     """Fill ``dist[rows[k]]`` with the BFS distance of every cell to the flat cell ``goals[k]``
-    over the neighbour table (``H*W + 1`` where it cannot be reached), as ``distance_tables``
-    does; compiled for online use, where robots get new goals every step (lifelong)."""
+    over the neighbour table (``H*W + 1`` where it cannot be reached); compiled, as online
+    use (a lifelong robot's new goal) calls it every step."""
     cells = nbr.shape[0]
     unreachable = cells + 1
     queue = np.empty(cells, dtype=np.int64)

@@ -563,9 +563,7 @@ class PrioritizedPolicy(_PlannerBase):
                 reservations.forever[rest[-1]] = min(reservations.forever.get(rest[-1], end), end)
         for agent in movers:
             reservations.vertex.add((0, *infos[agent]["cell"]))
-        for (r, c), until in self._avoid(state, set()).items():
-            for t in range(1, until + 1):
-                reservations.vertex.add((t, r, c))
+        reservations.add_transient(self._avoid(state, set()))
         for agent in movers:
             cell, goal = tuple(infos[agent]["cell"]), tuple(infos[agent]["goal"])
             reservations.vertex.discard((0, *cell))

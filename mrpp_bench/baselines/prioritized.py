@@ -39,6 +39,12 @@ class Reservations:
         since = self.forever.get(cell)
         return (t, *cell) in self.vertex or (since is not None and t >= since)
 
+    def add_transient(self, transient: dict[tuple[int, int], int]) -> None:
+        """Keep each cell clear from time 1 to its time (``cell -> last blocked t``)."""
+        for (r, c), until in transient.items():
+            for t in range(1, until + 1):
+                self.vertex.add((t, r, c))
+
     def add_path(self, path: list[tuple[int, int]], stays_at_goal: bool) -> None:
         for t, cell in enumerate(path):
             self.vertex.add((t, *cell))
@@ -236,9 +242,7 @@ def _plan_round(
     """One round of prioritized planning; the robots in ``waiting`` stay on their starts."""
     obstacles = np.asarray(obstacles, dtype=bool)
     reservations = Reservations()
-    for (r, c), until in (transient or {}).items():
-        for t in range(1, until + 1):
-            reservations.vertex.add((t, r, c))
+    reservations.add_transient(transient or {})
     # Robots planned later are still on their start cell at time 0.
     for r, c in np.asarray(starts).tolist():
         reservations.vertex.add((0, r, c))

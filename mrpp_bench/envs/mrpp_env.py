@@ -475,24 +475,7 @@ class MultiRobotGridEnv(ParallelEnv):
         optimal = world.goal_lb.tolist()
         reached = world.reached.tolist()
         kinds = collision.tolist()
-        if self._lifelong:
-            done = world.goals_reached.tolist()
-            issued = world.goal_issued.tolist()
-            return {
-                names[i]: {
-                    "cell": tuple(positions[i]),
-                    "goal": tuple(goals[i]),
-                    "heading": headings[i],
-                    "steps": steps[i],
-                    "optimal_length": optimal[i],
-                    "collided": kinds[i],
-                    "reached": reached[i],
-                    "goals_reached": done[i],
-                    "goal_issued": issued[i],
-                }
-                for i in robots.tolist()
-            }
-        return {
+        infos = {
             names[i]: {
                 "cell": tuple(positions[i]),
                 "goal": tuple(goals[i]),
@@ -504,6 +487,14 @@ class MultiRobotGridEnv(ParallelEnv):
             }
             for i in robots.tolist()
         }
+        if self._lifelong:
+            done = world.goals_reached.tolist()
+            issued = world.goal_issued.tolist()
+            for i in robots.tolist():
+                info = infos[names[i]]
+                info["goals_reached"] = done[i]
+                info["goal_issued"] = issued[i]
+        return infos
 
     def state(self) -> np.ndarray:
         if self.world is None:

@@ -181,6 +181,16 @@ def _hard_base(size: tuple[int, int], max_steps: int, **map_fields: object) -> E
     )
 
 
+#: The warehouse and rooms generators' settings, shared by the hard and lifelong families.
+WAREHOUSE_MAP: dict[str, object] = {
+    "map_kind": "warehouse",
+    "shelf_length": 8,
+    "shelf_depth": 2,
+    "aisle_width": 1,
+    "band_width": 6,
+}
+ROOMS_MAP: dict[str, object] = {"map_kind": "rooms", "room_size": 7, "door_width": 1}
+
 #: The hard families (mrpp-bench 0.4). Sizes and counts are chosen so that the reference
 #: results separate the methods (``experiments/results/reference``).
 HARD_FAMILIES = (
@@ -193,21 +203,13 @@ HARD_FAMILIES = (
     HardFamily(
         "Rooms",
         "4x4 rooms of 7x7, one door 1 wide in each shared wall (808 free cells)",
-        _hard_base((33, 33), 256, map_kind="rooms", room_size=7, door_width=1),
+        _hard_base((33, 33), 256, **ROOMS_MAP),
         (64, 128, 192),
     ),
     HardFamily(
         "Warehouse",
         "15x5 shelf blocks of 2x8, aisles 1 wide, robots start and end in 6-wide side bands",
-        _hard_base(
-            (48, 64),
-            256,
-            map_kind="warehouse",
-            shelf_length=8,
-            shelf_depth=2,
-            aisle_width=1,
-            band_width=6,
-        ),
+        _hard_base((48, 64), 256, **WAREHOUSE_MAP),
         (64, 128, 256),
     ),
     HardFamily(
@@ -255,15 +257,7 @@ LIFELONG_FAMILIES = (
         "Warehouse",
         "21x5 shelf blocks of 2x8, aisles 1 wide (2416 free cells); goals in the 6-wide side "
         "bands (stations)",
-        _hard_base(
-            (64, 64),
-            256,
-            map_kind="warehouse",
-            shelf_length=8,
-            shelf_depth=2,
-            aisle_width=1,
-            band_width=6,
-        ),
+        _hard_base((64, 64), 256, **WAREHOUSE_MAP),
         (32, 128, 256),
     ),
     HardFamily(
@@ -275,7 +269,7 @@ LIFELONG_FAMILIES = (
     HardFamily(
         "Rooms",
         "4x4 rooms of 7x7, one door 1 wide in each shared wall (808 free cells)",
-        _hard_base((33, 33), 256, map_kind="rooms", room_size=7, door_width=1),
+        _hard_base((33, 33), 256, **ROOMS_MAP),
         (16, 64, 128),
     ),
 )

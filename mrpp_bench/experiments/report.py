@@ -283,11 +283,6 @@ def _md_table(header: list[str], rows: list[list[str]]) -> list[str]:
     return lines
 
 
-def _pct(e: Estimate) -> str:
-    """A rate with its 95% Wilson interval: ``87.8% [86.4, 89.1]``."""
-    return e.percent()
-
-
 def write_report(out: str | Path) -> Path:
     """Write ``out/report.md`` and its figures (``out/figures/*.png``); returns the report.
 
@@ -613,15 +608,15 @@ def _method_section(table: dict[str, dict[str, Any]]) -> list[str]:
             [
                 f"`{method}`",
                 str(t["episodes"]),
-                _pct(t["success"]),
-                _pct(t["reached"]),
+                t["success"].percent(),
+                t["reached"].percent(),
                 t["path_ratio"].text(3),
                 t["makespan"].text(1),
                 t["soc_over_lb"].text(3),
                 t["soc_over_optimal"].text(3),
                 t["search_range"].text(1),
                 " / ".join(t[f"collisions_{k}"].text(2) for k in ("wall", "obstacle", "robot")),
-                _pct(t["plan_found"]),
+                t["plan_found"].percent(),
                 t["solver_ms"].text(0),
                 f"{t['decision_ms_per_step']:.3f}",
             ]

@@ -30,6 +30,7 @@ from mrpp_bench.core.world import (
     direction_to_relative,
     relative_to_direction,
 )
+from mrpp_bench.envs.rendering import CELL_PX, ROBOT_PALETTE, paint_frame
 
 #: Names of the ``info["heading"]`` codes (0 up, 1 down, 2 left, 3 right).
 HEADING_NAMES = DIRECTION_NAMES
@@ -40,6 +41,7 @@ __all__ = [
     "NO_COLLISION",
     "OBSTACLE",
     "ROBOT",
+    "ROBOT_PALETTE",
     "WALL",
     "MultiRobotGridEnv",
 ]
@@ -64,26 +66,6 @@ LEGEND = (
     + "  0-9a-zA-Z robot_i is the i-th symbol ("
     + " ".join(ch for ch in _SYMBOL_ALPHABET if ch in MAP_SYMBOLS)
     + f" skipped), {OVERFLOW_ROBOT_SYMBOL} from robot_{len(ROBOT_SYMBOLS)}"
-)
-#: Robot colours (RGB), cycled by robot index; recordings and figures use the same.
-ROBOT_PALETTE = np.array(
-    [
-        [31, 119, 180],
-        [214, 39, 40],
-        [148, 103, 189],
-        [23, 190, 207],
-        [227, 119, 194],
-        [140, 86, 75],
-        [188, 189, 34],
-        [127, 127, 127],
-    ],
-    dtype=np.uint8,
-)
-#: Goals are drawn in their robot's colour moved this far towards white (robot and goal apart).
-GOAL_TINT = 0.5
-#: ``GOAL_PALETTE[k]`` is the goal colour of robots with ``ROBOT_PALETTE[k]``.
-GOAL_PALETTE = np.round(255 - (255 - ROBOT_PALETTE.astype(np.float64)) * (1 - GOAL_TINT)).astype(
-    np.uint8
 )
 
 
@@ -139,9 +121,12 @@ class MultiRobotGridEnv(ParallelEnv):
         ``#`` wall, ``o`` moving obstacle, ``G`` goal of a robot still on its way, robot ``i`` as
         ``ROBOT_SYMBOLS[i]``: ``0-9a-zA-Z`` without ``o`` and ``G``, ``*`` for ``robot_60`` on)
         and a legend line. ``"human"`` prints that frame and returns ``None``. ``"rgb_array"``
-        draws 8 px per cell: walls dark grey, moving obstacles orange, robot ``i`` in
-        ``ROBOT_PALETTE[i % 8]`` and its goal in the same colour halfway to white
-        (``GOAL_PALETTE``; a shared goal in the colour of the lowest-indexed robot on its way).
+        draws 8 px per cell (``mrpp_bench.envs.rendering``): free cells white, walls grey,
+        moving obstacles black discs, robot ``i`` a square in ``ROBOT_PALETTE[i % 225]``
+        (colorcet's Glasbey colours, none grey or light) and the goal of each robot still on its
+        way an outlined square in the robot's colour (a shared goal outlined in the
+        lowest-indexed robot's). ``mrpp-bench record -o episode.gif`` animates these frames
+        with a legend and the methods side by side.
 
     Vectorise with SuperSuit (3.11)::
 
@@ -533,22 +518,19 @@ class MultiRobotGridEnv(ParallelEnv):
         rows = "\n".join("".join(row) for row in chars)
         return f"{header}\n{rows}\n{LEGEND}\n"
 
-    def _render_rgb(self, cell_px: int = 8) -> np.ndarray:
+    def _render_rgb(self, cell_px: int = CELL_PX) -> np.ndarray:
         world = self.world
-        image = np.full((world.height, world.width, 3), 255, dtype=np.uint8)
-        image[world.obstacles] = (60, 60, 60)
-        # Each waiting robot's goal in its (lighter) colour; a shared goal takes the colour of
-        # the lowest-indexed robot still heading there (drawn last).
-        waiting = ~world.reached | self._lifelong
-        for i in np.flatnonzero(waiting)[::-1].tolist():
-            image[world.goals[i, 0], world.goals[i, 1]] = GOAL_PALETTE[i % len(GOAL_PALETTE)]
-        if len(world.moving_positions):
-            image[world.moving_positions[:, 0], world.moving_positions[:, 1]] = (255, 127, 14)
         on = np.flatnonzero(world.on_grid)
-        image[world.positions[on, 0], world.positions[on, 1]] = ROBOT_PALETTE[
-            on % len(ROBOT_PALETTE)
-        ]
-        return np.repeat(np.repeat(image, cell_px, axis=0), cell_px, axis=1)
+        waiting = np.flatnonzero(~world.reached | self._lifelong)  # lifelong: always a goal
+        return paint_frame(
+            world.obstacles,
+            world.moving_positions,
+            world.positions[on],
+            on,
+            world.goals[waiting],
+            waiting,
+            cell_px,
+        )
 
     def close(self) -> None:
         self.world = None

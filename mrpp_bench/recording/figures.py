@@ -17,7 +17,7 @@ from matplotlib.ticker import FuncFormatter
 
 from mrpp_bench.core.files import atomic_output
 from mrpp_bench.core.metrics import EpisodeTrace, episode_metrics, search_area_by_step
-from mrpp_bench.envs.mrpp_env import ROBOT_PALETTE
+from mrpp_bench.envs.rendering import MOVING_COLOUR, robot_colour
 
 
 def draw_figure(
@@ -29,9 +29,10 @@ def draw_figure(
 ) -> Path:
     """Save a PNG with one panel per method.
 
-    Each panel shows static obstacles (dark), the method's search area (yellow: cells its
-    planner expanded or its robots visited), moving obstacles' tracks (orange dots), each robot's
-    path (a coloured line from a circle at the start), and the goals (green stars).
+    Each panel shows static obstacles (grey), the method's search area (yellow: cells its
+    planner expanded or its robots visited), moving obstacles' tracks (black dots), each robot's
+    path (a line in its colour from a circle at the start) and its goal (an outlined square in
+    the same colour), in the colours of ``render_mode="rgb_array"``.
     """
     obstacles = np.asarray(obstacles, dtype=bool)
     height, width = obstacles.shape
@@ -44,7 +45,7 @@ def draw_figure(
         image[obstacles] = 2
         ax.imshow(
             image,
-            cmap=ListedColormap(["#f5f5f5", "#ffd54f", "#3c3c3c"]),
+            cmap=ListedColormap(["#f5f5f5", "#ffd54f", "#787878"]),
             vmin=0,
             vmax=2,
             interpolation="nearest",
@@ -52,16 +53,29 @@ def draw_figure(
         if trace.moving:
             tracks = np.concatenate(trace.moving)
             if len(tracks):
-                ax.scatter(tracks[:, 1], tracks[:, 0], s=4, c="#ff7f0e", alpha=0.4, linewidths=0)
+                ax.scatter(
+                    tracks[:, 1],
+                    tracks[:, 0],
+                    s=4,
+                    color=MOVING_COLOUR / 255.0,
+                    alpha=0.4,
+                    linewidths=0,
+                )
         for i, robot in enumerate(trace.robots.values()):
             cells = np.array(robot.cells)
-            color = ROBOT_PALETTE[i % len(ROBOT_PALETTE)] / 255.0
+            color = robot_colour(i) / 255.0
             ax.plot(cells[:, 1], cells[:, 0], color=color, linewidth=1.6)
             ax.scatter([cells[0, 1]], [cells[0, 0]], s=40, color=[color], edgecolors="k", zorder=3)
-        goals = np.array([robot.goal for robot in trace.robots.values()])
-        ax.scatter(
-            goals[:, 1], goals[:, 0], marker="*", s=140, c="#2ca02c", edgecolors="k", zorder=4
-        )
+            ax.scatter(
+                [robot.goal[1]],
+                [robot.goal[0]],
+                marker="s",
+                s=70,
+                facecolors="none",
+                edgecolors=[color],
+                linewidths=1.8,
+                zorder=4,
+            )
         m = episode_metrics(trace)
         ax.set_title(
             f"{method}\nsearch range {m.search_range}, mean path {m.mean_path_length:.1f}, "

@@ -3,7 +3,7 @@
 Layout of a recording (application id ``mrpp-bench``, recording id ``"{env_id}@seed={seed}"``):
 
 - ``/map`` (static): the static map as a ``SegmentationImage`` with an ``AnnotationContext``;
-- ``/goals`` (static): the goal cells; on lifelong ids (``on_goal="next"``), where goals change
+- ``/goals`` (static): the goal cells, each an outlined box in its robot's colour; on lifelong ids (``on_goal="next"``), where goals change
   on arrival, ``/{method}/goals/robot_i`` instead: the robot's goal on the ``step`` timeline,
   in its colour;
 - ``/{method}/robots/robot_i``: the robot's cell on the ``step`` timeline (label ``robot_i``);
@@ -38,11 +38,11 @@ from mrpp_bench.core.metrics import (
     robot_metrics,
     search_area_by_step,
 )
-from mrpp_bench.envs.mrpp_env import ROBOT_PALETTE
+from mrpp_bench.envs.rendering import MOVING_COLOUR, WALL_COLOUR, robot_colour
 
 APPLICATION_ID = "mrpp-bench"
 TIMELINE = "step"
-_MAP_CLASSES = [(0, "free", (245, 245, 245)), (1, "static obstacle", (60, 60, 60))]
+_MAP_CLASSES = [(0, "free", (245, 245, 245)), (1, "static obstacle", tuple(WALL_COLOUR.tolist()))]
 _MASK_CLASSES = [(0, "not searched", (0, 0, 0, 0)), (1, "searched", (255, 200, 0, 110))]
 
 
@@ -135,10 +135,16 @@ def _write(
     rec.log("/map", rr.SegmentationImage(np.asarray(obstacles, dtype=np.uint8)), static=True)
     first = next(iter(traces.values()))
     if not first.lifelong:
+        # Each goal an outlined box in its robot's colour, as in the rgb_array frames.
         goals = np.array([robot.goal for robot in first.robots.values()])
         rec.log(
             "/goals",
-            rr.Points2D(_xy(goals), radii=0.45, colors=[44, 160, 44], labels="goal"),
+            rr.Boxes2D(
+                centers=_xy(goals),
+                half_sizes=np.full((len(goals), 2), 0.4),
+                colors=np.stack([robot_colour(i) for i in range(len(goals))]),
+                labels=[f"goal of {agent}" for agent in first.robots],
+            ),
             static=True,
         )
     for method, trace in traces.items():
@@ -154,7 +160,7 @@ def _log_method(
     for i, (agent, robot) in enumerate(trace.robots.items()):
         cells = np.array(robot.cells, dtype=np.int64)
         steps = np.arange(len(cells))
-        color = ROBOT_PALETTE[i % len(ROBOT_PALETTE)]
+        color = robot_colour(i)
         rec.send_columns(
             f"{root}/robots/{agent}",
             indexes=[rr.TimeColumn(TIMELINE, sequence=steps)],
@@ -212,7 +218,7 @@ def _log_method(
             indexes=[rr.TimeColumn(TIMELINE, sequence=np.arange(len(counts)))],
             columns=rr.Points2D.columns(
                 positions=_xy(flat),
-                colors=np.tile([255, 127, 14], (len(flat), 1)),
+                colors=np.tile(MOVING_COLOUR, (len(flat), 1)),
                 radii=np.full(len(flat), 0.4),
             ).partition(counts),
         )

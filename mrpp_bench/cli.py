@@ -73,7 +73,7 @@ COMMANDS = {
     "envs": "list the registered environment ids",
     "play": "play one seeded episode and print per-robot metrics",
     "eval": "evaluate a method on many seeded episodes: summary and Parquet rows",
-    "record": "record one seeded episode of several methods to a Rerun .rrd",
+    "record": "record one seeded episode of several methods to a Rerun .rrd or an animated .gif",
     "figure": "draw paths and search areas of several methods to a PNG",
     "train": "train a DQN (TorchRL) from a TOML config: checkpoints, logs, learning curves",
     "select": "re-score a training run's snapshots on more validation episodes; keep the best",
@@ -298,7 +298,12 @@ def _require_writable(out: Path, what: str, given: str | Path | None = None) -> 
 
 
 #: The suffix each command's output file needs, and what it holds.
-OUTPUT_KINDS = {".parquet": "a Parquet file", ".rrd": "a Rerun recording", ".png": "a PNG image"}
+OUTPUT_KINDS = {
+    ".parquet": "a Parquet file",
+    ".rrd": "a Rerun recording",
+    ".png": "a PNG image",
+    ".gif": "an animated GIF",
+}
 
 
 def _check_output_file(path: str, suffix: str) -> Path:
@@ -361,10 +366,28 @@ def _play_methods(args: argparse.Namespace, suffix: str):
 
 
 def _cmd_record(args: argparse.Namespace) -> int:
-    env_id, out, obstacles, results, traces = _play_methods(args, ".rrd")
-    from mrpp_bench.recording.rerun_recording import write_recording
+    gif = args.gif or Path(args.out).suffix.lower() == ".gif"
+    if not gif and (args.fps is not None or args.every is not None):
+        raise ValueError("--fps and --every shape an animation: add --gif (or -o NAME.gif)")
+    env_id, out, obstacles, results, traces = _play_methods(args, ".gif" if gif else ".rrd")
+    if gif:
+        from mrpp_bench.envs import make
+        from mrpp_bench.recording.animation import write_animation
 
-    write_recording(out, env_id, args.seed, obstacles, traces)
+        on_goal = make(env_id, **dict(args.set or [])).config.on_goal
+        write_animation(
+            out,
+            f"{env_id}  seed {args.seed}",
+            obstacles,
+            traces,
+            on_goal,
+            fps=args.fps or 5,
+            every=args.every or 1,
+        )
+    else:
+        from mrpp_bench.recording.rerun_recording import write_recording
+
+        write_recording(out, env_id, args.seed, obstacles, traces)
     for method, result in results.items():
         e = result.episode
         if e.throughput is not None:  # lifelong: success and makespan say little
@@ -378,7 +401,7 @@ def _cmd_record(args: argparse.Namespace) -> int:
             f"{method:<12} success {e.success}  search_range {e.search_range}  "
             f"makespan {e.makespan}  sum_of_costs {e.sum_of_costs}"
         )
-    print(f"wrote {out}  (open it with: rerun {out})")
+    print(f"wrote {out}" + ("" if gif else f"  (open it with: rerun {out})"))
     return 0
 
 
@@ -589,6 +612,23 @@ def build_parser() -> argparse.ArgumentParser:
         )
         _add_set(cmd)
         cmd.set_defaults(func=func)
+        if name == "record":
+            cmd.add_argument(
+                "--gif",
+                action="store_true",
+                help="write an animated GIF (methods side by side, with a legend) instead of a "
+                "Rerun recording; also chosen by -o NAME.gif",
+            )
+            cmd.add_argument(
+                "--fps", type=_int_at_least(1), default=None, help="GIF frames per second (5)"
+            )
+            cmd.add_argument(
+                "--every",
+                type=_int_at_least(1),
+                default=None,
+                metavar="N",
+                help="GIF: one frame every N steps (1)",
+            )
 
     tr = sub.add_parser("train", help=COMMANDS["train"], description=COMMANDS["train"])
     tr.add_argument("config", metavar="CONFIG.toml", help="a training config (experiments/train/)")

@@ -3,9 +3,9 @@
 Layout of a recording (application id ``mrpp-bench``, recording id ``"{env_id}@seed={seed}"``):
 
 - ``/map`` (static): the static map as a ``SegmentationImage`` with an ``AnnotationContext``;
-- ``/goals`` (static): the goal cells, each an outlined box in its robot's colour; on lifelong ids (``on_goal="next"``), where goals change
-  on arrival, ``/{method}/goals/robot_i`` instead: the robot's goal on the ``step`` timeline,
-  in its colour;
+- ``/goals`` (static): the goal cells, each an outlined box in its robot's colour; on lifelong
+  ids (``on_goal="next"``), where goals change on arrival, ``/{method}/goals/robot_i`` instead:
+  the robot's goal on the ``step`` timeline, in its colour;
 - ``/{method}/robots/robot_i``: the robot's cell on the ``step`` timeline (label ``robot_i``);
 - ``/{method}/paths/robot_i``: one segment per step (shown accumulated up to the time cursor);
 - ``/{method}/obstacles``: the moving obstacles per step;

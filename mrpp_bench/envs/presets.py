@@ -313,6 +313,74 @@ MOVINGAI_PRESET = Preset(
     fixed=(("map_kind", "movingai"),),
 )
 
+#: The documentation's env families: page slug, title, and what the family is for.
+FAMILY_PAGES: dict[str, tuple[str, str]] = {
+    "paper": (
+        "The study (Paper)",
+        "The 2019 study's setting (Bae et al.): a 32x32 map of random blocks, four robots heading "
+        "for one shared goal in the upper-right corner, relative actions, a global view and the "
+        "study's shaped reward. `PaperDynamic` adds bouncing moving obstacles, `PaperOpen` has "
+        "no obstacles.",
+    ),
+    "random": (
+        "Random and Moving",
+        "The general families: random maps of cell density 0.2, each robot with its own random "
+        "goal, absolute actions, an 11x11 local view and a sparse reward. `Moving` adds "
+        "random-walk moving obstacles (one per 8 columns).",
+    ),
+    "maze": ("Maze", "Hard: a seeded perfect maze with corridors 2 wide, up to 128 robots."),
+    "rooms": ("Rooms", "Hard: 4x4 rooms of 7x7 joined by doors 1 wide, up to 192 robots."),
+    "warehouse": (
+        "Warehouse",
+        "Hard: shelf blocks with aisles 1 wide; robots start and end in free bands at the left "
+        "and right, up to 256 robots.",
+    ),
+    "dense": (
+        "Dense",
+        "Hard: random maps of density 0.3 with only the largest free component kept.",
+    ),
+    "lifelong-warehouse": (
+        "Lifelong Warehouse",
+        'Lifelong (`on_goal="next"`): robots shuttle between stations in the side bands of a '
+        "64x64 warehouse; a robot on its goal gets its next one at once.",
+    ),
+    "lifelong-random": (
+        "Lifelong Random",
+        "Lifelong on random 32x32 maps of density 0.2 (largest free component only).",
+    ),
+    "lifelong-rooms": ("Lifelong Rooms", "Lifelong on the Rooms map (4x4 rooms of 7x7)."),
+    "movingai": (
+        "MovingAI maps",
+        "Any map of the MovingAI benchmark (`.map`), with its scenarios (`.scen`) for starts "
+        "and goals where given.",
+    ),
+}
+
+
+def family_of(env_id: str) -> str:
+    """The documentation family (a key of ``FAMILY_PAGES``) of a registered id.
+
+    Raises:
+        ValueError: for an id of no family (a new preset must be given one).
+    """
+    name = env_id.removeprefix("mrpp/").split("-")[0]
+    if name.startswith("Paper"):
+        return "paper"
+    if name == "MovingAI":
+        return "movingai"
+    if name in ("Random", "Moving"):
+        return "random"
+    base = name.removesuffix("Moving").removesuffix("MAPF")
+    slug = (
+        f"lifelong-{base.removeprefix('Lifelong').lower()}"
+        if base.startswith("Lifelong")
+        else base.lower()
+    )
+    if slug not in FAMILY_PAGES:
+        raise ValueError(f"{env_id} belongs to no family of FAMILY_PAGES: add one for it")
+    return slug
+
+
 ALL_PRESETS: tuple[Preset, ...] = (
     *PAPER_PRESETS,
     *family_presets(),

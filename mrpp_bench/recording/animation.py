@@ -1,8 +1,10 @@
 """Animated GIFs of episodes: the ``rgb_array`` frames of every method side by side, step by
-step, with a legend (matplotlib's ``FuncAnimation`` and its Pillow writer)."""
+step, with a legend (drawn once by matplotlib) and the step counter, written by Pillow (which
+matplotlib depends on)."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -12,8 +14,9 @@ matplotlib.use("Agg")  # files only: no display needed
 
 import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.animation import FuncAnimation, PillowWriter
+from matplotlib import font_manager
 from matplotlib.lines import Line2D
+from PIL import Image, ImageDraw, ImageFont
 
 from mrpp_bench.core.files import atomic_output
 from mrpp_bench.core.metrics import EpisodeTrace
@@ -83,9 +86,26 @@ def _legend_handles(agents: list[str]) -> list[Line2D]:
     for i, agent in enumerate(agents[:LEGEND_ROBOTS]):
         handles.append(square(agent, robot_colour(i) / 255, robot_colour(i) / 255))
     if len(agents) > LEGEND_ROBOTS:
-        handles.append(square(f"... {len(agents)} robots", "0.6", "0.6"))
+        handles.append(
+            square(f"robot_{LEGEND_ROBOTS} .. robot_{len(agents) - 1}", "none", "none", "")
+        )
     handles.append(square("goal (robot's colour)", "white", robot_colour(0) / 255))
     return handles
+
+
+def _legend_image(agents: list[str], size: tuple[float, float], dpi: int) -> np.ndarray:
+    """The legend as an RGBA image of ``size`` inches."""
+    fig = plt.figure(figsize=size, dpi=dpi)
+    fig.legend(handles=_legend_handles(agents), loc="center left", fontsize=7, frameon=False)
+    fig.canvas.draw()
+    image = np.asarray(fig.canvas.buffer_rgba()).copy()
+    plt.close(fig)
+    return image
+
+
+def _cell_px(height: int, width: int) -> int:
+    """Pixels per cell so that a panel is about 320 px across (4 to 20)."""
+    return int(min(20, max(4, math.ceil(320 / max(height, width)))))
 
 
 def write_animation(
@@ -96,9 +116,11 @@ def write_animation(
     on_goal: str,
     fps: int = 5,
     every: int = 1,
-    dpi: int = 80,
 ) -> Path:
     """Write an animated GIF with one panel per method, one frame every ``every`` steps.
+
+    The panels are the ``rgb_array`` frames (``frame_at``) at a size that suits the map; the
+    titles and the legend are drawn once by matplotlib, the step counter on each frame.
 
     Args:
         path: Output ``.gif`` (written atomically).
@@ -109,7 +131,6 @@ def write_animation(
         on_goal: The env's ``on_goal`` rule (whether arrived robots leave the picture).
         fps: Frames per second.
         every: Draw every ``every``-th step (and always the last).
-        dpi: Resolution of the figure.
 
     Returns:
         ``path``.
@@ -122,37 +143,84 @@ def write_animation(
     steps = list(range(0, last + 1, every))
     if steps[-1] != last:
         steps.append(last)
-    panels = len(traces)
-    scale = 4.0 / max(height, width)
-    fig, axes = plt.subplots(
-        1, panels, figsize=(max(width * scale, 3.0) * panels + 2.4, height * scale + 0.9)
+    cell = _cell_px(height, width)
+    panel_h, panel_w = height * cell, width * cell
+    margin, header, caption, legend_w = 10, 26, 20, 180
+    top = header + caption
+    canvas_w = margin + len(traces) * (panel_w + margin) + legend_w
+    canvas_h = top + panel_h + margin
+    lefts = [margin + k * (panel_w + margin) for k in range(len(traces))]
+    background = _chrome(
+        (canvas_h, canvas_w),
+        title,
+        list(traces),
+        lefts,
+        header,
+        panel_w,
+        list(next(iter(traces.values())).robots),
+        margin + len(traces) * (panel_w + margin),
     )
-    axes = np.atleast_1d(axes)
-    images = []
-    for ax, (method, trace) in zip(axes, traces.items(), strict=True):
-        images.append(ax.imshow(frame_at(obstacles, trace, 0, on_goal), interpolation="nearest"))
-        ax.set_title(method, fontsize=9)
-        ax.set_xticks([])
-        ax.set_yticks([])
-    agents = list(next(iter(traces.values())).robots)
-    fig.legend(handles=_legend_handles(agents), loc="center right", fontsize=7, frameon=False)
-    heading = fig.suptitle(f"{title}  step 0/{last}", fontsize=9)
-    fig.subplots_adjust(left=0.02, right=1 - 2.3 / fig.get_figwidth(), top=0.85, bottom=0.02)
-
-    def draw(step: int):
-        for image, trace in zip(images, traces.values(), strict=True):
-            image.set_data(frame_at(obstacles, trace, step, on_goal))
-        heading.set_text(f"{title}  step {step}/{last}")
-        return [*images, heading]
-
-    animation = FuncAnimation(fig, draw, frames=steps, blit=False)
+    font = ImageFont.truetype(font_manager.findfont("DejaVu Sans"), 12)
+    frames = []
+    for step in steps:
+        canvas = background.copy()
+        for left, trace in zip(lefts, traces.values(), strict=True):
+            canvas[top : top + panel_h, left : left + panel_w] = frame_at(
+                obstacles, trace, step, on_goal, cell
+            )
+        image = Image.fromarray(canvas)
+        ImageDraw.Draw(image).text(
+            (canvas_w - legend_w, 6), f"step {step}/{last}", fill=(0, 0, 0), font=font
+        )
+        frames.append(image)
+    # One palette for every frame (the first holds the legend's and every robot's colours):
+    # no dithering, so cells keep their exact colours.
+    palette = frames[0].quantize(colors=256, method=Image.Quantize.MEDIANCUT)
+    indexed = [f.quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
     with atomic_output(path) as tmp:
-        # Pillow picks the format from the file name, so write under a .gif name and move it.
-        staged = tmp.with_name(tmp.name + ".gif")
-        try:
-            animation.save(staged, writer=PillowWriter(fps=fps), dpi=dpi)
-            staged.replace(tmp)
-        finally:
-            staged.unlink(missing_ok=True)
-    plt.close(fig)
+        indexed[0].save(
+            tmp,
+            format="GIF",
+            save_all=True,
+            append_images=indexed[1:],
+            duration=round(1000 / fps),
+            loop=0,
+        )
     return Path(path)
+
+
+def _chrome(
+    shape: tuple[int, int],
+    title: str,
+    methods: list[str],
+    lefts: list[int],
+    header: int,
+    panel_w: int,
+    agents: list[str],
+    legend_left: int,
+) -> np.ndarray:
+    """The still parts of every frame (title, method names, legend) as an RGB image."""
+    dpi = 100
+    height, width = shape
+    fig = plt.figure(figsize=(width / dpi, height / dpi), dpi=dpi)
+    fig.text(10 / width, 1 - 6 / height, title, fontsize=9, va="top")
+    for method, left in zip(methods, lefts, strict=True):
+        fig.text(
+            (left + panel_w / 2) / width,
+            1 - (header + 2) / height,
+            method,
+            fontsize=9,
+            ha="center",
+            va="top",
+        )
+    fig.legend(
+        handles=_legend_handles(agents),
+        loc="center left",
+        bbox_to_anchor=(legend_left / width, 0.5),
+        fontsize=7,
+        frameon=False,
+    )
+    fig.canvas.draw()
+    image = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+    plt.close(fig)
+    return image

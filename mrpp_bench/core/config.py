@@ -20,6 +20,7 @@ View = Literal["global", "local"]
 RewardKind = Literal["paper", "paper_astar", "sparse"]
 OnGoal = Literal["remove", "stay", "next"]
 CollisionMode = Literal["continue", "terminate"]
+ObservationDtype = Literal["float32", "uint8"]
 
 _CHOICES: dict[str, tuple[str, ...]] = {
     "map_kind": ("blocks", "density", "open", "maze", "warehouse", "rooms", "ascii", "movingai"),
@@ -30,6 +31,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "reward": ("paper", "paper_astar", "sparse"),
     "on_goal": ("remove", "stay", "next"),
     "collision": ("continue", "terminate"),
+    "observation_dtype": ("float32", "uint8"),
 }
 
 
@@ -106,6 +108,7 @@ _GENERATOR_FIELDS = {
 _LATER_FIELDS = (
     *(name for fields in _GENERATOR_FIELDS.values() for name in fields),
     "scen_offset",
+    "observation_dtype",
 )
 
 
@@ -162,6 +165,10 @@ class EnvConfig:
             (its episode ends as a failure; it stays on the grid as an obstacle).
         max_steps: Steps after which all live robots are truncated.
         max_retries: Map and scenario draws tried before giving up with ``ConfigError``.
+        observation_dtype: ``"float32"`` (default): observations are 0/1 floats in
+            ``Box(0, 1)``; ``"uint8"``: the same images as bytes, 0/255 in ``Box(0, 255,
+            uint8)``, for libraries that expect images (stable-baselines3's ``CnnPolicy``
+            divides by 255). Only the encoding changes, never the episode.
     """
 
     height: int = 32
@@ -197,6 +204,7 @@ class EnvConfig:
     collision: CollisionMode = "continue"
     max_steps: int = 256
     max_retries: int = 100
+    observation_dtype: ObservationDtype = "float32"
 
     def __post_init__(self) -> None:
         for name, choices in _CHOICES.items():

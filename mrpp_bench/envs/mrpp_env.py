@@ -76,7 +76,8 @@ class MultiRobotGridEnv(ParallelEnv):
     ``robot_0 .. robot_{n-1}``; a robot leaves ``agents`` when it is terminated or truncated.
 
     Observation:
-        ``Box(0, 1, (C, H, W), float32)`` per robot. Channels, in order: 0 static obstacles,
+        ``Box(0, 1, (C, H, W), float32)`` per robot (``observation_dtype="uint8"``: the
+        same images as ``Box(0, 255, (C, H, W), uint8)``, 0/255). Channels, in order: 0 static obstacles,
         1 moving obstacles, 2 other robots, 3 self, 4 own goal, and with ``action_set="relative"``
         5 the cell ahead. ``view="global"`` shows the whole map; ``view="local"`` a
         ``(C, 2r+1, 2r+1)`` crop centred on the robot, outside-the-map reading as a static
@@ -249,8 +250,10 @@ class MultiRobotGridEnv(ParallelEnv):
             config.view, config.view_radius, config.action_set == "relative"
         )
         obs_shape = self._observer.shape(self.map_height, self.map_width)
+        self._bytes = config.observation_dtype == "uint8"
+        high, dtype = (255, np.uint8) if self._bytes else (1.0, np.float32)
         self.observation_spaces = {
-            a: spaces.Box(0.0, 1.0, obs_shape, dtype=np.float32) for a in self.possible_agents
+            a: spaces.Box(0, high, obs_shape, dtype=dtype) for a in self.possible_agents
         }
         self.action_spaces = {a: spaces.Discrete(NUM_ACTIONS) for a in self.possible_agents}
         self.state_space = spaces.Box(
@@ -418,7 +421,7 @@ class MultiRobotGridEnv(ParallelEnv):
         names = self.possible_agents
         self.agents = [names[i] for i in np.flatnonzero(world.live).tolist()]
         acted = [names[i] for i in active.tolist()]
-        obs = dict(zip(acted, self._observer.build(world, active), strict=True))
+        obs = dict(zip(acted, self._encode(self._observer.build(world, active)), strict=True))
         rewards = dict(zip(acted, reward[active].tolist(), strict=True))
         terms = dict(zip(acted, terminated[active].tolist(), strict=True))
         truncs = dict(zip(acted, truncated[active].tolist(), strict=True))
@@ -445,8 +448,12 @@ class MultiRobotGridEnv(ParallelEnv):
             )
         return value
 
+    def _encode(self, obs: np.ndarray) -> np.ndarray:
+        """The builder's 0/1 float images in the configured dtype (uint8: 0/255)."""
+        return (obs * 255).astype(np.uint8) if self._bytes else obs
+
     def _observations(self, robots: np.ndarray) -> dict[str, np.ndarray]:
-        obs = self._observer.build(self.world, robots)
+        obs = self._encode(self._observer.build(self.world, robots))
         names = self.possible_agents
         return {names[i]: obs[k] for k, i in enumerate(robots)}
 

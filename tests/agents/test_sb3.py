@@ -1,0 +1,143 @@
+"""stable-baselines3 through SuperSuit: each robot's end is its slot's done, padding never
+carries reward, shaping telescopes, and PPO with parameter sharing learns on a small id."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from stable_baselines3 import PPO  # noqa: E402
+
+import mrpp_bench  # noqa: E402
+from mrpp_bench.agents.sb3 import POLICY_KWARGS, SB3Policy, make_vec_env  # noqa: E402
+from mrpp_bench.baselines.base import Policy  # noqa: E402
+from mrpp_bench.rollout import run_episode  # noqa: E402
+
+ENV_ID = "mrpp/Random-16x16-4r-v0"
+
+
+def _play_both(seed: int, steps: int, shaping: float = 0.0, **overrides):
+    """The vector env's single world beside the same env played directly, same actions."""
+    vec = make_vec_env(ENV_ID, num_worlds=1, shaping=shaping, **overrides)
+    vec.seed(seed)
+    obs = vec.reset()
+    env = mrpp_bench.make(ENV_ID, observation_dtype="uint8", **overrides)
+    direct, infos = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    rows = []
+    for _ in range(steps):
+        actions = rng.integers(0, 5, vec.num_envs)
+        live = list(env.agents)
+        before = {a: infos[a] for a in live}
+        rewards, terms, truncs = {}, {}, {}
+        if live:
+            direct, rewards, terms, truncs, new = env.step(
+                {a: int(actions[int(a.split("_")[1])]) for a in live}
+            )
+            infos.update(new)
+        obs_next, vec_rewards, dones, vec_infos = vec.step(actions)
+        rows.append(
+            (live, before, direct, rewards, terms, truncs, obs_next, vec_rewards, dones, vec_infos)
+        )
+        obs = obs_next
+        if not live:
+            break
+    return obs, rows
+
+
+def test_arrival_is_the_robots_done_and_padding_is_zero():
+    seen_arrival = seen_padding = False
+    for seed in range(6):
+        _, rows = _play_both(seed, 70)
+        finished = set()
+        for live, _, direct, rewards, terms, truncs, obs, vec_rewards, dones, infos in rows:
+            if not live:  # the empty step that ends the world: every slot done
+                assert dones.all()
+                break
+            for i in range(4):
+                agent = f"robot_{i}"
+                if agent in finished:  # padding: done, nothing earned
+                    assert dones[i] and vec_rewards[i] == 0
+                    assert not obs[i].any()
+                    seen_padding = True
+                    continue
+                assert vec_rewards[i] == pytest.approx(rewards[agent])
+                ended = terms[agent] or truncs[agent]
+                assert dones[i] == ended
+                if ended:
+                    np.testing.assert_array_equal(infos[i]["terminal_observation"], direct[agent])
+                    assert not obs[i].any()
+                    assert infos[i].get("TimeLimit.truncated", False) == (
+                        truncs[agent] and not terms[agent]
+                    )
+                    seen_arrival |= terms[agent]
+                    finished.add(agent)
+                else:
+                    np.testing.assert_array_equal(obs[i], direct[agent])
+    assert seen_arrival and seen_padding
+
+
+def _distance(info) -> int:
+    return abs(info["cell"][0] - info["goal"][0]) + abs(info["cell"][1] - info["goal"][1])
+
+
+def test_shaping_telescopes_to_the_distance_covered():
+    k = 0.1
+    _, plain = _play_both(3, 70)
+    _, shaped = _play_both(3, 70, shaping=k)
+    for i in range(4):
+        agent = f"robot_{i}"
+        start = plain[0][1][agent]  # its info before the first step
+        last = [row for row in plain if agent in row[3]][-1][9][i]  # its info of its last step
+        gained = sum(s[7][i] - p[7][i] for s, p in zip(shaped, plain, strict=True))
+        assert gained == pytest.approx(k * (_distance(start) - _distance(last)), abs=1e-5)
+
+
+def test_vec_env_refuses_bad_arguments():
+    with pytest.raises(ValueError, match="num_worlds"):
+        make_vec_env(ENV_ID, num_worlds=0)
+    with pytest.raises(ValueError, match="shaping"):
+        make_vec_env(ENV_ID, shaping=-1.0)
+
+
+class _Random(Policy):
+    name = "random"
+
+    def reset(self, env, observations, infos, seed=None):
+        super().reset(env, observations, infos, seed)
+        self.rng = np.random.default_rng(seed)
+
+    def act(self, observations, infos):
+        return {agent: int(self.rng.integers(5)) for agent in observations}
+
+
+def _robots_home(policy, episodes: int = 40) -> float:
+    seeds = range(2_000_000, 2_000_000 + episodes)
+    return float(
+        np.mean(
+            [np.mean([r.reached for r in run_episode(ENV_ID, policy, s).robots]) for s in seeds]
+        )
+    )
+
+
+def test_ppo_with_shared_parameters_beats_random_on_a_small_id():
+    env = make_vec_env(ENV_ID, num_worlds=4, shaping=0.1)
+    model = PPO(
+        "CnnPolicy",
+        env,
+        policy_kwargs=POLICY_KWARGS,
+        n_steps=64,
+        batch_size=256,
+        n_epochs=4,
+        learning_rate=1e-3,
+        gamma=0.95,
+        ent_coef=0.01,
+        seed=0,
+        device="cpu",
+    )
+    model.learn(25_000)
+    learned = _robots_home(SB3Policy(model, deterministic=False))
+    random = _robots_home(_Random())
+    assert learned > random + 0.25, (learned, random)

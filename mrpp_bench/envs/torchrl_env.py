@@ -90,6 +90,11 @@ class BatchedGridEnv(EnvBase):
         num_worlds: Number of worlds ``W`` (the batch size).
         seed: World ``i`` is seeded ``seed + i``; ``None`` seeds every world from fresh entropy.
         device: Device of the output tensors (the worlds run on the CPU).
+        shaping: For learners: ``k > 0`` adds ``k * (d_before - d_after)`` to a live robot's
+            reward, ``d`` the Manhattan distance to its goal (the goal it had before the step):
+            potential-based shaping (Ng et al. 1999), which sums to ``k * (d_start - d_end)``
+            over a robot's episode, so loops earn nothing. Default 0: the id's reward, equal to
+            the wrapper's.
         **overrides: Config fields passed to ``mrpp_bench.make``, e.g. ``max_steps=64``.
 
     Example::
@@ -107,10 +112,14 @@ class BatchedGridEnv(EnvBase):
         num_worlds: int = 16,
         seed: int | None = 0,
         device: torch.device | str = "cpu",
+        shaping: float = 0.0,
         **overrides: Any,
     ) -> None:
         if int(num_worlds) < 1:
             raise ValueError(f"num_worlds must be at least 1, got {num_worlds!r}")
+        if shaping < 0:
+            raise ValueError(f"shaping={shaping}: give 0 (none) or a positive weight")
+        self.shaping = float(shaping)
         num_worlds = int(num_worlds)
         super().__init__(device=device, batch_size=torch.Size([num_worlds]))
         self.env_id = env_id
@@ -348,6 +357,11 @@ class BatchedGridEnv(EnvBase):
             steps.reshape(-1),
             lengths.reshape(-1),
         ).reshape(active.shape)
+        if self.shaping:
+            # Potential-based shaping, -k * (Manhattan distance to the goal): see Arguments.
+            before = np.abs(prev_positions - goals).sum(axis=-1)
+            after = np.abs(positions - goals).sum(axis=-1)
+            reward = reward + self.shaping * (before - after)
         reward = np.where(active, reward, 0.0).astype(np.float32)
 
         # In place: assigning attributes of an EnvBase goes through its slow __setattr__.

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModule, TensorDictSequential
+from tensordict.nn import TensorDictModule
 from torch import nn
 from torch.distributions import Categorical
 from torchrl.collectors import Collector
@@ -191,7 +191,8 @@ def ppo_loss(loss: ClipPPOLoss, batch: TensorDictBase) -> dict[str, torch.Tensor
     """The PPO objective, value loss and entropy bonus averaged over the live robots."""
     out = loss(batch)
     mask = batch.get(MASK)
-    terms = {key: masked_mean(out.get(key), mask) for key in out.keys() if key.startswith("loss")}
+    names = [key for key in out.keys() if key.startswith("loss")]  # noqa: SIM118 (TensorDict)
+    terms = {key: masked_mean(out.get(key), mask) for key in names}
     terms["total"] = sum(terms.values())
     return terms
 

@@ -88,7 +88,7 @@ class RobotVecEnv(VecEnv):
         self._seed: int | None = None
         self._actions: np.ndarray | None = None
 
-    def seed(self, seed: int | None = None) -> Sequence[None | int]:
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
         """Seed the next ``reset`` (world ``k`` gets ``seed + k``; later resets go on from it)."""
         self._seed = seed
         return [seed] * self.num_envs

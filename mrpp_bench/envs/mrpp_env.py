@@ -77,10 +77,10 @@ class MultiRobotGridEnv(ParallelEnv):
 
     Observation:
         ``Box(0, 1, (C, H, W), float32)`` per robot (``observation_dtype="uint8"``: the
-        same images as ``Box(0, 255, (C, H, W), uint8)``, 0/255). Channels, in order: 0 static obstacles,
-        1 moving obstacles, 2 other robots, 3 self, 4 own goal, and with ``action_set="relative"``
-        5 the cell ahead. ``view="global"`` shows the whole map; ``view="local"`` a
-        ``(C, 2r+1, 2r+1)`` crop centred on the robot, outside-the-map reading as a static
+        same images as ``Box(0, 255, (C, H, W), uint8)``, 0/255). Channels, in order: 0 static
+        obstacles, 1 moving obstacles, 2 other robots, 3 self, 4 own goal, and with
+        ``action_set="relative"`` 5 the cell ahead. ``view="global"`` shows the whole map;
+        ``view="local"`` a ``(C, 2r+1, 2r+1)`` crop centred on the robot, outside-the-map reading as a static
         obstacle and a goal outside the crop drawn on the nearest border cell. ``state()`` is
         ``(4, H, W)``: static obstacles, moving obstacles, robots, goals of live robots.
 

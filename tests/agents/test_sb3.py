@@ -8,12 +8,12 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from stable_baselines3 import PPO  # noqa: E402
+from stable_baselines3 import PPO
 
-import mrpp_bench  # noqa: E402
-from mrpp_bench.agents.sb3 import POLICY_KWARGS, SB3Policy, make_vec_env  # noqa: E402
-from mrpp_bench.baselines.base import Policy  # noqa: E402
-from mrpp_bench.rollout import run_episode  # noqa: E402
+import mrpp_bench
+from mrpp_bench.agents.sb3 import POLICY_KWARGS, SB3Policy, make_vec_env
+from mrpp_bench.baselines.base import Policy
+from mrpp_bench.rollout import run_episode
 
 ENV_ID = "mrpp/Random-16x16-4r-v0"
 

@@ -80,9 +80,9 @@ class MultiRobotGridEnv(ParallelEnv):
         same images as ``Box(0, 255, (C, H, W), uint8)``, 0/255). Channels, in order: 0 static
         obstacles, 1 moving obstacles, 2 other robots, 3 self, 4 own goal, and with
         ``action_set="relative"`` 5 the cell ahead. ``view="global"`` shows the whole map;
-        ``view="local"`` a ``(C, 2r+1, 2r+1)`` crop centred on the robot, outside-the-map reading as a static
-        obstacle and a goal outside the crop drawn on the nearest border cell. ``state()`` is
-        ``(4, H, W)``: static obstacles, moving obstacles, robots, goals of live robots.
+        ``view="local"`` a ``(C, 2r+1, 2r+1)`` crop centred on the robot, outside-the-map
+        reading as a static obstacle and a goal outside the crop drawn on the nearest border
+        cell. ``state()`` is ``(4, H, W)``: static obstacles, moving obstacles, robots, goals of live robots.
 
     Action:
         ``Discrete(5)`` per robot. ``absolute``: 0 stay, 1 up, 2 down, 3 left, 4 right.

@@ -82,7 +82,8 @@ class MultiRobotGridEnv(ParallelEnv):
         ``action_set="relative"`` 5 the cell ahead. ``view="global"`` shows the whole map;
         ``view="local"`` a ``(C, 2r+1, 2r+1)`` crop centred on the robot, outside-the-map
         reading as a static obstacle and a goal outside the crop drawn on the nearest border
-        cell. ``state()`` is ``(4, H, W)``: static obstacles, moving obstacles, robots, goals of live robots.
+        cell. ``state()`` is ``(4, H, W)``: static obstacles, moving obstacles, robots, goals
+        of live robots.
 
     Action:
         ``Discrete(5)`` per robot. ``absolute``: 0 stay, 1 up, 2 down, 3 left, 4 right.

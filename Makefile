@@ -7,7 +7,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test test-slow lint format bench clean
+.PHONY: run test test-slow lint format bench docs docs-check docs-serve clean
 
 $(STAMP): pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "mrpp-bench needs Python >= 3.11: run make PYTHON=python3.11")'
@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 # torch first, pinned: a looser spec (what the `learn` extra alone asks for) makes pip fetch
 # the multi-GB CUDA build, while torch==2.13.0 takes the ~200 MB CPU build on local disk.
 	$(BIN)/python -m pip install --quiet torch==2.13.0
-	$(BIN)/python -m pip install --quiet -e ".[dev,record,learn,ray]"
+	$(BIN)/python -m pip install --quiet -e ".[dev,record,learn,ray,sb3,docs]"
 	touch $(STAMP)
 
 QUICK := runs/quick
@@ -32,7 +32,7 @@ run: $(STAMP)
 test: $(STAMP)
 	$(BIN)/ruff check mrpp_bench tests benchmarks docs
 	$(BIN)/ruff format --check mrpp_bench tests benchmarks docs
-	$(BIN)/python -m pytest -m "not slow" -q
+	$(BIN)/python -m pytest -m "not slow" -q --codeblocks tests docs README.md
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow -q
@@ -44,8 +44,21 @@ format: $(STAMP)
 	$(BIN)/ruff format mrpp_bench tests benchmarks docs
 	$(BIN)/ruff check --fix mrpp_bench tests benchmarks docs
 
+# The documentation site into site/ (--strict: a broken link, anchor, reference or page fails).
+docs: $(STAMP)
+	DISABLE_MKDOCS_2_WARNING=true NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
+
+# The built site in headless Chromium (Debian's package, installed when missing): screenshots
+# into docs/screenshots/, failing when an image does not load or a navigation link is broken.
+docs-check: docs
+	command -v chromium >/dev/null || (apt-get update -qq && apt-get install -y -qq chromium)
+	$(BIN)/python docs/check_site.py site docs/screenshots
+
+docs-serve: $(STAMP)
+	DISABLE_MKDOCS_2_WARNING=true NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs serve
+
 bench: $(STAMP)
 	$(BIN)/python benchmarks/env_throughput.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .hypothesis
+	rm -rf $(VENV) .pytest_cache .hypothesis site

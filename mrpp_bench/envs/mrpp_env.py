@@ -137,7 +137,8 @@ class MultiRobotGridEnv(ParallelEnv):
         vec = supersuit.concat_vec_envs_v1(vec, 2, num_cpus=0, base_class="gymnasium")
 
     TorchRL (0.15): robots finish at different times, so the episode must not end when the first
-    robot does (``done_on_any=False``, which needs ``use_mask=True``); one group for all robots,
+    robot does (``done_on_any=False``, which needs ``use_mask=True``); the default group map puts
+    every robot in one group named ``"robot"`` (the key every part of the suite uses), with
     integer actions::
 
         env = torchrl.envs.PettingZooWrapper(
@@ -145,8 +146,10 @@ class MultiRobotGridEnv(ParallelEnv):
             use_mask=True,
             categorical_actions=True,
             done_on_any=False,
-            group_map=MarlGroupMapType.ALL_IN_ONE_GROUP,
         )
+
+    ``mrpp_bench.envs.torchrl_env.BatchedGridEnv`` gives the same transitions for many worlds
+    at once; ``docs/adapters.md`` has SB3, SuperSuit and TorchRL PPO examples.
 
     Arguments:
         config: An ``EnvConfig`` (defaults to ``EnvConfig()``), see its docstring for fields.

@@ -202,3 +202,17 @@ def test_truncation_at_max_steps():
 def test_retired_version_names_the_current_one():
     with pytest.raises(pettingzoo.env_registry.exceptions.VersionNotFound, match="v0"):
         pettingzoo.make("parallel", "mrpp/PaperStatic-v9")
+
+
+def test_every_id_has_a_family_page_in_the_site_navigation():
+    from pathlib import Path
+
+    from mrpp_bench.envs.presets import ALL_PRESETS, FAMILY_PAGES, family_of
+
+    nav = (Path(__file__).resolve().parents[2] / "mkdocs.yml").read_text()
+    families = {family_of(preset.env_id) for preset in ALL_PRESETS}
+    assert families == set(FAMILY_PAGES)
+    for slug in FAMILY_PAGES:
+        assert f"env/{slug}.md" in nav
+    with pytest.raises(ValueError, match="no family"):
+        family_of("mrpp/Spiral-9x9-4r-v0")

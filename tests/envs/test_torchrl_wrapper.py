@@ -10,12 +10,13 @@ import numpy as np
 import pytest
 import torch
 from torchrl.envs import PettingZooWrapper
-from torchrl.envs.libs.pettingzoo import MarlGroupMapType
 from torchrl.envs.utils import check_env_specs
 
+import mrpp_bench
 from mrpp_bench.core.search import bfs_distances
 from mrpp_bench.core.world import DIRECTIONS, direction_to_relative
 from mrpp_bench.envs.registration import PRESETS
+from mrpp_bench.envs.torchrl_env import GROUP
 from tests.envs.test_registered_envs import IDS, make_any
 
 # TorchRL warns on every PettingZoo version but the one it was tested with; only that warning.
@@ -33,13 +34,17 @@ def one_torch_thread():
     torch.set_num_threads(before)
 
 
+def test_default_group_map_names_the_group_robot_as_the_suite_does():
+    env = wrap(mrpp_bench.make("mrpp/Random-16x16-4r-v0"))
+    assert list(env.group_map) == [GROUP] == ["robot"]
+
+
 def wrap(raw, seed=0):
     return PettingZooWrapper(
         raw,
         use_mask=True,
         categorical_actions=True,
         done_on_any=False,
-        group_map=MarlGroupMapType.ALL_IN_ONE_GROUP,
         seed=seed,
     )
 
@@ -71,7 +76,7 @@ def greedy_policy(raw, seed):
                 actions[i] = direction_to_relative(np.array([move]), world.headings[i : i + 1])[0]
             else:
                 actions[i] = move + 1
-        td.set(("agents", "action"), torch.as_tensor(actions))
+        td.set((GROUP, "action"), torch.as_tensor(actions))
         return td
 
     return policy
@@ -91,8 +96,8 @@ def test_check_env_specs(env_id, movingai_files):
     env = wrap(make_any(env_id, movingai_files))
     check_env_specs(env, seed=0)
     n = len(env.possible_agents)
-    assert env.full_action_spec["agents", "action"].shape == (n,)
-    assert env.full_done_spec["agents", "done"].shape == (n, 1)
+    assert env.full_action_spec[GROUP, "action"].shape == (n,)
+    assert env.full_done_spec[GROUP, "done"].shape == (n, 1)
 
 
 @pytest.mark.parametrize("env_id", WRAPPED_IDS)
@@ -107,7 +112,7 @@ def test_whole_episode_with_robots_finishing_at_different_times(env_id, movingai
     root_done = td["next", "done"].reshape(-1)
     assert root_done[-1] and not root_done[:-1].any(), "the rollout ends at the root done"
     assert len(td) <= max_steps
-    done = td["next", "agents", "done"][..., 0]  # [T, n]
+    done = td["next", GROUP, "done"][..., 0]  # [T, n]
     assert done[-1].all(), "the root is done when every robot is"
     assert not done[:-1].all(dim=1).any()
     if raw.config.on_goal == "next":
@@ -125,5 +130,5 @@ def test_whole_episode_with_robots_finishing_at_different_times(env_id, movingai
     steps = torch.as_tensor(raw.world.steps)
     assert torch.equal(finish + 1, steps)
     # Finished robots are masked out from the step after they finish.
-    mask = td["next", "agents", "mask"]
+    mask = td["next", GROUP, "mask"]
     assert not (mask & done).any()

@@ -47,6 +47,7 @@ nav:
   - Results:
       - Reference: results/reference.md
       - Lifelong: results/lifelong.md
+      - The study's static tables: results/study-static.md
       - Full static protocol: results/paper-static-full.md
       - Training archive: results/training-archive.md
       - Checkpoints: checkpoints.md

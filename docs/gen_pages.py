@@ -62,6 +62,7 @@ COPIED_PAGES = {
     "experiments/results/reference/README.md": "results/reference.md",
     "experiments/results/lifelong/README.md": "results/lifelong.md",
     "experiments/results/paper_static_full/README.md": "results/paper-static-full.md",
+    "experiments/results/paper_static_paper/report.md": "results/study-static.md",
     "experiments/results/training_archive/README.md": "results/training-archive.md",
     "checkpoints/README.md": "checkpoints.md",
     "benchmarks/RESULTS.md": "benchmarks.md",
@@ -69,6 +70,12 @@ COPIED_PAGES = {
 COPIED_FIGURES = {
     "experiments/results/reference/figures/scaling.png": "results/reference/scaling.png",
     "experiments/results/lifelong/figures/throughput.png": "results/lifelong/throughput.png",
+    "experiments/results/paper_static_paper/figures/e00-mrpp_PaperStatic-v0-search-range.png": (
+        "results/study-static/search-range.png"
+    ),
+    "experiments/results/paper_static_paper/figures/robots-home.png": (
+        "results/study-static/robots-home.png"
+    ),
 }
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import ast
 import hashlib
+import json
 import os
 import re
 import signal
@@ -205,7 +206,10 @@ def _load_methods(specs: Sequence[str]) -> dict[str, Any]:
     return {spec: load_method(spec) for spec in specs}
 
 
-def _env_id(args: argparse.Namespace) -> str:
+def _env_id(args: argparse.Namespace, methods: Sequence[str] = ()) -> str:
+    """The env id of a command: ``--env`` (or the positional id), else the one the ``dqn:``
+    checkpoints among ``methods`` were trained on, whose overrides then join ``--set`` (the
+    user's ``--set`` wins)."""
     env_id = args.env
     positional = getattr(args, "env_id", None)
     if positional is not None:
@@ -213,15 +217,47 @@ def _env_id(args: argparse.Namespace) -> str:
             raise ValueError(f"two env ids, {positional!r} and --env {env_id!r}: give one")
         env_id = positional
     if env_id is None:
-        raise ValueError("no env id: give --env ID (`mrpp-bench envs` lists them)")
+        env_id, overrides = _checkpoint_env(methods)
+        given = dict(args.set or [])
+        args.set = [*({**overrides, **given}).items()]
+        shown = "".join(f" --set {k}={v!r}" for k, v in overrides.items() if k not in given)
+        print(f"env: {env_id}{shown} (the checkpoint's)", file=sys.stderr)
     check_env_id(env_id)
     return env_id
+
+
+def _checkpoint_env(methods: Sequence[str]) -> tuple[str, dict[str, Any]]:
+    """The env id and overrides the ``dqn:`` checkpoints in ``methods`` were trained on."""
+    paths = []
+    for spec in methods:
+        if spec.startswith("dqn:"):  # dqn:PATH or dqn:PATH@eps=0.05
+            paths.append(spec.removeprefix("dqn:").partition("@")[0])
+    if not paths:
+        raise ValueError("no env id: give --env ID (`mrpp-bench envs` lists them)")
+    try:
+        from mrpp_bench.agents.checkpoint import load_checkpoint
+    except ImportError as err:
+        raise _missing_learn_extra("dqn: checkpoints", err) from err
+    envs = {}
+    for path in paths:
+        checkpoint = load_checkpoint(path)
+        key = (checkpoint.signature.env_id, json.dumps(checkpoint.env_overrides, sort_keys=True))
+        envs.setdefault(key, []).append(path)
+    if len(envs) > 1:
+        listed = "; ".join(
+            f"{env_id} {over} ({', '.join(p)})" for (env_id, over), p in envs.items()
+        )
+        raise ValueError(
+            f"the checkpoints were trained on different envs ({listed}): give --env ID"
+        )
+    (env_id, overrides), _ = next(iter(envs.items()))
+    return env_id, json.loads(overrides)
 
 
 def _cmd_play(args: argparse.Namespace) -> int:
     from mrpp_bench.rollout import run_episode
 
-    env_id = _env_id(args)
+    env_id = _env_id(args, [args.method])
     policy = _load_methods([args.method])[args.method]
     env = make(env_id, render_mode=args.render, **dict(args.set or []))
 
@@ -346,8 +382,9 @@ def _require_record_extra() -> None:
 
 def _play_methods(args: argparse.Namespace, suffix: str):
     """Check the inputs and output path, then play the (env, seed) episode with every method."""
-    env_id = _env_id(args)
-    loaded = _load_methods(_parse_methods(",".join(args.methods or ["astar,dstar_lite"])))
+    specs = _parse_methods(",".join(args.methods or ["astar,dstar_lite"]))
+    env_id = _env_id(args, specs)
+    loaded = _load_methods(specs)
     # Label each method by its name (``dqn:checkpoint.pt``, not the whole path) where unique.
     names = [getattr(policy, "name", spec) for spec, policy in loaded.items()]
     unique = len(set(names)) == len(names)
@@ -377,7 +414,7 @@ def _cmd_record(args: argparse.Namespace) -> int:
         on_goal = make(env_id, **dict(args.set or [])).config.on_goal
         write_animation(
             out,
-            f"{env_id}  seed {args.seed}",
+            _title(env_id, dict(args.set or []), args.seed),
             obstacles,
             traces,
             on_goal,
@@ -409,7 +446,7 @@ def _cmd_figure(args: argparse.Namespace) -> int:
     env_id, out, obstacles, _, traces = _play_methods(args, ".png")
     from mrpp_bench.recording.figures import draw_figure
 
-    draw_figure(out, f"{env_id}  seed {args.seed}", obstacles, traces)
+    draw_figure(out, _title(env_id, dict(args.set or []), args.seed), obstacles, traces)
     print(f"wrote {out}")
     return 0
 
@@ -419,7 +456,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
     from mrpp_bench.experiments.runner import run_episodes, summarize, write_parquet
 
-    env_id = _env_id(args)
+    env_id = _env_id(args, [args.method])
     policy = _load_methods([args.method])[args.method]
     args.seed = _evaluation_seed(args, policy)
     if args.out is not None:
@@ -509,7 +546,12 @@ def _add_env_and_seed(
     seed_default: int | None = 0,
     seed_help: str = "reset seed, >= 0 (default 0)",
 ) -> None:
-    cmd.add_argument("--env", required=required, help="a registered id, e.g. mrpp/PaperStatic-v0")
+    cmd.add_argument(
+        "--env",
+        required=required,
+        help="a registered id, e.g. mrpp/PaperStatic-v0 (default for a dqn: checkpoint: the id "
+        "and overrides it was trained on)",
+    )
     cmd.add_argument("--seed", type=_seed, default=seed_default, help=seed_help)
 
 
@@ -557,6 +599,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev = sub.add_parser("eval", help=COMMANDS["eval"], description=COMMANDS["eval"])
     _add_env_and_seed(
         ev,
+        required=False,
         seed_default=None,
         seed_help="first reset seed, >= 0 (default 0; for a dqn: checkpoint its first held-out "
         "seed, e.g. 2000000 for the shipped ones)",
@@ -597,7 +640,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     for name, suffix, func in (("record", ".rrd", _cmd_record), ("figure", ".png", _cmd_figure)):
         cmd = sub.add_parser(name, help=COMMANDS[name], description=COMMANDS[name])
-        _add_env_and_seed(cmd)
+        _add_env_and_seed(cmd, required=False)
         cmd.add_argument(
             "--methods",
             "--method",
@@ -832,13 +875,29 @@ def _cmd_train(args: argparse.Namespace) -> int:
     except ImportError:
         print("(learning curves need the record extra: pip install 'mrpp-bench[record]')")
     else:
-        draw_learning_curves(out / "curves.png", out, title=config.env_id)
+        draw_learning_curves(out / "curves.png", out, title=_title(config.env_id, config.env))
         print(f"wrote {out / 'curves.png'}")
+    from mrpp_bench.agents.dqn import BEST_FILE, CHECKPOINT_FILE
+
+    best = out / BEST_FILE
+    if best.is_file():  # the network validation chose, not merely the last
+        chosen = f"best checkpoint (by validation) {best}; the last is {out / CHECKPOINT_FILE}"
+    else:
+        chosen = f"checkpoint {out / CHECKPOINT_FILE}"
+        best = out / CHECKPOINT_FILE
     print(
-        f"{result.frames} frames in {result.wall_s / 60:.1f} min; checkpoint "
-        f"{out / 'checkpoint.pt'} (use it as --method dqn:{out / 'checkpoint.pt'})"
+        f"{result.frames} frames in {result.wall_s / 60:.1f} min; {chosen} "
+        f"(use it as --method dqn:{best})"
     )
     return 0
+
+
+def _title(env_id: str, overrides: dict[str, Any] | None, seed: int | None = None) -> str:
+    """A figure's title: the env id, its overrides (a figure of a changed env says so), seed."""
+    parts = [env_id, *(f"{k}={v!r}" for k, v in (overrides or {}).items())]
+    if seed is not None:
+        parts.append(f"seed {seed}")
+    return "  ".join(parts)
 
 
 def _last_checkpoint(out: Path) -> str:

@@ -58,19 +58,48 @@ class EnvSignature:
             f"{self.num_robots} robots)"
         )
 
-    def check_matches(self, other: EnvSignature, path: str | Path) -> None:
-        """Raise ``CheckpointError`` naming both if the network cannot act in ``other``."""
+    def check_matches(self, other: EnvSignature, path: str | Path, fix: str = "") -> None:
+        """Raise ``CheckpointError`` naming both if the network cannot act in ``other``
+        (``fix``: the flags that would make the env the checkpoint's, added to the message)."""
         mismatch = [
             name
             for name in ("observation_shape", "action_set", "num_actions", "num_robots")
             if getattr(self, name) != getattr(other, name)
         ]
         if mismatch:
+            how = (
+                f"play it on its own env with {fix} (or leave out --env: a dqn: checkpoint "
+                "brings its env)"
+                if fix
+                else "make the env with the checkpoint's settings"
+            )
             raise CheckpointError(
                 f"checkpoint {path} was trained on {self.describe()} but the env is "
                 f"{other.describe()}: {', '.join(mismatch)} differ; use a checkpoint trained on "
-                "this env (or make the env with the checkpoint's settings)"
+                f"this env, or {how}"
             )
+
+
+def fix_flags(env_id: str, overrides: dict[str, Any], env: Any) -> str:
+    """The command-line flags that turn ``env`` into the env ``env_id`` with ``overrides`` (a
+    checkpoint's): ``--set FIELD=VALUE`` for every config field that differs, with ``--env``
+    first when the ids differ."""
+    import dataclasses
+
+    from mrpp_bench.envs import make
+
+    base = env.unwrapped
+    trained = make(env_id, **overrides).config
+    if getattr(base, "env_id", None) != env_id:
+        flags = [f"--env {env_id}", *(f"--set {k}={v!r}" for k, v in overrides.items())]
+        return " ".join(flags)
+    current = base.config
+    flags = [
+        f"--set {f.name}={getattr(trained, f.name)!r}"
+        for f in dataclasses.fields(current)
+        if getattr(trained, f.name) != getattr(current, f.name)
+    ]
+    return " ".join(flags)
 
 
 #: Seeds from ``eval_seed`` on that are kept for validation and selection (``select``).

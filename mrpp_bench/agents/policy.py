@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -13,6 +14,7 @@ from mrpp_bench.agents.checkpoint import (
     CheckpointError,
     EnvSignature,
     SeedSplit,
+    fix_flags,
     load_checkpoint,
 )
 from mrpp_bench.agents.qnet import MultiRobotQNet
@@ -67,6 +69,8 @@ class DQNPolicy(Policy):
         self.name = name
         self.source = source
         self.q_values: dict[str, np.ndarray] = {}
+        #: The overrides of the env it was trained on (its id is ``signature.env_id``).
+        self.env_overrides: dict[str, Any] = {}
         #: Inference copies of the network (``load`` sets them: its weights never change).
         self._frozen_nets: list[torch.nn.Module] | None = None
 
@@ -87,6 +91,7 @@ class DQNPolicy(Policy):
         name = f"dqn:{Path(path).name}" + (f"@eps={epsilon:g}" if epsilon else "")
         policy = cls(qnet, checkpoint.signature, epsilon, name, path)
         policy._frozen_nets = qnet.robot_networks()
+        policy.env_overrides = dict(checkpoint.env_overrides)
         #: The seeds its training and selection used (``eval`` refuses them by default).
         policy.seed_split = SeedSplit.of(checkpoint.config)
         return policy
@@ -99,7 +104,10 @@ class DQNPolicy(Policy):
         seed: int | None = None,
     ) -> None:
         super().reset(env, observations, infos, seed)
-        self.signature.check_matches(EnvSignature.of(env), self.source)
+        here = EnvSignature.of(env)
+        if here != dataclasses.replace(self.signature, env_id=here.env_id):
+            fix = fix_flags(self.signature.env_id, self.env_overrides, env)
+            self.signature.check_matches(here, self.source, fix)
         self._agents = list(env.unwrapped.possible_agents)
         self._index = {agent: k for k, agent in enumerate(self._agents)}
         self._rng = np.random.default_rng(seed)
@@ -110,6 +118,7 @@ class DQNPolicy(Policy):
         ``act_together`` serves many of them with one forward pass."""
         twin = DQNPolicy(self.qnet, self.signature, self.epsilon, self.name, self.source)
         twin._frozen_nets = self._frozen_nets
+        twin.env_overrides = self.env_overrides
         return twin
 
     def _rows(self, observations: dict[str, Any], agents: Sequence[str]) -> np.ndarray:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+import re
+
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
@@ -163,3 +166,55 @@ def test_a_per_robot_checkpoint_plays_each_robot_with_its_own_weights(trained, t
     assert policy.act(observations, infos) == {"robot_0": 1, "robot_1": 3}
     result = run_episode(env, policy, 0)
     assert result.episode.length > 0
+
+
+def test_a_checkpoint_without_env_plays_its_own_env_and_overrides(trained, capsys, tmp_path):
+    config, out, _ = trained
+    method = f"dqn:{out / 'best.pt'}"
+    assert main(["play", "--method", method, "--seed", "2000000"]) == 0
+    captured = capsys.readouterr()
+    assert captured.out.startswith(f"{config.env_id}  seed 2000000")
+    assert "--set num_robots=1" in captured.err and "(the checkpoint's)" in captured.err
+    # One robot, as trained: the robot table has robot_0 only.
+    assert "robot_0" in captured.out and "robot_1" not in captured.out
+    # The user's --set wins over the checkpoint's.
+    assert main(["play", "--method", method, "--set", "max_steps=5"]) == 0
+    steps = int(re.search(r"  steps (\d+)", capsys.readouterr().out).group(1))
+    assert steps <= 5
+    gif = tmp_path / "e.gif"
+    assert main(["record", "--methods", f"{method},astar", "-o", str(gif)]) == 0
+    assert gif.is_file()
+
+
+def test_a_mismatch_names_the_set_flags_that_fix_it(trained, capsys):
+    config, out, _ = trained
+    method = f"dqn:{out / 'best.pt'}"
+    code = main(
+        [
+            *("eval", "--env", config.env_id, "--method", method, "--episodes", "1"),
+            *("--set", "height=8", "--set", "width=8", "--set", "density=0.0"),
+            *("--set", "max_steps=20", "--set", "reward='paper_astar'"),
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "--set num_robots=1" in err and "--set view_radius=3" in err
+    assert "--set height" not in err  # only the fields that differ
+    assert main(["eval", "--env", "mrpp/PaperStatic-v0", "--method", method]) == 2
+    assert f"--env {config.env_id}" in capsys.readouterr().err
+
+
+def test_checkpoints_of_different_envs_need_an_env(trained, tmp_path, capsys):
+    config, out, _ = trained
+    import shutil
+
+    from mrpp_bench.agents.checkpoint import load_checkpoint, save_checkpoint
+
+    other = tmp_path / "other.pt"
+    checkpoint = load_checkpoint(out / "best.pt")
+    changed = dataclasses.replace(config, env={**config.env, "max_steps": 30})
+    save_checkpoint(other, changed, checkpoint.signature, checkpoint.state_dict)
+    shutil.copy(out / "best.pt", tmp_path / "same.pt")
+    methods = f"dqn:{tmp_path / 'same.pt'},dqn:{other}"
+    assert main(["record", "--methods", methods, "-o", str(tmp_path / "x.rrd")]) == 2
+    assert "different envs" in capsys.readouterr().err

@@ -147,6 +147,11 @@ def results_tables(ids: list[str]) -> str:
     """The family's rows of the committed reference and lifelong summaries."""
     parts = []
     for name, (path, columns) in RESULTS.items():
+        if not path.is_file():
+            raise SystemExit(
+                f"{path.relative_to(ROOT)} is missing: it is committed with the results; "
+                "restore it (git checkout) or remake it with the command in its README"
+            )
         table = pq.read_table(path).to_pylist()
         rows = [r for r in table if r["env_id"] in ids]
         if not rows:

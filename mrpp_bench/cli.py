@@ -404,6 +404,9 @@ def _play_methods(args: argparse.Namespace, suffix: str):
 
 def _cmd_record(args: argparse.Namespace) -> int:
     gif = args.gif or Path(args.out).suffix.lower() == ".gif"
+    if args.gif and Path(args.out).suffix.lower() != ".gif":
+        name = Path(args.out).with_suffix(".gif").name
+        raise ValueError(f"--gif writes an animated GIF: give -o NAME.gif (e.g. -o {name})")
     if not gif and (args.fps is not None or args.every is not None):
         raise ValueError("--fps and --every shape an animation: add --gif (or -o NAME.gif)")
     env_id, out, obstacles, results, traces = _play_methods(args, ".gif" if gif else ".rrd")
@@ -651,7 +654,14 @@ def build_parser() -> argparse.ArgumentParser:
             "--method pibt --method windowed records both",
         )
         cmd.add_argument(
-            "-o", "--out", "--output", dest="out", required=True, help=f"output file ({suffix})"
+            "-o",
+            "--out",
+            "--output",
+            dest="out",
+            required=True,
+            help="output file (.rrd, or .gif for an animation)"
+            if name == "record"
+            else f"output file ({suffix})",
         )
         _add_set(cmd)
         cmd.set_defaults(func=func)

@@ -124,7 +124,7 @@ class MultiRobotGridEnv(ParallelEnv):
         ``ROBOT_SYMBOLS[i]``: ``0-9a-zA-Z`` without ``o`` and ``G``, ``*`` for ``robot_60`` on)
         and a legend line. ``"human"`` prints that frame and returns ``None``. ``"rgb_array"``
         draws 8 px per cell (``mrpp_bench.envs.rendering``): free cells white, walls grey,
-        moving obstacles black discs, robot ``i`` a square in ``ROBOT_PALETTE[i % 225]``
+        moving obstacles black discs, robot ``i`` a square in ``ROBOT_PALETTE[i % 187]``
         (colorcet's Glasbey colours, none grey or light) and the goal of each robot still on its
         way an outlined square in the robot's colour (a shared goal outlined in the
         lowest-indexed robot's). ``mrpp-bench record -o episode.gif`` animates these frames

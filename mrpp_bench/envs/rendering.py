@@ -4,7 +4,7 @@ Rerun recordings, so a robot has one colour everywhere.
 Robot ``i`` is ``ROBOT_PALETTE[i % len(ROBOT_PALETTE)]``: colorcet's Glasbey palette for white
 backgrounds without greys or light colours (``glasbey_bw_minc_20_maxl_70``: 256 colours picked in
 order to be told apart), less the few that come near the free (white), wall (grey) or
-moving-obstacle (black) colour, which leaves 225. A robot's goal is an outlined square in its
+moving-obstacle (black) colour, which leaves 187. A robot's goal is an outlined square in its
 colour.
 """
 
@@ -17,7 +17,7 @@ FREE_COLOUR = np.array([255, 255, 255], dtype=np.uint8)
 WALL_COLOUR = np.array([120, 120, 120], dtype=np.uint8)
 MOVING_COLOUR = np.array([0, 0, 0], dtype=np.uint8)
 #: A robot colour at least this far (RGB distance) from the free, wall and obstacle colours.
-MIN_CONTRAST = 60
+MIN_CONTRAST = 80
 
 
 def _robot_palette() -> np.ndarray:
@@ -27,7 +27,7 @@ def _robot_palette() -> np.ndarray:
     return glasbey[contrast > MIN_CONTRAST].astype(np.uint8)
 
 
-#: Robot colours (RGB, uint8), indexed by robot number modulo their count (225).
+#: Robot colours (RGB, uint8), indexed by robot number modulo their count (187).
 ROBOT_PALETTE = _robot_palette()
 #: Pixels per cell of ``render_mode="rgb_array"``.
 CELL_PX = 8

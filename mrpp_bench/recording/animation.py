@@ -65,7 +65,7 @@ def frame_at(
     )
 
 
-def _legend_handles(agents: list[str]) -> list[Line2D]:
+def _legend_handles(agents: list[str], moving: bool = True) -> list[Line2D]:
     def square(label: str, face, edge, marker: str = "s") -> Line2D:
         return Line2D(
             [],
@@ -79,10 +79,11 @@ def _legend_handles(agents: list[str]) -> list[Line2D]:
             label=label,
         )
 
-    handles = [
-        square("wall", WALL_COLOUR / 255, WALL_COLOUR / 255),
-        square("moving obstacle", MOVING_COLOUR / 255, MOVING_COLOUR / 255, marker="o"),
-    ]
+    handles = [square("wall", WALL_COLOUR / 255, WALL_COLOUR / 255)]
+    if moving:
+        handles.append(
+            square("moving obstacle", MOVING_COLOUR / 255, MOVING_COLOUR / 255, marker="o")
+        )
     for i, agent in enumerate(agents[:LEGEND_ROBOTS]):
         handles.append(square(agent, robot_colour(i) / 255, robot_colour(i) / 255))
     if len(agents) > LEGEND_ROBOTS:
@@ -159,6 +160,7 @@ def write_animation(
         panel_w,
         list(next(iter(traces.values())).robots),
         margin + len(traces) * (panel_w + margin),
+        moving=any(len(cells) for trace in traces.values() for cells in trace.moving),
     )
     font = ImageFont.truetype(font_manager.findfont("DejaVu Sans"), 12)
     frames = []
@@ -198,6 +200,7 @@ def _chrome(
     panel_w: int,
     agents: list[str],
     legend_left: int,
+    moving: bool,
 ) -> np.ndarray:
     """The still parts of every frame (title, method names, legend) as an RGB image."""
     dpi = 100
@@ -214,7 +217,7 @@ def _chrome(
             va="top",
         )
     fig.legend(
-        handles=_legend_handles(agents),
+        handles=_legend_handles(agents, moving),
         loc="center left",
         bbox_to_anchor=(legend_left / width, 0.5),
         fontsize=7,

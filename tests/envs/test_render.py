@@ -146,7 +146,7 @@ def test_walls_and_moving_obstacles_are_drawn_apart_from_robots():
 
 def test_palette_tells_at_least_twenty_robots_apart():
     palette = ROBOT_PALETTE.astype(np.int64)
-    assert len(palette) >= 200 and palette.shape[1] == 3
+    assert len(palette) >= 150 and palette.shape[1] == 3
     assert len({tuple(c) for c in palette.tolist()}) == len(palette)
     # The first 20 colours (a 20-robot episode) are far apart in RGB, and every colour is far
     # from the wall, moving-obstacle and free colours.
@@ -154,7 +154,7 @@ def test_palette_tells_at_least_twenty_robots_apart():
     gaps = np.linalg.norm(first[:, None] - first[None], axis=-1)
     assert gaps[~np.eye(20, dtype=bool)].min() > 50
     for other in (FREE_COLOUR, WALL_COLOUR, MOVING_COLOUR):
-        assert np.linalg.norm(palette - other.astype(np.int64), axis=1).min() > 50
+        assert np.linalg.norm(palette - other.astype(np.int64), axis=1).min() > 75
 
 
 def test_twenty_robots_get_twenty_colours_in_the_frame():

@@ -475,3 +475,21 @@ def test_the_report_counts_only_the_chunk_files_it_could_read(static_sweep, tmp_
     first.unlink()
     text = write_report(out).read_text()
     assert "PARTIAL" in text
+
+
+def test_committed_results_keep_their_summaries_in_git():
+    """The site's env pages read these: a clean clone must have them (``*.parquet`` is ignored
+    but for these)."""
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    if shutil.which("git") is None or not (root / ".git").exists():
+        pytest.skip("not a git checkout")
+    for name in ("reference", "lifelong"):
+        path = f"experiments/results/{name}/summary.parquet"
+        tracked = subprocess.run(
+            ["git", "ls-files", "--error-unmatch", path], cwd=root, capture_output=True
+        )
+        assert tracked.returncode == 0, f"{path} is not committed"

@@ -88,4 +88,4 @@ def test_record_writes_a_gif_and_refuses_gif_options_for_rerun(tmp_path, capsys)
         main(["record", "--env", "mrpp/Random-16x16-4r-v0", "--gif", "-o", str(tmp_path / "r.rrd")])
         == 2
     )
-    assert "ending in .gif" in capsys.readouterr().err
+    assert "-o r.gif" in capsys.readouterr().err

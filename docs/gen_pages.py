@@ -25,8 +25,11 @@ import numpy as np
 import pyarrow.parquet as pq
 
 import mrpp_bench
+from mrpp_bench.core import rewards
 from mrpp_bench.core.config import EnvConfig
 from mrpp_bench.core.maps import save_movingai_map, warehouse_map
+from mrpp_bench.core.observation import CHANNELS
+from mrpp_bench.core.world import ACTION_NAMES
 from mrpp_bench.envs.mrpp_env import MultiRobotGridEnv
 from mrpp_bench.envs.presets import ALL_PRESETS, FAMILY_PAGES, family_of
 from mrpp_bench.experiments.runner import run_methods
@@ -129,6 +132,46 @@ def ids_table(presets) -> str:
     return "\n".join([head, *rows])
 
 
+def rules_tables(presets) -> dict[str, str]:
+    """Action, observation-channel and reward tables for the rules the family's ids use (from
+    the constants the code itself reads)."""
+    action_sets = sorted({p.config.action_set for p in presets})
+    actions = "| action | " + " | ".join(action_sets) + " |\n|---|" + "---|" * len(action_sets)
+    for k in range(5):
+        actions += f"\n| {k} | " + " | ".join(ACTION_NAMES[a][k] for a in action_sets) + " |"
+    relative = "relative" in action_sets
+    channels = "| channel | shows |\n|---|---|\n" + "\n".join(
+        f"| {k} | {name.replace('_', ' ')}"
+        + (" (relative actions only)" if name == "ahead" else "")
+        + " |"
+        for k, name in enumerate(CHANNELS)
+        if name != "ahead" or relative
+    )
+    rows = []
+    kinds = sorted({p.config.reward for p in presets})
+    if "sparse" in kinds:
+        rows.append(f"| `sparse` | arrival | {rewards.SPARSE_GOAL:+g} |")
+    if {"paper", "paper_astar"} & set(kinds):
+        names = " / ".join(f"`{k}`" for k in kinds if k.startswith("paper"))
+        p = rewards.PAPER_ACTION_TERM
+        rows += [
+            f"| {names} | closer to the goal (Euclidean) / not | "
+            f"{rewards.PAPER_PROGRESS:+g} / {-rewards.PAPER_PROGRESS:+g} |",
+            f"| {names} | forward / turn / back or wait (read against the heading) | "
+            f"{p[0]:+g} / {p[1]:+g} / {p[3]:+g} |",
+            f"| {names} | a collision (instead of arrival) | {rewards.PAPER_COLLISION:+g} |",
+        ]
+        if "paper" in kinds:
+            rows.append(f"| `paper` | arrival | {rewards.PAPER_GOAL:+g} |")
+        if "paper_astar" in kinds:
+            rows.append(
+                f"| `paper_astar` | arrival after T steps, L* the A* length | "
+                f"{rewards.PAPER_GOAL:g} * min(1, L*/T) |"
+            )
+    reward = "| reward | when | value |\n|---|---|---|\n" + "\n".join(rows)
+    return {"Action": actions, "Observation": channels, "Reward": reward}
+
+
 def config_table(presets) -> str:
     """Every config field the family's ids set away from ``EnvConfig()``'s default."""
     default = EnvConfig()
@@ -221,6 +264,7 @@ def media(slug: str, presets, folder: Path) -> tuple[str, str]:
 def env_page(slug: str, presets, folder: Path) -> str:
     title, what = FAMILY_PAGES[slug]
     sections = docstring_sections(MultiRobotGridEnv)
+    tables = rules_tables(presets)
     picture, animation, caption = media(slug, presets, folder)
     first = presets[0]
     env = None if first.requires else mrpp_bench.make(first.env_id)
@@ -249,7 +293,10 @@ def env_page(slug: str, presets, folder: Path) -> str:
         "## Registered ids",
         ids_table(presets),
         config_table(presets),
-        *(f"## {name}\n\n{sections[name]}" for name in ("Observation", "Action", "Reward")),
+        *(
+            f"## {name}\n\n{tables[name]}\n\n{sections[name]}"
+            for name in ("Observation", "Action", "Reward")
+        ),
         f"## Episode end\n\n{sections['Episode end']}",
         f"## Arguments\n\n{sections['Arguments']}\n\nEvery field of "
         "[`EnvConfig`](../api.md#mrpp_bench.core.config.EnvConfig) can be overridden: "

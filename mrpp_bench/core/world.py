@@ -31,6 +31,17 @@ from mrpp_bench.core.search import pair_distances
 #: Directions as (d_row, d_col): 0 up, 1 down, 2 left, 3 right.
 DIRECTIONS = np.array([[-1, 0], [1, 0], [0, -1], [0, 1]], dtype=np.int64)
 DIRECTION_NAMES = ("up", "down", "left", "right")
+#: What each action index does, by ``action_set``.
+ACTION_NAMES: dict[str, tuple[str, ...]] = {
+    "absolute": ("stay", *DIRECTION_NAMES),
+    "relative": (
+        "forward",
+        "turn left and move",
+        "turn right and move",
+        "turn back and move",
+        "wait",
+    ),
+}
 #: Heading codes as they appear in ``info["heading"]`` (index into ``DIRECTION_NAMES``).
 HEADING_UP, HEADING_DOWN, HEADING_LEFT, HEADING_RIGHT = 0, 1, 2, 3
 STAY = -1

@@ -216,3 +216,15 @@ def test_every_id_has_a_family_page_in_the_site_navigation():
         assert f"env/{slug}.md" in nav
     with pytest.raises(ValueError, match="no family"):
         family_of("mrpp/Spiral-9x9-4r-v0")
+
+
+def test_action_names_the_docs_tables_use_match_the_env_docstring():
+    import re
+
+    from mrpp_bench.core.world import ACTION_NAMES
+    from mrpp_bench.envs.mrpp_env import MultiRobotGridEnv
+
+    doc = re.sub(r"\s+", " ", MultiRobotGridEnv.__doc__)
+    for action_set, names in ACTION_NAMES.items():
+        listed = ", ".join(f"{k} {name}" for k, name in enumerate(names))
+        assert f"``{action_set}``: {listed}." in doc

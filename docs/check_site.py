@@ -50,7 +50,8 @@ def chromium() -> str:
         found = shutil.which(name)
         if found:
             return found
-    sys.exit("chromium is missing: apt-get install -y chromium (make docs-check installs it)")
+    print("chromium is missing: apt-get install -y chromium (make docs-check installs it)")
+    sys.exit(2)
 
 
 def _run(browser: str, *args: str) -> str:
@@ -103,6 +104,7 @@ def main(site: Path, screenshots: Path) -> int:
     screenshots.mkdir(parents=True, exist_ok=True)
     for page, shot in SCREENSHOTS.items():
         out = screenshots / shot
+        out.unlink(missing_ok=True)  # a committed screenshot must not pass for a new one
         _run(
             browser,
             f"--screenshot={out.resolve()}",

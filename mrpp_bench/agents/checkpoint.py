@@ -85,21 +85,26 @@ def fix_flags(env_id: str, overrides: dict[str, Any], env: Any) -> str:
     checkpoint's): ``--set FIELD=VALUE`` for every config field that differs, with ``--env``
     first when the ids differ."""
     import dataclasses
+    import shlex
 
     from mrpp_bench.envs import make
 
+    def flag(name: str, value: Any) -> str:
+        return f"--set {shlex.quote(f'{name}={value!r}')}"
+
     base = env.unwrapped
-    trained = make(env_id, **overrides).config
     if getattr(base, "env_id", None) != env_id:
-        flags = [f"--env {env_id}", *(f"--set {k}={v!r}" for k, v in overrides.items())]
-        return " ".join(flags)
+        return " ".join([f"--env {env_id}", *(flag(k, v) for k, v in overrides.items())])
+    try:
+        trained = make(env_id, **overrides).config
+    except ValueError:  # the checkpoint's env cannot be made here (a map file gone, ...)
+        return ""
     current = base.config
-    flags = [
-        f"--set {f.name}={getattr(trained, f.name)!r}"
+    return " ".join(
+        flag(f.name, getattr(trained, f.name))
         for f in dataclasses.fields(current)
         if getattr(trained, f.name) != getattr(current, f.name)
-    ]
-    return " ".join(flags)
+    )
 
 
 #: Seeds from ``eval_seed`` on that are kept for validation and selection (``select``).

@@ -126,6 +126,8 @@ class DQNPolicy(Policy):
         rows = np.zeros((len(self._agents), *self.signature.observation_shape), np.float32)
         for agent in agents:
             rows[self._index[agent]] = observations[agent]
+        if rows.size and any(observations[a].dtype == np.uint8 for a in agents[:1]):
+            rows /= 255.0  # observation_dtype="uint8": 0/255, the network reads 0/1
         return rows
 
     def _choose(self, q: np.ndarray, live: Sequence[str]) -> dict[str, int]:
@@ -188,6 +190,8 @@ class DQNPolicy(Policy):
             if not group:
                 continue
             rows = np.stack([observations[k][policies[k]._agents[r]] for k, r in group])
+            if rows.dtype == np.uint8:  # observation_dtype="uint8": 0/255 bytes
+                rows = rows.astype(np.float32) / 255.0
             x = torch.from_numpy(rows).contiguous(memory_format=torch.channels_last)
             values = net(x).numpy()
             for (k, robot), value in zip(group, values, strict=True):

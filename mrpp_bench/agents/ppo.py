@@ -58,7 +58,7 @@ class PPOConfig:
         shaping: ``BatchedGridEnv``'s potential-based shaping weight (0: the id's reward).
         channels: Channels of the two 3x3 convolutions (the second of stride 2).
         hidden: Width of the MLP heads' hidden layer.
-        seed: Seeds the worlds (``seed * 1000 + i``), torch and the collector.
+        seed: Seeds the worlds (world ``i`` with ``seed * 1000 + i``) and torch.
     """
 
     env_id: str = "mrpp/Random-16x16-4r-v0"
@@ -226,7 +226,6 @@ def train_ppo(config: PPOConfig) -> ProbabilisticActor:
         total_frames=config.total_frames,
         auto_register_policy_transforms=False,
     )
-    collector.set_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     for batch_index, data in enumerate(collector):
         with torch.no_grad():
@@ -254,10 +253,12 @@ def train_ppo(config: PPOConfig) -> ProbabilisticActor:
 class PPOPolicy(Policy):
     """A trained PPO actor acting for every live robot of an episode (one forward pass).
 
+    Sampled actions (``deterministic=False``) come from a ``numpy.random.Generator`` seeded
+    by each episode's reset seed.
+
     Args:
         actor: ``train_ppo``'s actor.
         deterministic: The most likely action (default) or a sample.
-        seed: Seeds the sampling when not deterministic (per episode: ``reset``'s seed).
     """
 
     name = "ppo"
@@ -266,12 +267,18 @@ class PPOPolicy(Policy):
         super().__init__()
         self.net = actor.module[0]  # the TensorDictModule giving the logits
         self.deterministic = deterministic
-        self._generator = torch.Generator()
+        self._rng = np.random.default_rng()
 
-    def reset(self, env, observations, infos, seed=None) -> None:
+    def reset(
+        self,
+        env: Any,
+        observations: dict[str, Any],
+        infos: dict[str, dict],
+        seed: int | None = None,
+    ) -> None:
         super().reset(env, observations, infos, seed)
         self._agents = list(env.possible_agents)
-        self._generator.manual_seed(0 if seed is None else int(seed))
+        self._rng = np.random.default_rng(seed)
 
     def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
         first = next(iter(observations.values()))
@@ -284,8 +291,10 @@ class PPOPolicy(Policy):
         with torch.no_grad():
             logits = self.net.module(torch.from_numpy(images)[None])[0]
         if self.deterministic:
-            actions = logits.argmax(-1)
+            actions = logits.argmax(-1).numpy()
         else:
-            actions = torch.multinomial(logits.softmax(-1), 1, generator=self._generator)[:, 0]
+            probabilities = logits.softmax(-1).double().numpy()
+            probabilities /= probabilities.sum(axis=-1, keepdims=True)
+            actions = [self._rng.choice(len(p), p=p) for p in probabilities]
         index = {agent: k for k, agent in enumerate(self._agents)}
         return {agent: int(actions[index[agent]]) for agent in observations}

@@ -63,9 +63,10 @@ class RobotVecEnv(VecEnv):
 
     With ``shaping = k > 0`` a robot's step also earns ``k * (d_before - d_after)``, ``d`` the
     Manhattan distance from its cell to its goal (potential-based shaping, Ng et al. 1999, with
-    the potential ``-k * d``): over an episode it sums to ``k * (d_start - d_end)``, so a loop
-    earns nothing and the best policy for the id's reward stays the best one. Results and
-    metrics never see it: only the learner's reward has it.
+    the potential ``-k * d``, both distances to the goal held before the step): over an
+    episode it sums to ``k * (d_start - d_end)`` (lifelong: per goal, from its issue to its
+    arrival), so a loop earns nothing and the best policy for the id's reward stays the best.
+    Results and metrics never see it: only the learner's reward has it.
 
     Args:
         vec: ``concat_vec_envs_v1(..., base_class="gymnasium")`` of a ``black_death_v3`` env.
@@ -84,6 +85,7 @@ class RobotVecEnv(VecEnv):
         self.config = config
         self.shaping = shaping
         self._distance = np.zeros(self.num_envs)
+        self._goal: list[tuple[int, int] | None] = [None] * self.num_envs
         self._finished = np.zeros(self.num_envs, dtype=bool)
         self._seed: int | None = None
         self._actions: np.ndarray | None = None
@@ -99,7 +101,7 @@ class RobotVecEnv(VecEnv):
         self.reset_infos = list(infos)
         self._finished[:] = False
         for i, info in enumerate(infos):
-            self._distance[i] = _manhattan(info)
+            self._start_potential(i, info)
         return observations
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -118,9 +120,11 @@ class RobotVecEnv(VecEnv):
                 info.setdefault("terminal_observation", observations[i].copy())
                 continue
             if self.shaping and info:
-                distance = _manhattan(info)
-                rewards[i] += self.shaping * (self._distance[i] - distance)
-                self._distance[i] = distance
+                # Both distances to the goal held before the step (lifelong: an arrival's new
+                # goal starts its own potential from the next step).
+                after = _manhattan(info["cell"], self._goal[i])
+                rewards[i] += self.shaping * (self._distance[i] - after)
+                self._start_potential(i, info)
             ended, truncated = self._robot_ended(info)
             if ended:
                 dones[i] = True
@@ -133,8 +137,14 @@ class RobotVecEnv(VecEnv):
         # are merged into this step's by SuperSuit).
         for i in np.flatnonzero(world_over):
             self._finished[i] = False
-            self._distance[i] = _manhattan(infos[i]) if "cell" in infos[i] else 0.0
+            self._start_potential(i, infos[i])
         return observations, rewards, dones, infos
+
+    def _start_potential(self, i: int, info: dict) -> None:
+        """Slot ``i``'s goal and distance to it, from its info (none for an empty info)."""
+        if "cell" in info:
+            self._goal[i] = tuple(info["goal"])
+            self._distance[i] = _manhattan(info["cell"], self._goal[i])
 
     def _robot_ended(self, info: dict) -> tuple[bool, bool]:
         """(ended, truncated) of a robot from its info of this step."""
@@ -167,9 +177,8 @@ class RobotVecEnv(VecEnv):
         return [indices] if isinstance(indices, int) else list(indices)
 
 
-def _manhattan(info: dict) -> float:
-    (row, col), (goal_row, goal_col) = info["cell"], info["goal"]
-    return float(abs(row - goal_row) + abs(col - goal_col))
+def _manhattan(cell: Sequence[int], goal: Sequence[int]) -> float:
+    return float(abs(cell[0] - goal[0]) + abs(cell[1] - goal[1]))
 
 
 class LocalViewCNN(BaseFeaturesExtractor):

@@ -91,10 +91,10 @@ class BatchedGridEnv(EnvBase):
         seed: World ``i`` is seeded ``seed + i``; ``None`` seeds every world from fresh entropy.
         device: Device of the output tensors (the worlds run on the CPU).
         shaping: For learners: ``k > 0`` adds ``k * (d_before - d_after)`` to a live robot's
-            reward, ``d`` the Manhattan distance to its goal (the goal it had before the step):
+            reward, ``d`` the Manhattan distance to the goal it held before the step:
             potential-based shaping (Ng et al. 1999), which sums to ``k * (d_start - d_end)``
-            over a robot's episode, so loops earn nothing. Default 0: the id's reward, equal to
-            the wrapper's.
+            over a robot's episode, so loops earn nothing (lifelong: per goal, from its issue
+            to its arrival). Default 0: the id's reward, equal to the wrapper's.
         **overrides: Config fields passed to ``mrpp_bench.make``, e.g. ``max_steps=64``.
 
     Example::
@@ -119,6 +119,11 @@ class BatchedGridEnv(EnvBase):
             raise ValueError(f"num_worlds must be at least 1, got {num_worlds!r}")
         if shaping < 0:
             raise ValueError(f"shaping={shaping}: give 0 (none) or a positive weight")
+        if overrides.get("observation_dtype", "float32") != "float32":
+            raise ValueError(
+                f"observation_dtype={overrides['observation_dtype']!r}: BatchedGridEnv always "
+                "stores observations as uint8 0/1 images (spec Bounded(0, 1)); drop the override"
+            )
         self.shaping = float(shaping)
         num_worlds = int(num_worlds)
         super().__init__(device=device, batch_size=torch.Size([num_worlds]))

@@ -21,7 +21,9 @@ from PIL import Image, ImageDraw, ImageFont
 from mrpp_bench.core.files import atomic_output
 from mrpp_bench.core.metrics import EpisodeTrace
 from mrpp_bench.envs.rendering import (
+    FREE_COLOUR,
     MOVING_COLOUR,
+    ROBOT_PALETTE,
     WALL_COLOUR,
     paint_frame,
     robot_colour,
@@ -174,11 +176,9 @@ def write_animation(
         ImageDraw.Draw(image).text(
             (canvas_w - legend_w, 6), f"step {step}/{last}", fill=(0, 0, 0), font=font
         )
-        frames.append(image)
-    # One palette for every frame (the first holds the legend's and every robot's colours):
-    # no dithering, so cells keep their exact colours.
-    palette = frames[0].quantize(colors=256, method=Image.Quantize.MEDIANCUT)
-    indexed = [f.quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
+        frames.append(np.asarray(image))
+    palette = _gif_palette()
+    indexed = [_indexed(f, palette) for f in frames]
     with atomic_output(path) as tmp:
         indexed[0].save(
             tmp,
@@ -189,6 +189,40 @@ def write_animation(
             loop=0,
         )
     return Path(path)
+
+
+def _gif_palette() -> np.ndarray:
+    """The GIF's 256 colours: every colour a frame's cells use (free, wall, obstacle, the
+    robots') exactly, then a grey ramp for the antialiased text."""
+    cells = np.concatenate([np.stack([FREE_COLOUR, WALL_COLOUR, MOVING_COLOUR]), ROBOT_PALETTE])
+    ramp = np.linspace(0, 255, 256 - len(cells)).round()
+    return np.concatenate([cells, np.repeat(ramp[:, None], 3, axis=1)]).astype(np.uint8)
+
+
+def _indexed(frame: np.ndarray, palette: np.ndarray) -> Image.Image:
+    """``frame`` as a palette image: a colour in the palette (every cell colour) keeps its
+    entry exactly, any other (antialiased text) takes the nearest (Pillow's own quantizer
+    rounds the cell colours)."""
+
+    def code(rgb: np.ndarray) -> np.ndarray:
+        rgb = rgb.astype(np.int64)
+        return (rgb[..., 0] << 16) | (rgb[..., 1] << 8) | rgb[..., 2]
+
+    codes = code(frame.reshape(-1, 3))
+    palette_codes = code(palette)
+    order = np.argsort(palette_codes, kind="stable")
+    ranked = palette_codes[order]
+    position = np.minimum(np.searchsorted(ranked, codes), len(ranked) - 1)
+    index = order[position]
+    other = ranked[position] != codes
+    if other.any():
+        colours, inverse = np.unique(codes[other], return_inverse=True)
+        rgb = np.stack([colours >> 16, (colours >> 8) & 255, colours & 255], axis=1)
+        distance = ((rgb[:, None, :] - palette[None].astype(np.int64)) ** 2).sum(axis=-1)
+        index[other] = distance.argmin(axis=1)[inverse]
+    image = Image.fromarray(index.astype(np.uint8).reshape(frame.shape[:2]), mode="P")
+    image.putpalette(palette.reshape(-1).tolist())
+    return image
 
 
 def _chrome(

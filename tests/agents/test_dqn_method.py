@@ -177,10 +177,16 @@ def test_a_checkpoint_without_env_plays_its_own_env_and_overrides(trained, capsy
     assert "--set num_robots=1" in captured.err and "(the checkpoint's)" in captured.err
     # One robot, as trained: the robot table has robot_0 only.
     assert "robot_0" in captured.out and "robot_1" not in captured.out
-    # The user's --set wins over the checkpoint's.
-    assert main(["play", "--method", method, "--set", "max_steps=5"]) == 0
-    steps = int(re.search(r"  steps (\d+)", capsys.readouterr().out).group(1))
-    assert steps <= 5
+    # The user's --set wins over the checkpoint's: a seed whose episode runs past 5 steps,
+    # cut at 5.
+    seed = next(
+        s
+        for s in range(2_000_000, 2_000_050)
+        if main(["play", "--method", method, "--seed", str(s)]) == 0
+        and int(re.search(r"  steps (\d+)", capsys.readouterr().out).group(1)) > 5
+    )
+    assert main(["play", "--method", method, "--seed", str(seed), "--set", "max_steps=5"]) == 0
+    assert int(re.search(r"  steps (\d+)", capsys.readouterr().out).group(1)) == 5
     gif = tmp_path / "e.gif"
     assert main(["record", "--methods", f"{method},astar", "-o", str(gif)]) == 0
     assert gif.is_file()
@@ -218,3 +224,14 @@ def test_checkpoints_of_different_envs_need_an_env(trained, tmp_path, capsys):
     methods = f"dqn:{tmp_path / 'same.pt'},dqn:{other}"
     assert main(["record", "--methods", methods, "-o", str(tmp_path / "x.rrd")]) == 2
     assert "different envs" in capsys.readouterr().err
+
+
+def test_uint8_observations_give_the_same_actions(trained):
+    config, out, _ = trained
+    policy = DQNPolicy.load(out / "best.pt")
+    for dtype in ("float32", "uint8"):
+        env = make(config.env_id, **config.env, observation_dtype=dtype)
+        result = run_episode(env, policy, 2_000_003)
+        if dtype == "float32":
+            expected = [r.cells for r in result.trace.robots.values()]
+    assert [r.cells for r in result.trace.robots.values()] == expected

@@ -87,6 +87,8 @@ def test_batched_env_shaping_telescopes_per_robot():
     np.testing.assert_allclose(gained, k * (d0 - d_end), atol=1e-4)
     with pytest.raises(ValueError, match="shaping"):
         BatchedGridEnv(ENV_ID, num_worlds=1, shaping=-1)
+    with pytest.raises(ValueError, match="observation_dtype"):
+        BatchedGridEnv(ENV_ID, num_worlds=1, observation_dtype="uint8")
 
 
 def test_config_refuses_bad_values():

@@ -141,3 +141,31 @@ def test_ppo_with_shared_parameters_beats_random_on_a_small_id():
     learned = _robots_home(SB3Policy(model, deterministic=False))
     random = _robots_home(_Random())
     assert learned > random + 0.25, (learned, random)
+
+
+def test_lifelong_shaping_measures_both_distances_to_the_goal_held_before_the_step():
+    k = 0.1
+    lifelong = "mrpp/LifelongRandom-32x32-16r-v0"
+    plain = make_vec_env(lifelong, num_worlds=1, max_steps=40)
+    shaped = make_vec_env(lifelong, num_worlds=1, shaping=k, max_steps=40)
+    plain.seed(4)
+    shaped.seed(4)
+    plain.reset()
+    infos = shaped.reset_infos
+    before = [dict(i) for i in infos]
+    rng = np.random.default_rng(0)
+    arrivals = 0
+    for _ in range(40):
+        actions = rng.integers(0, 5, plain.num_envs)
+        _, r_plain, _, _ = plain.step(actions)
+        _, r_shaped, _, infos = shaped.step(actions)
+        for i, info in enumerate(infos):
+            if "cell" not in info or "cell" not in before[i]:
+                continue
+            old_goal = before[i]["goal"]
+            d0 = abs(before[i]["cell"][0] - old_goal[0]) + abs(before[i]["cell"][1] - old_goal[1])
+            d1 = abs(info["cell"][0] - old_goal[0]) + abs(info["cell"][1] - old_goal[1])
+            assert r_shaped[i] - r_plain[i] == pytest.approx(k * (d0 - d1), abs=1e-5)
+            arrivals += tuple(info["goal"]) != tuple(old_goal)
+        before = [dict(i) for i in infos]
+    assert arrivals > 0  # new goals were issued, so the rule was exercised

@@ -49,6 +49,18 @@ def test_every_frame_is_the_envs_rgb_array_frame(env_id, overrides):
         np.testing.assert_array_equal(frame_at(obstacles, trace, step, env.config.on_goal), frame)
 
 
+def test_gif_frames_keep_the_cells_exact_colours(tmp_path):
+    env = mrpp_bench.make("mrpp/Random-32x32-64r-v0", render_mode="rgb_array")
+    result = run_episode(env, make_policy("pibt"), 0, keep_world=True)
+    obstacles = env.state()[0] > 0
+    path = write_animation(tmp_path / "a.gif", "t", obstacles, {"pibt": result.trace}, "remove")
+    expected = frame_at(obstacles, result.trace, 0, "remove", 10)  # 32x32 maps: 10 px a cell
+    with Image.open(path) as gif:
+        frame = np.asarray(gif.convert("RGB"))
+    panel = frame[46 : 46 + expected.shape[0], 10 : 10 + expected.shape[1]]
+    np.testing.assert_array_equal(panel, expected)
+
+
 def test_gif_has_a_frame_per_drawn_step(tmp_path):
     env, _, result = _rendered_episode("mrpp/Moving-16x16-4r-v0", 1)
     obstacles = env.state()[0] > 0

@@ -212,6 +212,11 @@ class MultiRobotGridEnv(ParallelEnv):
         mrpp-bench 0.5 adds ``on_goal="next"`` (lifelong) and the ``Lifelong*`` ids (``-v0``,
         new); the rules of every earlier id are unchanged (``info`` of the other ids keeps its
         keys; ``optimal_length`` there is still ``L*``).
+
+        mrpp-bench 0.6 changes no rule: it adds ``observation_dtype="uint8"`` (default
+        ``"float32"``, so every config hash is unchanged), and ``rgb_array`` draws with the
+        new palette (187 Glasbey colours, goals as outlined squares, moving obstacles as black
+        discs; was 8 colours cycled and goals as lighter squares).
     """
 
     metadata: ClassVar[dict[str, Any]] = {

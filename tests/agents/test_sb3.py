@@ -151,12 +151,26 @@ def test_lifelong_shaping_measures_both_distances_to_the_goal_held_before_the_st
     plain.seed(4)
     shaped.seed(4)
     plain.reset()
+    shaped.reset()
     infos = shaped.reset_infos
     before = [dict(i) for i in infos]
     rng = np.random.default_rng(0)
     arrivals = 0
+
+    def toward(info) -> int:
+        """Absolute action closing the larger gap to the goal (1 up, 2 down, 3 left, 4 right)."""
+        (r, c), (gr, gc) = info["cell"], info["goal"]
+        if abs(gr - r) >= abs(gc - c) and gr != r:
+            return 1 if gr < r else 2
+        return 3 if gc < c else 4 if gc > c else 0
+
     for _ in range(40):
-        actions = rng.integers(0, 5, plain.num_envs)
+        actions = np.array(
+            [
+                toward(b) if "cell" in b and rng.random() < 0.8 else int(rng.integers(5))
+                for b in before
+            ]
+        )
         _, r_plain, _, _ = plain.step(actions)
         _, r_shaped, _, infos = shaped.step(actions)
         for i, info in enumerate(infos):

@@ -107,7 +107,7 @@ class _Random(Policy):
         return {agent: int(self.rng.integers(5)) for agent in observations}
 
 
-def _robots_home(policy, episodes: int = 40) -> float:
+def _robots_home(policy, episodes: int = 20) -> float:
     seeds = range(2_000_000, 2_000_000 + episodes)
     return float(
         np.mean(

@@ -17,7 +17,7 @@ import re
 import signal
 import sys
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -206,10 +206,10 @@ def _load_methods(specs: Sequence[str]) -> dict[str, Any]:
     return {spec: load_method(spec) for spec in specs}
 
 
-def _env_id(args: argparse.Namespace, methods: Sequence[str] = ()) -> str:
-    """The env id of a command: ``--env`` (or the positional id), else the one the ``dqn:``
-    checkpoints among ``methods`` were trained on, whose overrides then join ``--set`` (the
-    user's ``--set`` wins)."""
+def _env_id(args: argparse.Namespace, policies: Mapping[str, Any] | None = None) -> str:
+    """The env id of a command: ``--env`` (or the positional id), else the one the loaded
+    ``dqn:`` checkpoints among ``policies`` (spec to policy) were trained on, whose overrides
+    then join ``--set`` (the user's ``--set`` wins)."""
     env_id = args.env
     positional = getattr(args, "env_id", None)
     if positional is not None:
@@ -217,7 +217,7 @@ def _env_id(args: argparse.Namespace, methods: Sequence[str] = ()) -> str:
             raise ValueError(f"two env ids, {positional!r} and --env {env_id!r}: give one")
         env_id = positional
     if env_id is None:
-        env_id, overrides = _checkpoint_env(methods)
+        env_id, overrides = _checkpoint_env(policies or {})
         given = dict(args.set or [])
         args.set = [*({**overrides, **given}).items()]
         shown = "".join(f" --set {k}={v!r}" for k, v in overrides.items() if k not in given)
@@ -226,26 +226,19 @@ def _env_id(args: argparse.Namespace, methods: Sequence[str] = ()) -> str:
     return env_id
 
 
-def _checkpoint_env(methods: Sequence[str]) -> tuple[str, dict[str, Any]]:
-    """The env id and overrides the ``dqn:`` checkpoints in ``methods`` were trained on."""
-    paths = []
-    for spec in methods:
-        if spec.startswith("dqn:"):  # dqn:PATH or dqn:PATH@eps=0.05
-            paths.append(spec.removeprefix("dqn:").partition("@")[0])
-    if not paths:
+def _checkpoint_env(policies: Mapping[str, Any]) -> tuple[str, dict[str, Any]]:
+    """The env id and overrides the checkpoint policies (``DQNPolicy``: ``signature`` and
+    ``env_overrides``) among ``policies`` were trained on."""
+    envs: dict[tuple[str, str], list[str]] = {}
+    for spec, policy in policies.items():
+        if hasattr(policy, "env_overrides") and hasattr(policy, "signature"):
+            key = (policy.signature.env_id, json.dumps(policy.env_overrides, sort_keys=True))
+            envs.setdefault(key, []).append(spec)
+    if not envs:
         raise ValueError("no env id: give --env ID (`mrpp-bench envs` lists them)")
-    try:
-        from mrpp_bench.agents.checkpoint import load_checkpoint
-    except ImportError as err:
-        raise _missing_learn_extra("dqn: checkpoints", err) from err
-    envs = {}
-    for path in paths:
-        checkpoint = load_checkpoint(path)
-        key = (checkpoint.signature.env_id, json.dumps(checkpoint.env_overrides, sort_keys=True))
-        envs.setdefault(key, []).append(path)
     if len(envs) > 1:
         listed = "; ".join(
-            f"{env_id} {over} ({', '.join(p)})" for (env_id, over), p in envs.items()
+            f"{env_id} {over} ({', '.join(specs)})" for (env_id, over), specs in envs.items()
         )
         raise ValueError(
             f"the checkpoints were trained on different envs ({listed}): give --env ID"
@@ -257,8 +250,9 @@ def _checkpoint_env(methods: Sequence[str]) -> tuple[str, dict[str, Any]]:
 def _cmd_play(args: argparse.Namespace) -> int:
     from mrpp_bench.rollout import run_episode
 
-    env_id = _env_id(args, [args.method])
-    policy = _load_methods([args.method])[args.method]
+    loaded = _load_methods([args.method])
+    env_id = _env_id(args, loaded)
+    policy = loaded[args.method]
     env = make(env_id, render_mode=args.render, **dict(args.set or []))
 
     every = 1 if args.every_step else args.every
@@ -382,9 +376,8 @@ def _require_record_extra() -> None:
 
 def _play_methods(args: argparse.Namespace, suffix: str):
     """Check the inputs and output path, then play the (env, seed) episode with every method."""
-    specs = _parse_methods(",".join(args.methods or ["astar,dstar_lite"]))
-    env_id = _env_id(args, specs)
-    loaded = _load_methods(specs)
+    loaded = _load_methods(_parse_methods(",".join(args.methods or ["astar,dstar_lite"])))
+    env_id = _env_id(args, loaded)
     # Label each method by its name (``dqn:checkpoint.pt``, not the whole path) where unique.
     names = [getattr(policy, "name", spec) for spec, policy in loaded.items()]
     unique = len(set(names)) == len(names)
@@ -459,8 +452,9 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
     from mrpp_bench.experiments.runner import run_episodes, summarize, write_parquet
 
-    env_id = _env_id(args, [args.method])
-    policy = _load_methods([args.method])[args.method]
+    loaded = _load_methods([args.method])
+    env_id = _env_id(args, loaded)
+    policy = loaded[args.method]
     args.seed = _evaluation_seed(args, policy)
     if args.out is not None:
         _check_output_file(args.out, ".parquet")

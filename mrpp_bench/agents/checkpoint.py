@@ -58,14 +58,19 @@ class EnvSignature:
             f"{self.num_robots} robots)"
         )
 
-    def check_matches(self, other: EnvSignature, path: str | Path, fix: str = "") -> None:
-        """Raise ``CheckpointError`` naming both if the network cannot act in ``other``
-        (``fix``: the flags that would make the env the checkpoint's, added to the message)."""
-        mismatch = [
+    def mismatch(self, other: EnvSignature) -> list[str]:
+        """The fields (the id aside) in which ``other`` differs: a network for one cannot act
+        in the other."""
+        return [
             name
             for name in ("observation_shape", "action_set", "num_actions", "num_robots")
             if getattr(self, name) != getattr(other, name)
         ]
+
+    def check_matches(self, other: EnvSignature, path: str | Path, fix: str = "") -> None:
+        """Raise ``CheckpointError`` naming both if the network cannot act in ``other``
+        (``fix``: the flags that would make the env the checkpoint's, added to the message)."""
+        mismatch = self.mismatch(other)
         if mismatch:
             how = (
                 f"play it on its own env with {fix} (or leave out --env: a dqn: checkpoint "

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -19,6 +18,7 @@ from mrpp_bench.agents.checkpoint import (
 )
 from mrpp_bench.agents.qnet import MultiRobotQNet
 from mrpp_bench.baselines.base import Policy
+from mrpp_bench.core.observation import as_unit_float
 
 
 def build_qnet(checkpoint_or_config: Any, signature: EnvSignature) -> MultiRobotQNet:
@@ -105,7 +105,7 @@ class DQNPolicy(Policy):
     ) -> None:
         super().reset(env, observations, infos, seed)
         here = EnvSignature.of(env)
-        if here != dataclasses.replace(self.signature, env_id=here.env_id):
+        if self.signature.mismatch(here):  # the fixing flags only when there is something to fix
             fix = fix_flags(self.signature.env_id, self.env_overrides, env)
             self.signature.check_matches(here, self.source, fix)
         self._agents = list(env.unwrapped.possible_agents)
@@ -125,9 +125,7 @@ class DQNPolicy(Policy):
         # One row per robot of the env (the network's robot axis); finished robots stay zero.
         rows = np.zeros((len(self._agents), *self.signature.observation_shape), np.float32)
         for agent in agents:
-            rows[self._index[agent]] = observations[agent]
-        if rows.size and any(observations[a].dtype == np.uint8 for a in agents[:1]):
-            rows /= 255.0  # observation_dtype="uint8": 0/255, the network reads 0/1
+            rows[self._index[agent]] = as_unit_float(observations[agent])
         return rows
 
     def _choose(self, q: np.ndarray, live: Sequence[str]) -> dict[str, int]:
@@ -189,9 +187,9 @@ class DQNPolicy(Policy):
         for net, group in zip(nets, groups, strict=True):
             if not group:
                 continue
-            rows = np.stack([observations[k][policies[k]._agents[r]] for k, r in group])
-            if rows.dtype == np.uint8:  # observation_dtype="uint8": 0/255 bytes
-                rows = rows.astype(np.float32) / 255.0
+            rows = as_unit_float(
+                np.stack([observations[k][policies[k]._agents[r]] for k, r in group])
+            )
             x = torch.from_numpy(rows).contiguous(memory_format=torch.channels_last)
             values = net(x).numpy()
             for (k, robot), value in zip(group, values, strict=True):

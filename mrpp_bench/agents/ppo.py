@@ -26,10 +26,10 @@ from torch import nn
 from torch.distributions import Categorical
 from torchrl.collectors import Collector
 from torchrl.modules import MultiAgentConvNet, MultiAgentMLP, ProbabilisticActor
-from torchrl.objectives import ClipPPOLoss
-from torchrl.objectives.value import GAE
+from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
 from mrpp_bench.baselines.base import Policy
+from mrpp_bench.core.observation import as_unit_float
 from mrpp_bench.envs.torchrl_env import GROUP, BatchedGridEnv
 
 OBSERVATION = (GROUP, "observation")
@@ -176,6 +176,8 @@ def _loss(config: PPOConfig, actor: ProbabilisticActor, critic: TensorDictModule
         done=(GROUP, "done"),
         terminated=(GROUP, "terminated"),
     )
+    # GAE over the loss's own keys and critic (its ``value_estimator``).
+    loss.make_value_estimator(ValueEstimators.GAE, gamma=config.gamma, lmbda=config.lmbda)
     return loss
 
 
@@ -209,15 +211,6 @@ def train_ppo(config: PPOConfig) -> ProbabilisticActor:
     )
     actor, critic = make_actor_critic(config, env)
     loss = _loss(config, actor, critic)
-    advantage = GAE(gamma=config.gamma, lmbda=config.lmbda, value_network=critic)
-    advantage.set_keys(
-        advantage=(GROUP, "advantage"),
-        value_target=(GROUP, "value_target"),
-        value=(GROUP, "state_value"),
-        reward=(GROUP, "reward"),
-        done=(GROUP, "done"),
-        terminated=(GROUP, "terminated"),
-    )
     optimizer = torch.optim.Adam(loss.parameters(), lr=config.lr)
     collector = Collector(
         env,
@@ -229,7 +222,11 @@ def train_ppo(config: PPOConfig) -> ProbabilisticActor:
     rng = np.random.default_rng(config.seed)
     for batch_index, data in enumerate(collector):
         with torch.no_grad():
-            advantage(data)
+            loss.value_estimator(
+                data,
+                params=loss.critic_network_params,
+                target_params=loss.target_critic_network_params,
+            )
         frames = data.reshape(-1)
         for _ in range(config.epochs):
             order = torch.from_numpy(rng.permutation(len(frames)))
@@ -285,9 +282,7 @@ class PPOPolicy(Policy):
         images = np.zeros((len(self._agents), *first.shape), dtype=np.float32)
         for k, agent in enumerate(self._agents):
             if agent in observations:
-                images[k] = observations[agent]
-        if first.dtype == np.uint8:  # observation_dtype="uint8": 0/255, the net reads 0/1
-            images /= 255.0
+                images[k] = as_unit_float(observations[agent])
         with torch.no_grad():
             logits = self.net.module(torch.from_numpy(images)[None])[0]
         if self.deterministic:

@@ -200,6 +200,14 @@ def _fill_global(obstacles, moving_grid, robot_grid, robots, out):
                         out[k, 2, rr, cc] = 1.0
 
 
+def as_unit_float(images: np.ndarray) -> np.ndarray:
+    """The env's observations as ``float32`` 0/1 images whichever ``observation_dtype`` made
+    them (``"uint8"``: 0/255 bytes), for networks that read 0/1."""
+    if images.dtype == np.uint8:
+        return images.astype(np.float32) / np.float32(255)
+    return images
+
+
 def build_state(world: World) -> np.ndarray:
     """Global image for centralised methods: ``float32 (4, H, W)``, channels ``STATE_CHANNELS``
     (goals of live robots only)."""

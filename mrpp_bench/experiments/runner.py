@@ -15,7 +15,6 @@ import functools
 import importlib
 import inspect
 import json
-import math
 import subprocess
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -363,24 +362,31 @@ def write_parquet(table: pa.Table, path: str | Path) -> Path:
 
 @dataclass(frozen=True)
 class Summary:
-    """One column's mean and 95% interval (``mrpp_bench.experiments.stats``): a rate (a
-    boolean column) with its Wilson interval, any other column mean ± 1.96 standard errors."""
+    """One column's mean and 95% interval (``mrpp_bench.experiments.stats.Estimate``): a rate
+    (a boolean column) with its Wilson interval, any other column mean ± 1.96 standard errors."""
 
     name: str
-    n: int
-    mean: float
-    half_width: float
-    low: float = math.nan
-    high: float = math.nan
-    rate: bool = False
+    estimate: Estimate
+
+    @property
+    def n(self) -> int:
+        return self.estimate.n
+
+    @property
+    def mean(self) -> float:
+        return self.estimate.mean
+
+    @property
+    def half_width(self) -> float:
+        return self.estimate.half
+
+    @property
+    def rate(self) -> bool:
+        return self.estimate.rate
 
     def interval(self, digits: int = 3) -> str:
         """``[low, high]`` for a rate, ``± half`` for a mean (``-`` where undefined)."""
-        if self.rate:
-            if math.isnan(self.low):
-                return "-"
-            return f"[{self.low:.{digits}f}, {self.high:.{digits}f}]"
-        return "-" if math.isnan(self.half_width) else f"± {self.half_width:.{digits}f}"
+        return self.estimate.interval(digits)
 
 
 #: How ``summarize`` may cluster robot rows: by episode (the robots of one episode share its
@@ -422,17 +428,8 @@ def summarize(
             values = np.array(rows[column].to_pylist(), dtype=float)
             labels = _cluster_labels(rows, cluster if prefix == "" else _map_only(cluster))
             is_rate = pa.types.is_boolean(rows[column].type)
-            estimate = (Estimate.of_rate if is_rate else Estimate.of)(values, labels)
             out.append(
-                Summary(
-                    name,
-                    estimate.n,
-                    estimate.mean,
-                    estimate.half,
-                    estimate.low,
-                    estimate.high,
-                    is_rate,
-                )
+                Summary(name, (Estimate.of_rate if is_rate else Estimate.of)(values, labels))
             )
     return out
 

@@ -113,6 +113,15 @@ class Estimate:
         low, high = wilson(mean * effective, effective)
         return cls(mean, max(mean - low, high - mean), n, low, high, rate=True)
 
+    def interval(self, digits: int = 3) -> str:
+        """The interval alone: ``[low, high]`` for a rate, ``± half`` for a mean (``-`` where
+        undefined)."""
+        if self.rate:
+            return (
+                "-" if math.isnan(self.low) else f"[{self.low:.{digits}f}, {self.high:.{digits}f}]"
+            )
+        return "-" if math.isnan(self.half) else f"± {self.half:.{digits}f}"
+
     def text(self, digits: int = 1) -> str:
         """``mean ± half`` (a rate: ``mean [low, high]``), ``-`` when undefined."""
         if math.isnan(self.mean):

@@ -17,9 +17,9 @@ from mrpp_bench.agents.ppo import (
     ppo_loss,
     train_ppo,
 )
-from mrpp_bench.baselines.base import Policy
+from mrpp_bench.baselines import make_policy
 from mrpp_bench.envs.torchrl_env import GROUP, BatchedGridEnv
-from mrpp_bench.rollout import run_episode
+from tests.agents.held_out import robots_home
 
 ENV_ID = "mrpp/Random-16x16-4r-v0"
 
@@ -98,26 +98,8 @@ def test_config_refuses_bad_values():
         PPOConfig(minibatch_frames=10_000)
 
 
-class _Random(Policy):
-    def reset(self, env, observations, infos, seed=None):
-        super().reset(env, observations, infos, seed)
-        self.rng = np.random.default_rng(seed)
-
-    def act(self, observations, infos):
-        return {agent: int(self.rng.integers(5)) for agent in observations}
-
-
-def _robots_home(policy, episodes: int = 20) -> float:
-    seeds = range(2_000_000, 2_000_000 + episodes)
-    return float(
-        np.mean(
-            [np.mean([r.reached for r in run_episode(ENV_ID, policy, s).robots]) for s in seeds]
-        )
-    )
-
-
 def test_ippo_with_shared_parameters_beats_random_on_a_small_id():
     actor = train_ppo(PPOConfig(env_id=ENV_ID, total_frames=8_192, seed=0))
-    learned = _robots_home(PPOPolicy(actor, deterministic=False))
-    random = _robots_home(_Random())
+    learned = robots_home(ENV_ID, PPOPolicy(actor, deterministic=False))
+    random = robots_home(ENV_ID, make_policy("random"))
     assert learned > random + 0.25, (learned, random)

@@ -12,8 +12,8 @@ from stable_baselines3 import PPO
 
 import mrpp_bench
 from mrpp_bench.agents.sb3 import POLICY_KWARGS, SB3Policy, make_vec_env
-from mrpp_bench.baselines.base import Policy
-from mrpp_bench.rollout import run_episode
+from mrpp_bench.baselines import make_policy
+from tests.agents.held_out import robots_home
 
 ENV_ID = "mrpp/Random-16x16-4r-v0"
 
@@ -102,26 +102,6 @@ def test_vec_env_refuses_bad_arguments():
         make_vec_env(ENV_ID, shaping=-1.0)
 
 
-class _Random(Policy):
-    name = "random"
-
-    def reset(self, env, observations, infos, seed=None):
-        super().reset(env, observations, infos, seed)
-        self.rng = np.random.default_rng(seed)
-
-    def act(self, observations, infos):
-        return {agent: int(self.rng.integers(5)) for agent in observations}
-
-
-def _robots_home(policy, episodes: int = 20) -> float:
-    seeds = range(2_000_000, 2_000_000 + episodes)
-    return float(
-        np.mean(
-            [np.mean([r.reached for r in run_episode(ENV_ID, policy, s).robots]) for s in seeds]
-        )
-    )
-
-
 def test_ppo_with_shared_parameters_beats_random_on_a_small_id():
     env = make_vec_env(ENV_ID, num_worlds=4, shaping=0.1)
     model = PPO(
@@ -138,8 +118,8 @@ def test_ppo_with_shared_parameters_beats_random_on_a_small_id():
         device="cpu",
     )
     model.learn(25_000)
-    learned = _robots_home(SB3Policy(model, deterministic=False))
-    random = _robots_home(_Random())
+    learned = robots_home(ENV_ID, SB3Policy(model, deterministic=False))
+    random = robots_home(ENV_ID, make_policy("random"))
     assert learned > random + 0.25, (learned, random)
 
 

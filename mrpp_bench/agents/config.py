@@ -45,7 +45,9 @@ class TrainSettings:
 
     Attributes:
         recipe: ``paper`` (the study: squared loss, RMSprop lr 2.5e-4, 1-step targets, no
-            Double DQN) or ``tuned`` (Huber loss, Adam lr 1e-3, Double DQN).
+            Double DQN), ``tuned`` (Huber loss, Adam lr 1e-3, Double DQN) or ``demo``
+            (``tuned`` learning from the ``cost_to_go`` teacher as DQfD does: the fields from
+            ``n_step`` to ``margin_weight`` below, see ``RECIPES``).
         backend: ``batched`` (``BatchedGridEnv``, the fast path) or ``pettingzoo`` (the
             registered env through ``torchrl.envs.PettingZooWrapper``, ``num_worlds`` of them in
             a ``SerialEnv``: the interoperable path, same learner).
@@ -95,6 +97,30 @@ class TrainSettings:
             evaluations, this one included (weight averaging over snapshots, as in stochastic
             weight averaging: a smoother policy than any one of them); 1 evaluates the online
             network itself. Learning is the same either way.
+        n_step: 1 for 1-step TD targets; above 1, the loss adds an n-step TD term (the reward of
+            the next ``n_step`` world steps, discounted, then the target network's value; from
+            TorchRL's ``MultiStepTransform``, ``agents/dqfd.py``), weighted ``nstep_weight``.
+        nstep_weight: Weight of the n-step term.
+        prioritized: Prioritized replay (TorchRL's ``TensorDictPrioritizedReplayBuffer``): frames
+            are sampled in proportion to ``priority ** priority_alpha``, a frame's priority the
+            largest absolute 1-step TD error of its live robots at its last sampling (new frames
+            get the largest so far), and the loss weights rows by importance weights with
+            exponent ``priority_beta``.
+        priority_alpha: How strongly priorities skew sampling (0: uniform).
+        priority_beta: Importance-weight exponent (1: full correction).
+        expert: ``""`` (none) or ``"cost_to_go"``: the teacher whose action labels the frames
+            (``mrpp_bench.baselines.teacher``; batched backend only).
+        demo_frames: Frames of teacher-driven episodes collected before learning starts (on
+            their own seeds), kept for the whole run in a replay buffer of their own (DQfD's
+            demonstrations). Counted apart from ``total_frames``; their time counts in the
+            run's wall time.
+        pretrain_updates: Updates on the demonstrations alone before the learner first acts
+            (DQfD's pre-training).
+        demo_share: Share of every later batch drawn from the demonstrations.
+        relabel: Label the learner's own frames with the teacher's action in the exact state
+            it acted from (DAgger), so the margin term counts on them too.
+        margin: ``l`` of the margin term (the lead the teacher's action must have).
+        margin_weight: Weight of DQfD's large-margin term on labelled rows (0: none).
         threads: torch CPU threads (1 is fastest on a busy 2-core machine).
         max_minutes: Training-time budget (evaluations excluded); training stops at the first
             evaluation past it (0: none).
@@ -130,6 +156,18 @@ class TrainSettings:
     eval_seed: int = 1_000_000
     eval_epsilon: float = 0.0
     average_last: int = 1
+    n_step: int = 1
+    nstep_weight: float = 1.0
+    prioritized: bool = False
+    priority_alpha: float = 0.6
+    priority_beta: float = 0.4
+    expert: str = ""
+    demo_frames: int = 0
+    pretrain_updates: int = 0
+    demo_share: float = 0.0
+    relabel: bool = False
+    margin: float = 0.8
+    margin_weight: float = 0.0
     threads: int = 1
     max_minutes: float = 0.0
 
@@ -144,6 +182,18 @@ RECIPES: dict[str, dict[str, Any]] = {
         "grad_clip": 0.0,
     },
     "tuned": {},
+    # DQfD from the cost_to_go teacher: demonstrations, pre-training, margin, n-step and
+    # prioritized replay; the learner's own states labelled too (DAgger).
+    "demo": {
+        "expert": "cost_to_go",
+        "demo_frames": 16_000,
+        "pretrain_updates": 2_000,
+        "demo_share": 0.25,
+        "relabel": True,
+        "margin_weight": 1.0,
+        "n_step": 3,
+        "prioritized": True,
+    },
 }
 
 _CHOICES = {
@@ -151,6 +201,7 @@ _CHOICES = {
     "backend": ("batched", "pettingzoo"),
     "optimizer": ("rmsprop", "adam"),
     "loss": ("l2", "smooth_l1"),
+    "expert": ("", "cost_to_go"),
 }
 
 
@@ -322,6 +373,49 @@ def _validate(train: TrainSettings, where: str) -> None:
         raise TrainConfigError(
             f"{where}: target_tau must be in [0, 1) (0: hard copies every "
             f"target_update_interval updates), got {train.target_tau}"
+        )
+    for name in ("n_step", "pretrain_updates", "demo_frames"):
+        if getattr(train, name) < (1 if name == "n_step" else 0):
+            raise TrainConfigError(
+                f"{where}: {name} must be >= {int(name == 'n_step')}, got {getattr(train, name)}"
+            )
+    for name in ("priority_alpha", "priority_beta", "demo_share"):
+        if not 0.0 <= getattr(train, name) <= 1.0:
+            raise TrainConfigError(f"{where}: {name} must be in [0, 1], got {getattr(train, name)}")
+    if train.margin < 0 or train.margin_weight < 0 or train.nstep_weight < 0:
+        raise TrainConfigError(f"{where}: margin, margin_weight and nstep_weight must be >= 0")
+    needs_expert = [
+        name
+        for name, on in (
+            ("demo_frames", train.demo_frames > 0),
+            ("relabel", train.relabel),
+            ("margin_weight", train.margin_weight > 0),
+        )
+        if on
+    ]
+    if needs_expert and not train.expert:
+        raise TrainConfigError(
+            f'{where}: {", ".join(needs_expert)} need(s) a teacher: set expert = "cost_to_go" '
+            '(or recipe = "demo")'
+        )
+    if train.expert and train.backend != "batched":
+        raise TrainConfigError(
+            f"{where}: expert = {train.expert!r} labels states in BatchedGridEnv: use backend = "
+            '"batched" (or drop expert)'
+        )
+    if (train.demo_share or train.pretrain_updates) and not train.demo_frames:
+        raise TrainConfigError(
+            f"{where}: demo_share and pretrain_updates draw on demonstrations: set demo_frames > 0"
+        )
+    if train.demo_frames and train.demo_frames % train.frames_per_batch:
+        raise TrainConfigError(
+            f"{where}: demo_frames={train.demo_frames} must be a multiple of frames_per_batch="
+            f"{train.frames_per_batch}"
+        )
+    if train.skip_padding and (train.n_step > 1 or train.expert or train.prioritized):
+        raise TrainConfigError(
+            f"{where}: skip_padding works with the plain 1-step loss only; drop it with "
+            "n_step > 1, prioritized or expert"
         )
     if train.grad_clip < 0 or train.max_minutes < 0:
         raise TrainConfigError(f"{where}: grad_clip and max_minutes must be >= 0")

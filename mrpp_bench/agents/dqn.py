@@ -47,7 +47,17 @@ from torchrl.modules import EGreedyModule, QValueModule
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate, ValueEstimators
 
 from mrpp_bench.agents.checkpoint import CheckpointError, EnvSignature, save_checkpoint
-from mrpp_bench.agents.config import TrainConfig, check_skip_padding
+from mrpp_bench.agents.config import TrainConfig, TrainSettings, check_skip_padding
+from mrpp_bench.agents.dqfd import (
+    EXPERT,
+    LABELLED,
+    ONE_STEP,
+    PRIORITY_WEIGHT,
+    STEPS,
+    DQfDLoss,
+    NStepFrames,
+    frame_priorities,
+)
 from mrpp_bench.agents.policy import DQNPolicy, build_qnet
 from mrpp_bench.agents.replay import REPLAY_FORMAT, make_replay_buffer
 from mrpp_bench.core.files import atomic_output
@@ -75,6 +85,25 @@ STORED_KEYS = (
     ("next", *DONE),
     ("next", *TERMINATED),
 )
+#: The first segment number of the demonstrations' worlds (far above any training segment).
+DEMO_SEGMENT = 900
+
+
+def stored_keys(train: TrainSettings) -> tuple:
+    """``STORED_KEYS`` plus what the run's loss reads (labels, the n-step frame's 1-step part)."""
+    keys = STORED_KEYS
+    if train.expert:
+        keys += (EXPERT, LABELLED)
+    if train.n_step > 1:
+        keys += ((ONE_STEP, *OBS), (ONE_STEP, *REWARD), (ONE_STEP, *TERMINATED), STEPS)
+    return keys
+
+
+def uses_dqfd_loss(train: TrainSettings) -> bool:
+    """Whether the run needs ``DQfDLoss`` (n-step or margin terms); else TorchRL's ``DQNLoss``."""
+    return train.n_step > 1 or train.margin_weight > 0
+
+
 RESUME_FILE = "resume.pt"
 CHECKPOINT_FILE = "checkpoint.pt"
 #: The checkpoint with the best evaluation so far (validation seeds ``eval_seed ..``; report
@@ -131,7 +160,13 @@ def make_training_env(config: TrainConfig) -> EnvBase:
     reseeded with ``base + i`` by ``env.set_seed(base)`` either way)."""
     train = config.train
     if train.backend == "batched":
-        return BatchedGridEnv(config.env_id, num_worlds=train.num_worlds, seed=0, **config.env)
+        return BatchedGridEnv(
+            config.env_id,
+            num_worlds=train.num_worlds,
+            seed=0,
+            expert=train.expert or None,
+            **config.env,
+        )
     from torchrl.envs import PettingZooWrapper, SerialEnv
 
     def one_world() -> PettingZooWrapper:
@@ -183,13 +218,26 @@ def make_learner(config: TrainConfig, env: EnvBase, signature: EnvSignature) -> 
         action_key=ACTION,
     )
     explore = TensorDictSequential(actor, greedy)
-    loss = DQNLoss(
-        actor,
-        loss_function=train.loss,
-        delay_value=True,
-        double_dqn=train.double_dqn,
-        action_space=action_spec,
-    )
+    if uses_dqfd_loss(train):
+        loss = DQfDLoss(
+            actor,
+            action_space=action_spec,
+            gamma=train.gamma,
+            loss_function=train.loss,
+            double_dqn=train.double_dqn,
+            n_step=train.n_step,
+            nstep_weight=train.nstep_weight,
+            margin=train.margin,
+            margin_weight=train.margin_weight,
+        )
+    else:
+        loss = DQNLoss(
+            actor,
+            loss_function=train.loss,
+            delay_value=True,
+            double_dqn=train.double_dqn,
+            action_space=action_spec,
+        )
     loss.set_keys(
         action_value=ACTION_VALUE,
         action=ACTION,
@@ -438,13 +486,84 @@ def train(
     signature = EnvSignature.of(make(config.env_id, **config.env), config.env_id)
     learner = make_learner(config, env, signature)
     qnet, greedy, loss, optimiser = learner.qnet, learner.greedy, learner.loss, learner.optimiser
+    image_keys = [OBS, ("next", *OBS)]
+    if train_cfg.n_step > 1:
+        image_keys.append((ONE_STEP, *OBS))
     buffer = make_replay_buffer(
         train_cfg.buffer_frames,
-        train_cfg.batch_size,
-        image_keys=[OBS, ("next", *OBS)],
+        None,  # every update asks for its own count (with demonstrations, a share)
+        image_keys=image_keys,
         image_shape=signature.observation_shape,
+        prioritized=(train_cfg.priority_alpha, train_cfg.priority_beta)
+        if train_cfg.prioritized
+        else None,
     )
+    # DQfD's demonstrations: a buffer of their own, filled once and never overwritten.
+    demo_buffer = None
+    if train_cfg.demo_frames:
+        demo_buffer = make_replay_buffer(
+            train_cfg.demo_frames,
+            None,
+            image_keys=image_keys,
+            image_shape=signature.observation_shape,
+        )
+    if train_cfg.total_frames > (DEMO_SEGMENT - 1) * train_cfg.eval_every:
+        raise ValueError(
+            f"total_frames={train_cfg.total_frames} needs {DEMO_SEGMENT} or more segments of "
+            f"eval_every={train_cfg.eval_every}, whose seeds reach the demonstrations': raise "
+            "eval_every"
+        )
+    keys = stored_keys(train_cfg)
+    nstep = NStepFrames(train_cfg.n_step, train_cfg.gamma) if train_cfg.n_step > 1 else None
+
+    def replay_frames(batch: TensorDictBase, labelled: bool) -> TensorDictBase | None:
+        """A collector batch ([W, T]) as the frames the buffers keep (None: none complete yet)."""
+        if train_cfg.expert:
+            batch.set(LABELLED, torch.full_like(batch.get(MASK), labelled))
+        if nstep is not None:
+            batch = nstep(batch)
+            if batch is None:
+                return None
+        return batch.reshape(-1).select(*keys)
+
+    def learn_once(demo_only: bool) -> None:
+        """One gradient update on a sampled batch (updating the agent rows' priorities)."""
+        nonlocal updates
+        share = 1.0 if demo_only else train_cfg.demo_share if demo_buffer is not None else 0.0
+        from_demos = round(train_cfg.batch_size * share)
+        parts, agent_index = [], None
+        if from_demos < train_cfg.batch_size:
+            agent = buffer.sample(train_cfg.batch_size - from_demos)
+            agent_index = agent.pop("index", None)
+            if PRIORITY_WEIGHT not in agent:
+                agent.set(PRIORITY_WEIGHT, torch.ones(agent.shape[0]))
+            parts.append(agent)
+        if from_demos:
+            demos = demo_buffer.sample(from_demos)
+            demos.pop("index", None)
+            demos.set(PRIORITY_WEIGHT, torch.ones(demos.shape[0]))
+            parts.append(demos)
+        sample = parts[0] if len(parts) == 1 else torch.cat(parts)
+        if train_cfg.skip_padding:
+            sample = live_robot_rows(sample)
+        elif not uses_dqfd_loss(train_cfg) and not train_cfg.prioritized:
+            sample = sample.exclude(PRIORITY_WEIGHT)  # DQNLoss weights rows by it when present
+        out = loss(sample)
+        optimiser.zero_grad()
+        out["loss"].backward()
+        if train_cfg.grad_clip:
+            torch.nn.utils.clip_grad_norm_(qnet.parameters(), train_cfg.grad_clip)
+        optimiser.step()
+        learner.target.step()
+        updates += 1
+        if train_cfg.prioritized and agent_index is not None:
+            td_error = out["td_error"] if "td_error" in out else sample["td_error"]
+            td_error = td_error.reshape(sample.get(MASK).shape)[: agent_index.shape[0]]
+            mask = sample.get(MASK)[: agent_index.shape[0]]
+            buffer.update_priority(agent_index, frame_priorities(td_error, mask))
+
     frames, segment, updates, wall_s, transitions = 0, 0, 0, 0.0, 0
+    demos_done = demo_buffer is None
     best_score = -math.inf
     # The online weights at the last ``average_last`` evaluations (the evaluated mean's parts).
     recent_weights: list[dict[str, torch.Tensor]] = []
@@ -483,6 +602,9 @@ def train(
         if isinstance(learner.target, HardUpdate):
             learner.target.counter = state["target_counter"]
         buffer.load_state_dict(state["buffer"])
+        demos_done = state.get("demos_done", True)
+        if demo_buffer is not None and demos_done:
+            demo_buffer.load_state_dict(state["demo_buffer"])
         frames, segment, updates = state["frames"], state["segment"], state["updates"]
         transitions = state["robot_transitions"]
         best_score = state["best_score"]
@@ -490,6 +612,34 @@ def train(
         wall_s = state["wall_s"]
         episode_rows, eval_rows = state["episode_rows"], state["eval_rows"]
         _set_rng_states(state["rng"])
+
+    if not demos_done:
+        # DQfD: teacher-driven episodes on their own seeds, then updates on them alone.
+        started = time.perf_counter()
+        env.set_seed(world_seed_base(config, DEMO_SEGMENT))
+        teacher = TensorDictModule(
+            lambda action: action.clone(), in_keys=[EXPERT], out_keys=[ACTION]
+        )
+        collector = Collector(
+            env,
+            teacher,
+            frames_per_batch=train_cfg.frames_per_batch,
+            total_frames=train_cfg.demo_frames,
+            auto_register_policy_transforms=False,
+            return_same_td=True,
+            track_traj_ids=False,
+        )
+        if nstep is not None:
+            nstep.reset()
+        for batch in collector:
+            flat = replay_frames(batch, labelled=True)
+            if flat is not None:
+                demo_buffer.extend(flat)
+        collector.shutdown(close_env=False)
+        for _ in range(train_cfg.pretrain_updates):
+            learn_once(demo_only=True)
+        demos_done = True
+        wall_s += time.perf_counter() - started
 
     tracker = EpisodeTracker(train_cfg.num_worlds, signature.num_robots)
     while frames < train_cfg.total_frames:
@@ -510,26 +660,19 @@ def train(
             track_traj_ids=False,  # nothing here reads trajectory ids
         )
         tracker = EpisodeTracker(train_cfg.num_worlds, signature.num_robots)
+        if nstep is not None:
+            nstep.reset()  # the reseeded worlds' trajectories do not continue the last ones
         for batch in collector:
             new_rows = tracker.update(batch, frames)
             episode_rows.extend(new_rows)
-            flat = batch.reshape(-1).select(*STORED_KEYS)
-            buffer.extend(flat)
-            frames += flat.numel()
-            transitions += int(flat[MASK].sum())
-            if frames >= train_cfg.learning_starts:
+            frames += batch.numel()
+            transitions += int(batch[MASK].sum())
+            flat = replay_frames(batch, labelled=train_cfg.relabel)
+            if flat is not None:
+                buffer.extend(flat)
+            if frames >= train_cfg.learning_starts and len(buffer):
                 for _ in range(train_cfg.updates_per_batch):
-                    sample = buffer.sample()
-                    if train_cfg.skip_padding:
-                        sample = live_robot_rows(sample)
-                    loss_value = loss(sample)["loss"]
-                    optimiser.zero_grad()
-                    loss_value.backward()
-                    if train_cfg.grad_clip:
-                        torch.nn.utils.clip_grad_norm_(qnet.parameters(), train_cfg.grad_clip)
-                    optimiser.step()
-                    learner.target.step()
-                    updates += 1
+                    learn_once(demo_only=False)
                 if learner.schedule is not None:
                     learner.schedule.step()
                 collector.update_policy_weights_()
@@ -580,6 +723,8 @@ def train(
             # Updates since the last hard copy (soft updates keep no count).
             "target_counter": getattr(learner.target, "counter", 0),
             "buffer": buffer.state_dict(),
+            "demos_done": demos_done,
+            "demo_buffer": None if demo_buffer is None else demo_buffer.state_dict(),
             "replay_format": REPLAY_FORMAT,
             "frames": frames,
             "segment": segment,

@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from tensordict.utils import NestedKey
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.data.replay_buffers.samplers import Sampler
 from torchrl.envs.transforms import Transform
 
 #: How ``resume.pt`` holds the buffer (a resume refuses another layout).
@@ -73,17 +74,99 @@ class PackedBinaryImages(Transform):
         return torch.from_numpy(bits.reshape(*packed.shape[:-1], *self.image_shape))
 
 
+class ProportionalSampler(Sampler):
+    """Proportional prioritized sampling (Schaul et al. 2016), as TorchRL's ``PrioritizedSampler``.
+
+    Frame ``i`` is drawn with probability ``p_i / sum p``, ``p_i = (priority_i + eps) ** alpha``;
+    a new frame gets the largest ``p`` so far; a sample carries ``priority_weight``, the
+    importance weight ``(N P(i)) ** -beta`` divided by the largest one in the buffer (that of
+    the least likely frame), as TorchRL's does.
+
+    TorchRL's own ``PrioritizedSampler`` keeps its sums in a segment tree from its compiled
+    extension, which does not load with the CPU build of torch 2.13 this project pins
+    (``undefined symbol`` on import: the sampler then raises ``SumSegmentTreeFp32 is not
+    available``). This is the same rule with a flat array: drawing is ``O(N)`` with
+    ``torch.multinomial``, about 0.3 ms for 80 000 frames here against 50-60 ms of the update
+    it feeds. Draws come from torch's global generator (seeded, and saved by ``resume.pt``).
+
+    Args:
+        capacity: The storage's capacity in frames.
+        alpha: Priority exponent (0: uniform).
+        beta: Importance-weight exponent.
+        eps: Added to every priority, so no frame is never drawn.
+    """
+
+    def __init__(self, capacity: int, alpha: float, beta: float, eps: float = 1e-6) -> None:
+        super().__init__()
+        self.capacity, self.alpha, self.beta, self.eps = int(capacity), alpha, beta, eps
+        self._empty()
+
+    def _empty(self) -> None:
+        self._p = torch.zeros(self.capacity, dtype=torch.float64)
+        self._max_p = 1.0
+
+    def extend(self, index: torch.Tensor) -> None:
+        self._p[torch.as_tensor(index).reshape(-1)] = self._max_p
+
+    def add(self, index: int) -> None:
+        self._p[index] = self._max_p
+
+    def sample(self, storage, batch_size: int) -> tuple[torch.Tensor, dict]:
+        size = len(storage)
+        if size == 0:
+            raise RuntimeError("ProportionalSampler: the replay buffer is empty")
+        p = self._p[:size]
+        probs = p / p.sum()
+        index = torch.multinomial(probs, batch_size, replacement=True, generator=self._rng)
+        weight = (size * probs[index]) ** -self.beta
+        weight = weight / (size * probs[probs > 0].min()) ** -self.beta
+        return index, {"priority_weight": weight.to(torch.float32)}
+
+    def update_priority(self, index, priority, *, storage=None) -> None:
+        p = (torch.as_tensor(priority, dtype=torch.float64).reshape(-1) + self.eps) ** self.alpha
+        self._p[torch.as_tensor(index).reshape(-1)] = p
+        self._max_p = max(self._max_p, float(p.max()))
+
+    def state_dict(self) -> dict:
+        return {"p": self._p.clone(), "max_p": self._max_p}
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        self._p = state_dict["p"].clone()
+        self._max_p = float(state_dict["max_p"])
+
+    def dumps(self, path) -> None:
+        raise NotImplementedError("ProportionalSampler: save the buffer with state_dict()")
+
+    def loads(self, path) -> None:
+        raise NotImplementedError("ProportionalSampler: load the buffer with load_state_dict()")
+
+
 def make_replay_buffer(
-    capacity: int, batch_size: int, image_keys: Sequence[NestedKey], image_shape: Sequence[int]
+    capacity: int,
+    batch_size: int | None,
+    image_keys: Sequence[NestedKey],
+    image_shape: Sequence[int],
+    prioritized: tuple[float, float] | None = None,
 ) -> TensorDictReplayBuffer:
-    """A uniform replay buffer of ``capacity`` frames whose ``image_keys`` are stored bit-packed.
+    """A replay buffer of ``capacity`` frames whose ``image_keys`` are stored bit-packed.
 
     Args:
         capacity: Frames kept (the oldest are overwritten first).
-        batch_size: Frames per ``sample()``.
+        batch_size: Frames per ``sample()`` (None: give them to every ``sample(n)``).
         image_keys: The 0/1 observation entries (observation and next observation).
         image_shape: ``(C, H, W)`` of one robot's observation.
+        prioritized: ``(alpha, beta)`` for proportional prioritized sampling
+            (``ProportionalSampler``: samples carry ``index`` and ``priority_weight``; update
+            with ``buffer.update_priority(index, priority)``); None for uniform sampling.
     """
+    if prioritized is not None:
+        alpha, beta = prioritized
+        return TensorDictReplayBuffer(
+            storage=LazyTensorStorage(capacity),
+            sampler=ProportionalSampler(capacity, alpha, beta),
+            batch_size=batch_size,
+            transform=PackedBinaryImages(image_keys, image_shape),
+        )
     return TensorDictReplayBuffer(
         storage=LazyTensorStorage(capacity),
         batch_size=batch_size,

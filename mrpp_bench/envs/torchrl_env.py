@@ -17,6 +17,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from mrpp_bench.baselines.teacher import CostToGoTeacher, directions_to_actions
 from mrpp_bench.core.observation import ObservationBuilder
 from mrpp_bench.core.rewards import compute_rewards
 from mrpp_bench.core.world import (
@@ -32,7 +33,10 @@ from mrpp_bench.envs.registration import make
 #: robot_{n-1}`` (names ``<prefix>_<int>``) in one group named by the prefix.
 GROUP = "robot"
 
-__all__ = ["GROUP", "BatchedGridEnv"]
+__all__ = ["EXPERTS", "GROUP", "BatchedGridEnv"]
+
+#: The experts ``BatchedGridEnv(expert=...)`` can label states with (None: no label).
+EXPERTS = (None, "cost_to_go")
 
 
 class BatchedGridEnv(EnvBase):
@@ -95,6 +99,11 @@ class BatchedGridEnv(EnvBase):
             potential-based shaping (Ng et al. 1999), which sums to ``k * (d_start - d_end)``
             over a robot's episode, so loops earn nothing (lifelong: per goal, from its issue
             to its arrival). Default 0: the id's reward, equal to the wrapper's.
+        expert: ``"cost_to_go"`` adds ``("robot", "expert_action")``, ``int64 [W, n]``, to every
+            state returned: the action ``mrpp_bench.baselines.teacher``'s memoryless expert
+            takes from exactly that state (the labels of the DQN's ``demo`` recipe; the
+            ``cost_to_go`` method acts the same through PettingZoo). Meaningful where the mask
+            is True. Default ``None``: no label.
         **overrides: Config fields passed to ``mrpp_bench.make``, e.g. ``max_steps=64``.
 
     Example::
@@ -113,8 +122,12 @@ class BatchedGridEnv(EnvBase):
         seed: int | None = 0,
         device: torch.device | str = "cpu",
         shaping: float = 0.0,
+        expert: str | None = None,
         **overrides: Any,
     ) -> None:
+        if expert not in EXPERTS:
+            raise ValueError(f"expert={expert!r}: choose one of {sorted(map(str, EXPERTS))}")
+        self._teacher = None if expert is None else CostToGoTeacher()
         if int(num_worlds) < 1:
             raise ValueError(f"num_worlds must be at least 1, got {num_worlds!r}")
         if shaping < 0:
@@ -176,6 +189,15 @@ class BatchedGridEnv(EnvBase):
                             0, 1, shape=(w, n, *self.obs_shape), dtype=torch.uint8, device=device
                         ),
                         "mask": Categorical(shape=(w, n), **flag),
+                        **(
+                            {}
+                            if self._teacher is None
+                            else {
+                                "expert_action": Categorical(
+                                    NUM_ACTIONS, shape=(w, n), dtype=torch.int64, device=device
+                                )
+                            }
+                        ),
                     },
                     shape=(w, n),
                     device=device,
@@ -256,6 +278,8 @@ class BatchedGridEnv(EnvBase):
         for k, name in enumerate(self._names):
             obs[k] = observations[name]
         self._obs_filled[i] = True
+        if self._teacher is not None:
+            self._teacher.forget(i)
         self._mask[i] = True
         self._done[i] = False
         self._terminated[i] = False
@@ -400,6 +424,8 @@ class BatchedGridEnv(EnvBase):
         }
         if reward is not None:
             group["reward"] = torch.from_numpy(reward.reshape(w, n, 1))
+        if self._teacher is not None:
+            group["expert_action"] = torch.from_numpy(self._expert_actions())
         out = TensorDict._new_unsafe(
             {
                 GROUP: TensorDict._new_unsafe(group, batch_size=torch.Size([w, n]), device=_CPU),
@@ -413,6 +439,22 @@ class BatchedGridEnv(EnvBase):
         if self.device != _CPU:
             out = out.to(self.device, non_blocking=True)
         return out
+
+    def _expert_actions(self) -> np.ndarray:
+        """The teacher's action for every robot in the current state (0 for robots not live)."""
+        stack = self._stack
+        directions = self._teacher.directions(
+            stack.obstacles,
+            stack.moving_grid,
+            stack.robot_grid,
+            stack.positions,
+            stack.goals,
+            self._mask,
+        )
+        actions = directions_to_actions(
+            directions, stack.headings, "relative" if self._relative else "absolute"
+        )
+        return np.where(self._mask, actions, 0)
 
     def close(self, *, raise_if_closed: bool = True) -> None:
         for env in self.envs:

@@ -1,0 +1,116 @@
+"""The ``cost_to_go`` teacher: its rule on golden maps; the batched labels against the policy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from mrpp_bench.baselines.teacher import CostToGoPolicy, CostToGoTeacher
+from mrpp_bench.core import load_ascii_map
+from mrpp_bench.core.world import STAY
+
+UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3
+
+
+def teacher_moves(ascii_map, robots, goals, moving=(), live=None, finished=()):
+    """The teacher's directions on one world: ``robots`` and ``goals`` are (row, col) lists in
+    index order; ``finished`` robots stay on the grid, not live."""
+    grid = load_ascii_map(ascii_map).obstacles
+    n = len(robots)
+    robot_grid = np.full(grid.shape, -1, dtype=np.int64)
+    for k, (r, c) in enumerate(robots):
+        robot_grid[r, c] = k
+    moving_grid = np.zeros(grid.shape, dtype=bool)
+    for r, c in moving:
+        moving_grid[r, c] = True
+    live = np.array([k not in finished for k in range(n)]) if live is None else np.array(live)
+    return (
+        CostToGoTeacher()
+        .directions(
+            grid[None],
+            moving_grid[None],
+            robot_grid[None],
+            np.array(robots, dtype=np.int64)[None],
+            np.array(goals, dtype=np.int64)[None],
+            live[None],
+        )[0]
+        .tolist()
+    )
+
+
+def test_a_robot_follows_an_earlier_one_out_of_a_cell_but_not_a_later_one():
+    corridor = "......"
+    # robot_0 leads: robot_1 may enter the cell robot_0 leaves this step.
+    assert teacher_moves(corridor, [(0, 2), (0, 1)], [(0, 5), (0, 5)]) == [RIGHT, RIGHT]
+    # robot_1 leads: robot_0 decides first and does not know robot_1 leaves, so it waits.
+    assert teacher_moves(corridor, [(0, 1), (0, 2)], [(0, 5), (0, 5)]) == [STAY, RIGHT]
+
+
+def test_no_swap_and_no_two_robots_into_one_cell():
+    # Head-on in a corridor: robot_0 cannot enter robot_1's cell (it has not decided), robot_1
+    # would swap with robot_0, which stays: both wait (the teacher has no recovery).
+    assert teacher_moves("....", [(0, 1), (0, 2)], [(0, 3), (0, 0)]) == [STAY, STAY]
+    # Two robots wanting the same free cell: the earlier one takes it.
+    assert teacher_moves("...", [(0, 0), (0, 2)], [(0, 1), (0, 1)]) == [RIGHT, STAY]
+
+
+def test_a_second_shortest_direction_is_taken_when_the_first_is_held():
+    open_map = """
+        ...
+        ...
+    """
+    # Down and right both lead to (1, 1) in two steps; down's cell is a finished robot's.
+    assert teacher_moves(open_map, [(0, 0), (1, 0)], [(1, 1), (1, 0)], finished=(1,)) == [
+        RIGHT,
+        STAY,
+    ]
+
+
+def test_moving_obstacles_and_their_next_cells_are_not_entered():
+    corridor = "......"
+    # The obstacle at (0, 4) may step into (0, 3): the robot at (0, 2) waits.
+    assert teacher_moves(corridor, [(0, 2)], [(0, 5)], moving=[(0, 4)]) == [STAY]
+    assert teacher_moves(corridor, [(0, 1)], [(0, 5)], moving=[(0, 4)]) == [RIGHT]
+
+
+def test_robots_on_their_goal_or_cut_off_wait():
+    assert teacher_moves("..#.", [(0, 3), (0, 0)], [(0, 3), (0, 3)]) == [STAY, STAY]
+
+
+@pytest.mark.parametrize(
+    ("env_id", "overrides"),
+    [
+        ("mrpp/PaperDynamic-v0", {}),  # moving obstacles, relative actions, removal
+        ("mrpp/LifelongRandom-32x32-16r-v0", {"max_steps": 40}),  # new goals mid-episode
+        ("mrpp/Random-16x16-4r-v0", {"on_goal": "stay", "max_steps": 40}),
+    ],
+)
+def test_batched_labels_are_the_policys_action_in_the_very_state(env_id, overrides):
+    """``BatchedGridEnv(expert=...)`` labels each state it returns with what ``cost_to_go``
+    (through the world's own env, one world at a time) would do there; the worlds are driven by
+    random actions, as a learner's states are."""
+    from mrpp_bench.envs.torchrl_env import BatchedGridEnv
+
+    env = BatchedGridEnv(env_id, num_worlds=3, seed=5, expert="cost_to_go", **overrides)
+    generator = torch.Generator().manual_seed(0)
+    td = env.reset()
+    compared = moved = 0
+    for _ in range(120):
+        labels = td["robot", "expert_action"].numpy()
+        mask = td["robot", "mask"].numpy()
+        for i, world_env in enumerate(env.envs):
+            names = list(world_env.possible_agents)
+            policy = CostToGoPolicy()
+            policy.reset(world_env, {}, {name: {} for name in names})
+            wanted = policy.act({}, {})
+            for k, name in enumerate(names):
+                assert (name in wanted) == bool(mask[i, k])
+                if mask[i, k]:
+                    assert labels[i, k] == wanted[name], (i, name)
+                    compared += 1
+                    moved += wanted[name] != (0 if world_env.config.action_set == "absolute" else 4)
+        actions = torch.randint(0, 5, td["robot", "mask"].shape, generator=generator)
+        td["robot", "action"] = actions
+        td = env.step_and_maybe_reset(td)[1]
+    assert compared > 300 and moved > 50

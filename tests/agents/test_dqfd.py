@@ -213,7 +213,9 @@ def test_the_sampler_draws_in_proportion_to_priority_and_weights_by_importance()
     sample = buffer.sample(20_000)
     share = torch.bincount(sample["index"], minlength=4).float() / 20_000
     assert share.tolist() == pytest.approx([0.125, 0.125, 0.25, 0.5], abs=0.01)
-    weight = {int(i): float(w) for i, w in zip(sample["index"], sample["priority_weight"], strict=True)}
+    weight = {
+        int(i): float(w) for i, w in zip(sample["index"], sample["priority_weight"], strict=True)
+    }
     # (N P)^-1 over the largest (the least likely frame's): 1, 1, 1/2, 1/4.
     assert [weight[i] for i in range(4)] == pytest.approx([1.0, 1.0, 0.5, 0.25], rel=1e-4)
     # A new frame gets the largest priority so far.

@@ -28,7 +28,7 @@ import mrpp_bench
 from mrpp_bench.core import rewards
 from mrpp_bench.core.config import EnvConfig
 from mrpp_bench.core.maps import save_movingai_map, warehouse_map
-from mrpp_bench.core.observation import CHANNELS
+from mrpp_bench.core.observation import CHANNELS, GUIDANCE_CHANNELS
 from mrpp_bench.core.world import ACTION_NAMES
 from mrpp_bench.envs.mrpp_env import MultiRobotGridEnv
 from mrpp_bench.envs.presets import ALL_PRESETS, FAMILY_PAGES, family_of
@@ -140,12 +140,20 @@ def rules_tables(presets) -> dict[str, str]:
     for k in range(5):
         actions += f"\n| {k} | " + " | ".join(ACTION_NAMES[a][k] for a in action_sets) + " |"
     relative = "relative" in action_sets
-    channels = "| channel | shows |\n|---|---|\n" + "\n".join(
-        f"| {k} | {name.replace('_', ' ')}"
-        + (" (relative actions only)" if name == "ahead" else "")
-        + " |"
-        for k, name in enumerate(CHANNELS)
-        if name != "ahead" or relative
+    channels = (
+        "| channel | shows |\n|---|---|\n"
+        + "\n".join(
+            f"| {k} | {name.replace('_', ' ')}"
+            + (" (relative actions only)" if name == "ahead" else "")
+            + " |"
+            for k, name in enumerate(CHANNELS)
+            if name != "ahead" or relative
+        )
+        + (
+            '\n| +4 | with `guidance="cost_to_go"` (an option): '
+            + ", ".join(name.replace("_", " ") for name in GUIDANCE_CHANNELS)
+            + " (a step that way brings the robot closer to its goal) |"
+        )
     )
     rows = []
     kinds = sorted({p.config.reward for p in presets})

@@ -182,17 +182,17 @@ RECIPES: dict[str, dict[str, Any]] = {
         "grad_clip": 0.0,
     },
     "tuned": {},
-    # DQfD from the cost_to_go teacher: demonstrations, pre-training, margin, n-step and
-    # prioritized replay; the learner's own states labelled too (DAgger).
+    # DQfD from the cost_to_go teacher: demonstrations, pre-training and the margin term,
+    # with the learner's own states labelled too (DAgger). n-step targets and prioritized
+    # replay are off: on PaperStatic they cost 10-40 points of greedy success at 10k-40k
+    # frames (docs/learning.md).
     "demo": {
         "expert": "cost_to_go",
         "demo_frames": 16_000,
-        "pretrain_updates": 2_000,
+        "pretrain_updates": 3_000,
         "demo_share": 0.25,
         "relabel": True,
-        "margin_weight": 1.0,
-        "n_step": 3,
-        "prioritized": True,
+        "margin_weight": 5.0,
     },
 }
 

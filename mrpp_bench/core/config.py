@@ -21,6 +21,7 @@ RewardKind = Literal["paper", "paper_astar", "sparse"]
 OnGoal = Literal["remove", "stay", "next"]
 CollisionMode = Literal["continue", "terminate"]
 ObservationDtype = Literal["float32", "uint8"]
+Guidance = Literal["none", "cost_to_go"]
 
 _CHOICES: dict[str, tuple[str, ...]] = {
     "map_kind": ("blocks", "density", "open", "maze", "warehouse", "rooms", "ascii", "movingai"),
@@ -32,6 +33,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "on_goal": ("remove", "stay", "next"),
     "collision": ("continue", "terminate"),
     "observation_dtype": ("float32", "uint8"),
+    "guidance": ("none", "cost_to_go"),
 }
 
 
@@ -109,6 +111,7 @@ _LATER_FIELDS = (
     *(name for fields in _GENERATOR_FIELDS.values() for name in fields),
     "scen_offset",
     "observation_dtype",
+    "guidance",
 )
 
 
@@ -169,6 +172,13 @@ class EnvConfig:
             ``Box(0, 1)``; ``"uint8"``: the same images as bytes, 0/255 in ``Box(0, 255,
             uint8)``, for libraries that expect images (stable-baselines3's ``CnnPolicy``
             divides by 255). Only the encoding changes, never the episode.
+        guidance: ``"none"`` (default) or ``"cost_to_go"``: four more 0/1 observation channels
+            after the others (the heuristic channels of DHC, Ma et al. 2021): channel ``d``
+            (up, down, left, right) is 1 on every free cell of the view from which one step in
+            direction ``d`` brings the robot one step closer to its own goal on the static map
+            (breadth-first distance). What a local view cannot show of the way to a goal beyond
+            its crop, and what a small network finds hard to compute from a global one. Only
+            the observation changes, never the episode.
     """
 
     height: int = 32
@@ -205,6 +215,7 @@ class EnvConfig:
     max_steps: int = 256
     max_retries: int = 100
     observation_dtype: ObservationDtype = "float32"
+    guidance: Guidance = "none"
 
     def __post_init__(self) -> None:
         for name, choices in _CHOICES.items():
@@ -356,8 +367,9 @@ class EnvConfig:
 
     @property
     def num_channels(self) -> int:
-        """Observation channels: 5, plus the cell ahead with relative actions."""
-        return 6 if self.action_set == "relative" else 5
+        """Observation channels: 5, plus the cell ahead with relative actions, plus 4 with
+        ``guidance="cost_to_go"``."""
+        return (6 if self.action_set == "relative" else 5) + (4 if self.guidance != "none" else 0)
 
     def replace(self, **overrides: Any) -> EnvConfig:
         """A copy with some fields changed.

@@ -1,9 +1,12 @@
 """Observation images: ``float32 (C, H, W)`` per robot, channels in a fixed order.
 
 Channels: 0 static obstacles, 1 moving obstacles, 2 other robots, 3 self, 4 own goal, and with
-relative actions 5 the cell ahead. ``global`` views show the whole map; ``local`` views a
-``(2r+1, 2r+1)`` crop centred on the robot where outside-the-map reads as a static obstacle and a
-goal outside the crop is drawn at the nearest cell of the crop's border (as POGEMA does).
+relative actions 5 the cell ahead; with ``guidance="cost_to_go"`` four more (``GUIDANCE_CHANNELS``):
+the free cells from which a step up, down, left or right brings the robot one step closer to its
+own goal on the static map. ``global`` views show the whole map; ``local`` views a
+``(2r+1, 2r+1)`` crop centred on the robot where outside-the-map reads as a static obstacle (and
+as 0 in the guidance channels) and a goal outside the crop is drawn at the nearest cell of the
+crop's border (as POGEMA does).
 """
 
 from __future__ import annotations
@@ -14,6 +17,8 @@ import numpy as np
 from mrpp_bench.core.world import DIRECTIONS, StackedWorlds, World
 
 CHANNELS = ("static_obstacles", "moving_obstacles", "other_robots", "self", "goal", "ahead")
+#: The channels ``guidance="cost_to_go"`` appends, after the others.
+GUIDANCE_CHANNELS = ("closer_up", "closer_down", "closer_left", "closer_right")
 STATE_CHANNELS = ("static_obstacles", "moving_obstacles", "robots", "goals")
 
 
@@ -24,13 +29,16 @@ class ObservationBuilder:
         view: ``global`` or ``local``.
         radius: Local view radius.
         with_ahead: Add the cell-ahead channel (relative actions).
+        guidance: Add the four ``GUIDANCE_CHANNELS``.
     """
 
-    def __init__(self, view: str, radius: int, with_ahead: bool) -> None:
+    def __init__(self, view: str, radius: int, with_ahead: bool, guidance: bool = False) -> None:
         self.local = view == "local"
         self.radius = radius
-        self.num_channels = 6 if with_ahead else 5
+        self.base_channels = 6 if with_ahead else 5
+        self.num_channels = self.base_channels + (len(GUIDANCE_CHANNELS) if guidance else 0)
         self.with_ahead = with_ahead
+        self.guidance = guidance
 
     def shape(self, height: int, width: int) -> tuple[int, int, int]:
         """Observation shape for a map of ``height x width``."""
@@ -69,6 +77,15 @@ class ObservationBuilder:
             self.with_ahead,
             out,
         )
+        if self.guidance:
+            _fill_guidance(
+                goal_distances(world, robots),
+                world.positions,
+                np.ascontiguousarray(robots, dtype=np.int64),
+                self.radius if self.local else -1,
+                self.base_channels,
+                out,
+            )
         return out
 
     def build_stacked(self, stack: StackedWorlds, robots: np.ndarray, out: np.ndarray) -> None:
@@ -99,6 +116,64 @@ class ObservationBuilder:
             self.with_ahead,
             out,
         )
+        if self.guidance:
+            for i in range(w):
+                chosen = np.flatnonzero(robots[i])
+                if len(chosen) == 0:
+                    continue
+                block = np.zeros((len(chosen), *out.shape[2:]), dtype=out.dtype)
+                _fill_guidance(
+                    goal_distances(stack.worlds[i], chosen),
+                    stack.positions[i],
+                    chosen,
+                    self.radius if self.local else -1,
+                    self.base_channels,
+                    block,
+                )
+                base = self.base_channels
+                out[i, chosen, base:] = block[:, base:]
+
+
+def goal_distances(world: World, robots: np.ndarray) -> np.ndarray:
+    """``int32 (len(robots), H, W)``: each robot's breadth-first distance to its current goal
+    on the world's static map (-1 where unreachable), cached on the world per goal."""
+    from mrpp_bench.core.search import bfs_distances
+
+    cache = world.__dict__.setdefault("_goal_distance_cache", {})
+    out = np.empty((len(robots), world.height, world.width), dtype=np.int32)
+    for k, i in enumerate(np.asarray(robots).tolist()):
+        goal = (int(world.goals[i, 0]), int(world.goals[i, 1]))
+        if goal not in cache:
+            cache[goal] = bfs_distances(world.obstacles, goal)
+        out[k] = cache[goal]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _fill_guidance(dist, positions, robots, radius, first, out):  # pragma: no cover
+    """Channels ``first .. first + 3`` of ``robots``' views: 1 where a step in that direction
+    lowers the robot's distance to its goal by one (``dist[k]`` is robot ``robots[k]``'s)."""
+    height, width = dist.shape[1], dist.shape[2]
+    size_r, size_c = out.shape[2], out.shape[3]
+    for k in range(robots.shape[0]):
+        i = robots[k]
+        r0 = positions[i, 0] - radius if radius >= 0 else 0
+        c0 = positions[i, 1] - radius if radius >= 0 else 0
+        for a in range(size_r):
+            rr = r0 + a
+            if rr < 0 or rr >= height:
+                continue
+            for b in range(size_c):
+                cc = c0 + b
+                if cc < 0 or cc >= width:
+                    continue
+                here = dist[k, rr, cc]
+                if here <= 0:
+                    continue  # an obstacle, cut off, or the goal itself
+                for d in range(4):
+                    nr, nc = rr + _DR[d], cc + _DC[d]
+                    if 0 <= nr < height and 0 <= nc < width and dist[k, nr, nc] == here - 1:
+                        out[k, first + d, a, b] = 1.0
 
 
 @numba.njit(cache=True, nogil=True)

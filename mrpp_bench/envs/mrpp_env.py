@@ -79,7 +79,10 @@ class MultiRobotGridEnv(ParallelEnv):
         ``Box(0, 1, (C, H, W), float32)`` per robot (``observation_dtype="uint8"``: the
         same images as ``Box(0, 255, (C, H, W), uint8)``, 0/255). Channels, in order: 0 static
         obstacles, 1 moving obstacles, 2 other robots, 3 self, 4 own goal, and with
-        ``action_set="relative"`` 5 the cell ahead. ``view="global"`` shows the whole map;
+        ``action_set="relative"`` 5 the cell ahead; ``guidance="cost_to_go"`` (default
+        ``"none"``) appends four channels, the free cells from which a step up, down, left or
+        right brings the robot one step closer to its own goal on the static map (DHC's
+        heuristic channels; 0 outside the map). ``view="global"`` shows the whole map;
         ``view="local"`` a ``(C, 2r+1, 2r+1)`` crop centred on the robot, outside-the-map
         reading as a static obstacle and a goal outside the crop drawn on the nearest border
         cell. ``state()`` is ``(4, H, W)``: static obstacles, moving obstacles, robots, goals
@@ -217,6 +220,9 @@ class MultiRobotGridEnv(ParallelEnv):
         ``"float32"``, so every config hash is unchanged), and ``rgb_array`` draws with the
         new palette (187 Glasbey colours, goals as outlined squares, moving obstacles as black
         discs; was 8 colours cycled and goals as lighter squares).
+
+        mrpp-bench 0.7 changes no rule: it adds ``guidance="cost_to_go"`` (default
+        ``"none"``, so every config hash and observation is unchanged).
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -256,7 +262,10 @@ class MultiRobotGridEnv(ParallelEnv):
         self.agents: list[str] = []
         self._agent_index = {a: i for i, a in enumerate(self.possible_agents)}
         self._observer = ObservationBuilder(
-            config.view, config.view_radius, config.action_set == "relative"
+            config.view,
+            config.view_radius,
+            config.action_set == "relative",
+            config.guidance != "none",
         )
         obs_shape = self._observer.shape(self.map_height, self.map_width)
         self._bytes = config.observation_dtype == "uint8"

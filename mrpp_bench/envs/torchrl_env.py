@@ -157,7 +157,10 @@ class BatchedGridEnv(EnvBase):
         self._names = list(first.possible_agents)
         # The builder every world's env makes for itself (the same observations).
         self._observer = ObservationBuilder(
-            config.view, config.view_radius, config.action_set == "relative"
+            config.view,
+            config.view_radius,
+            config.action_set == "relative",
+            config.guidance != "none",
         )
         self._make_specs()
 

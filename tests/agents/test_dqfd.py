@@ -315,11 +315,6 @@ def test_bad_demo_settings_name_the_field_and_the_fix(train, message):
 
 def test_the_demo_recipe_sets_the_dqfd_fields():
     config = build_config({"train": {"recipe": "demo"}}, "test").train
-    assert (config.expert, config.n_step, config.prioritized, config.relabel) == (
-        "cost_to_go",
-        3,
-        True,
-        True,
-    )
+    assert (config.expert, config.relabel) == ("cost_to_go", True)
     assert config.demo_frames > 0 and config.margin_weight > 0
     assert dqfd.GROUP == "robot"

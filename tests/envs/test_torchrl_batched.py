@@ -106,6 +106,18 @@ EQUIVALENCE_CASES = [
         {"height": 6, "width": 7, "on_goal": "next", "reward": "paper_astar", "max_steps": 24},
         96,
     ),
+    # The guidance channels: a local view with lifelong goals (new goals, new distance maps)
+    # and the study's global view with removal (the robots decided for are a subset).
+    (
+        "mrpp/Random-16x16-4r-v0",
+        {"height": 8, "width": 9, "on_goal": "next", "guidance": "cost_to_go", "max_steps": 24},
+        72,
+    ),
+    (
+        "mrpp/PaperDynamic-v0",
+        {"height": 6, "width": 6, "max_blocks": 2, "max_steps": 16, "guidance": "cost_to_go"},
+        80,
+    ),
 ]
 
 

@@ -101,8 +101,10 @@ class TrainSettings:
             the next ``n_step`` world steps, discounted, then the target network's value; from
             TorchRL's ``MultiStepTransform``, ``agents/dqfd.py``), weighted ``nstep_weight``.
         nstep_weight: Weight of the n-step term.
-        prioritized: Prioritized replay (TorchRL's ``TensorDictPrioritizedReplayBuffer``): frames
-            are sampled in proportion to ``priority ** priority_alpha``, a frame's priority the
+        prioritized: Prioritized replay (``agents/replay.py``'s ``ProportionalSampler`` in a
+            TorchRL ``TensorDictReplayBuffer``; TorchRL's own prioritized sampler needs its
+            compiled extension, which does not load with torch 2.13's CPU build): frames are
+            sampled in proportion to ``priority ** priority_alpha``, a frame's priority the
             largest absolute 1-step TD error of its live robots at its last sampling (new frames
             get the largest so far), and the loss weights rows by importance weights with
             exponent ``priority_beta``.
@@ -172,6 +174,10 @@ class TrainSettings:
     max_minutes: float = 0.0
 
 
+#: The segment number whose world seeds the demonstrations use (far above any training segment:
+#: a config with demonstrations must have fewer segments).
+DEMO_SEGMENT = 900
+
 #: What each recipe changes from the ``TrainSettings`` defaults.
 RECIPES: dict[str, dict[str, Any]] = {
     "paper": {
@@ -183,9 +189,9 @@ RECIPES: dict[str, dict[str, Any]] = {
     },
     "tuned": {},
     # DQfD from the cost_to_go teacher: demonstrations, pre-training and the margin term,
-    # with the learner's own states labelled too (DAgger). n-step targets and prioritized
-    # replay are off: on PaperStatic they cost 10-40 points of greedy success at 10k-40k
-    # frames (docs/learning.md).
+    # with the learner's own states labelled too (DAgger). n-step targets with prioritized
+    # replay are off: together they cost 10-40 points of greedy success on PaperStatic at
+    # 10k-40k frames (experiments/results/training_archive/README.md, "Probes").
     "demo": {
         "expert": "cost_to_go",
         "demo_frames": 16_000,
@@ -379,9 +385,37 @@ def _validate(train: TrainSettings, where: str) -> None:
             raise TrainConfigError(
                 f"{where}: {name} must be >= {int(name == 'n_step')}, got {getattr(train, name)}"
             )
-    for name in ("priority_alpha", "priority_beta", "demo_share"):
+    for name in ("priority_alpha", "priority_beta"):
         if not 0.0 <= getattr(train, name) <= 1.0:
             raise TrainConfigError(f"{where}: {name} must be in [0, 1], got {getattr(train, name)}")
+    if not 0.0 <= train.demo_share < 1.0:
+        raise TrainConfigError(
+            f"{where}: demo_share must be in [0, 1) (the rest of a batch is the learner's own "
+            f"frames), got {train.demo_share}"
+        )
+    steps_per_batch = train.frames_per_batch // max(train.num_worlds, 1)
+    if train.n_step > 1 and train.n_step >= steps_per_batch:
+        raise TrainConfigError(
+            f"{where}: n_step={train.n_step} must be below the steps per world of a batch "
+            f"(frames_per_batch / num_worlds = {steps_per_batch}): raise frames_per_batch or "
+            "lower n_step"
+        )
+    if train.relabel and not train.margin_weight:
+        raise TrainConfigError(
+            f"{where}: relabel = true labels the learner's frames for the margin term, which "
+            "margin_weight = 0 switches off: set margin_weight > 0 or drop relabel"
+        )
+    if train.demo_frames and not (train.pretrain_updates or train.demo_share):
+        raise TrainConfigError(
+            f"{where}: demo_frames = {train.demo_frames} are collected but never learned from: "
+            "set pretrain_updates > 0 or demo_share > 0"
+        )
+    if train.demo_frames and train.total_frames > (DEMO_SEGMENT - 1) * train.eval_every:
+        raise TrainConfigError(
+            f"{where}: total_frames={train.total_frames} needs {DEMO_SEGMENT} or more segments "
+            f"of eval_every={train.eval_every}, whose seeds would reach the demonstrations': "
+            "raise eval_every"
+        )
     if train.margin < 0 or train.margin_weight < 0 or train.nstep_weight < 0:
         raise TrainConfigError(f"{where}: margin, margin_weight and nstep_weight must be >= 0")
     needs_expert = [

@@ -198,7 +198,9 @@ class NStepFrames:
 
     def __call__(self, batch: TensorDictBase) -> TensorDictBase | None:
         """The complete n-step frames of ``batch`` (``[W, T']``), or None while none is."""
-        batch = batch.clone(False)
+        # A deep copy: the transform keeps the last n frames for the next call, and collectors
+        # (``return_same_td=True``) overwrite their batch in place.
+        batch = batch.clone()
         batch.set(
             ONE_STEP,
             TensorDict(

@@ -47,7 +47,7 @@ from torchrl.modules import EGreedyModule, QValueModule
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate, ValueEstimators
 
 from mrpp_bench.agents.checkpoint import CheckpointError, EnvSignature, save_checkpoint
-from mrpp_bench.agents.config import TrainConfig, TrainSettings, check_skip_padding
+from mrpp_bench.agents.config import DEMO_SEGMENT, TrainConfig, TrainSettings, check_skip_padding
 from mrpp_bench.agents.dqfd import (
     EXPERT,
     LABELLED,
@@ -85,8 +85,6 @@ STORED_KEYS = (
     ("next", *DONE),
     ("next", *TERMINATED),
 )
-#: The first segment number of the demonstrations' worlds (far above any training segment).
-DEMO_SEGMENT = 900
 
 
 def stored_keys(train: TrainSettings) -> tuple:
@@ -100,8 +98,9 @@ def stored_keys(train: TrainSettings) -> tuple:
 
 
 def uses_dqfd_loss(train: TrainSettings) -> bool:
-    """Whether the run needs ``DQfDLoss`` (n-step or margin terms); else TorchRL's ``DQNLoss``."""
-    return train.n_step > 1 or train.margin_weight > 0
+    """Whether the run needs ``DQfDLoss`` (n-step or margin terms, or prioritized replay, whose
+    priorities are its absolute TD errors); else TorchRL's ``DQNLoss``."""
+    return train.n_step > 1 or train.margin_weight > 0 or train.prioritized
 
 
 RESUME_FILE = "resume.pt"
@@ -507,12 +506,6 @@ def train(
             image_keys=image_keys,
             image_shape=signature.observation_shape,
         )
-    if train_cfg.total_frames > (DEMO_SEGMENT - 1) * train_cfg.eval_every:
-        raise ValueError(
-            f"total_frames={train_cfg.total_frames} needs {DEMO_SEGMENT} or more segments of "
-            f"eval_every={train_cfg.eval_every}, whose seeds reach the demonstrations': raise "
-            "eval_every"
-        )
     keys = stored_keys(train_cfg)
     nstep = NStepFrames(train_cfg.n_step, train_cfg.gamma) if train_cfg.n_step > 1 else None
 
@@ -676,7 +669,7 @@ def train(
                 if learner.schedule is not None:
                     learner.schedule.step()
                 collector.update_policy_weights_()
-            greedy.step(flat.numel())
+            greedy.step(batch.numel())
             if on_progress is not None:
                 recent = episode_rows[-50:]
                 elapsed = wall_s + time.perf_counter() - started

@@ -194,6 +194,37 @@ def test_n_step_frames_stop_at_arrival_and_bootstrap_at_truncation():
     assert arrivals > 5 and truncations > 5
 
 
+def test_n_step_frames_from_a_collector_that_reuses_its_batch_equal_those_of_copies():
+    """Collectors with ``return_same_td=True`` overwrite their batch in place: the frames the
+    transform holds back for the next call must not change with it."""
+    from torchrl.collectors import Collector
+
+    from mrpp_bench.envs.torchrl_env import BatchedGridEnv
+
+    def collect(same_td: bool) -> list:
+        env = BatchedGridEnv("mrpp/PaperStatic-v0", num_worlds=2, seed=0, max_steps=12)
+        torch.manual_seed(0)
+        collector = Collector(
+            env,
+            None,  # random actions from the spec (torch's global generator)
+            frames_per_batch=8,
+            total_frames=48,
+            auto_register_policy_transforms=False,
+            return_same_td=same_td,
+        )
+        nstep = NStepFrames(3, 0.5)
+        out = [nstep(batch if same_td else batch.clone()) for batch in collector]
+        collector.shutdown()
+        return [o for o in out if o is not None]
+
+    reused, copied = collect(True), collect(False)
+    assert len(reused) == len(copied) > 3
+    for a, b in zip(reused, copied, strict=True):
+        assert torch.equal(a["next", *REWARD], b["next", *REWARD])
+        assert torch.equal(a["next", *OBS], b["next", *OBS])
+        assert torch.equal(a[OBS], b[OBS])
+
+
 def test_n_step_targets_in_the_loss_use_gamma_to_the_steps_taken():
     loss = make_loss(margin_weight=0.0, n_step=3, nstep_weight=1.0, loss_function="l2")
     zeros = [[[0.0] * 3] * 2] * 2
@@ -297,7 +328,7 @@ def test_a_demo_run_resumes_exactly(tmp_path):
 @pytest.mark.parametrize(
     ("train", "message"),
     [
-        ({"relabel": True}, "relabel need"),
+        ({"relabel": True, "margin_weight": 1.0}, "relabel, margin_weight need"),
         ({"margin_weight": 1.0}, "margin_weight need"),
         ({"expert": "cost_to_go", "pretrain_updates": 10}, "set demo_frames > 0"),
         ({"expert": "cost_to_go", "backend": "pettingzoo"}, 'use backend = "batched"'),
@@ -305,7 +336,15 @@ def test_a_demo_run_resumes_exactly(tmp_path):
         ({"n_step": 2, "skip_padding": True}, "skip_padding works with the plain"),
         ({"priority_alpha": 1.5}, r"priority_alpha must be in \[0, 1\]"),
         ({"expert": "astar"}, "expert='astar' is not valid"),
-        ({"expert": "cost_to_go", "demo_frames": 100}, "multiple of frames_per_batch"),
+        ({"expert": "cost_to_go", "demo_frames": 100, "demo_share": 0.5}, "multiple of"),
+        ({"n_step": 4}, r"n_step=4 must be below the steps per world of a batch"),
+        ({"demo_share": 1.0}, r"demo_share must be in \[0, 1\)"),
+        ({"expert": "cost_to_go", "relabel": True}, "margin_weight = 0 switches off"),
+        ({"expert": "cost_to_go", "demo_frames": 64}, "never learned from"),
+        (
+            {"recipe": "demo", "total_frames": 900 * 64, "eval_every": 64},
+            "would reach the demonstrations",
+        ),
     ],
 )
 def test_bad_demo_settings_name_the_field_and_the_fix(train, message):

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+import mrpp_bench
 from mrpp_bench.baselines.teacher import CostToGoPolicy, CostToGoTeacher
 from mrpp_bench.core import load_ascii_map
 from mrpp_bench.core.world import STAY
@@ -76,6 +77,26 @@ def test_moving_obstacles_and_their_next_cells_are_not_entered():
 
 def test_robots_on_their_goal_or_cut_off_wait():
     assert teacher_moves("..#.", [(0, 3), (0, 0)], [(0, 3), (0, 3)]) == [STAY, STAY]
+
+
+@pytest.mark.parametrize(
+    ("env_id", "overrides"),
+    [
+        ("mrpp/PaperDynamic-v0", {}),
+        ("mrpp/Moving-16x16-4r-v0", {"on_goal": "stay", "num_robots": 8, "max_steps": 48}),
+        ("mrpp/LifelongRandom-32x32-16r-v0", {"max_steps": 48}),
+    ],
+)
+def test_the_teacher_never_collides(env_id, overrides):
+    from mrpp_bench.rollout import run_episode
+
+    env = mrpp_bench.make(env_id, **overrides)
+    moved = 0
+    for seed in range(3):
+        result = run_episode(env, CostToGoPolicy(), seed)
+        assert sum(sum(robot.collisions.values()) for robot in result.trace.robots.values()) == 0
+        moved += sum(len(set(robot.cells)) for robot in result.trace.robots.values())
+    assert moved > 30
 
 
 @pytest.mark.parametrize(

@@ -199,12 +199,13 @@ def test_a_mismatch_names_the_set_flags_that_fix_it(trained, capsys):
         [
             *("eval", "--env", config.env_id, "--method", method, "--episodes", "1"),
             *("--set", "height=8", "--set", "width=8", "--set", "density=0.0"),
-            *("--set", "max_steps=20", "--set", "reward='paper_astar'"),
+            *("--set", "max_steps=20", "--set", "reward=sparse"),
         ]
     )
     err = capsys.readouterr().err
     assert code == 2
     assert "--set num_robots=1" in err and "--set view_radius=3" in err
+    assert "--set reward=paper_astar" in err  # a string as --set reads it back
     assert "--set height" not in err  # only the fields that differ
     assert main(["eval", "--env", "mrpp/PaperStatic-v0", "--method", method]) == 2
     assert f"--env {config.env_id}" in capsys.readouterr().err

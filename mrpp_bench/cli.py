@@ -220,7 +220,9 @@ def _env_id(args: argparse.Namespace, policies: Mapping[str, Any] | None = None)
         env_id, overrides = _checkpoint_env(policies or {})
         given = dict(args.set or [])
         args.set = [*({**overrides, **given}).items()]
-        shown = "".join(f" --set {k}={v!r}" for k, v in overrides.items() if k not in given)
+        from mrpp_bench.agents.checkpoint import set_flag
+
+        shown = "".join(f" {set_flag(k, v)}" for k, v in overrides.items() if k not in given)
         print(f"env: {env_id}{shown} (the checkpoint's)", file=sys.stderr)
     check_env_id(env_id)
     return env_id

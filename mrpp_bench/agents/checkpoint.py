@@ -85,27 +85,30 @@ class EnvSignature:
             )
 
 
+def set_flag(name: str, value: Any) -> str:
+    """``--set NAME=VALUE`` as the command line reads it back (a string that is no Python
+    literal bare, anything else as its ``repr``), shell-quoted where needed."""
+    import ast
+    import shlex
+
+    text = repr(value)
+    if isinstance(value, str):
+        try:
+            ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            text = value
+    return f"--set {shlex.quote(f'{name}={text}')}"
+
+
 def fix_flags(env_id: str, overrides: dict[str, Any], env: Any) -> str:
     """The command-line flags that turn ``env`` into the env ``env_id`` with ``overrides`` (a
     checkpoint's): ``--set FIELD=VALUE`` for every config field that differs, with ``--env``
     first when the ids differ."""
-    import ast
     import dataclasses
-    import shlex
 
     from mrpp_bench.envs import make
 
-    def text(value: Any) -> str:
-        # --set reads a value that is no Python literal as a string: write such strings bare.
-        if isinstance(value, str):
-            try:
-                ast.literal_eval(value)
-            except (ValueError, SyntaxError):
-                return value
-        return repr(value)
-
-    def flag(name: str, value: Any) -> str:
-        return f"--set {shlex.quote(f'{name}={text(value)}')}"
+    flag = set_flag
 
     base = env.unwrapped
     if getattr(base, "env_id", None) != env_id:

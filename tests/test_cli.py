@@ -351,7 +351,11 @@ def test_a_cold_numba_cache_is_announced_once(tmp_path, monkeypatch, capsys):
     assert cli.cold_cache(["lacam@max_iterations=10"]) and cli.cold_cache([make_policy("pibt")])
     index("baselines", "pibt")
     assert not cli.cold_cache(["lacam@max_iterations=10", "pibt", "dstar_lite"])
+    assert cli.cold_cache(["cost_to_go"])  # the teacher's kernel
+    index("baselines", "teacher")
+    assert not cli.cold_cache(["cost_to_go", "astar"])
     assert {p.stem for p in cli._kernel_modules()} == {
+        "teacher",
         "search",
         "observation",
         "rewards",

@@ -847,6 +847,14 @@ def _cmd_train(args: argparse.Namespace) -> int:
         )
         bar.update(int(status["frames"]) - bar.n)
 
+    if config.train.demo_frames and not args.resume:
+        # The bar counts learner frames: say what comes before the first of them.
+        print(
+            f"demonstrations first: {config.train.demo_frames} frames of the "
+            f"{config.train.expert} teacher, then {config.train.pretrain_updates} pre-training "
+            "updates (minutes, before the bar moves)",
+            file=sys.stderr,
+        )
     with _InterruptGuard() as guard:
         try:
             result = train(config, out, resume=args.resume, on_progress=progress)

@@ -86,8 +86,9 @@ class ProportionalSampler(Sampler):
     extension, which does not load with the CPU build of torch 2.13 this project pins
     (``undefined symbol`` on import: the sampler then raises ``SumSegmentTreeFp32 is not
     available``). This is the same rule with a flat array: drawing is ``O(N)`` with
-    ``torch.multinomial``, about 0.3 ms for 80 000 frames here against 50-60 ms of the update
-    it feeds. Draws come from torch's global generator (seeded, and saved by ``resume.pt``).
+    ``torch.multinomial``, about 1 ms for 80 000 frames here against the 50-60 ms of the update
+    it feeds (``benchmarks/prioritized.py``). Draws come from torch's global generator
+    (seeded, and saved by ``resume.pt``).
 
     Args:
         capacity: The storage's capacity in frames.

@@ -393,7 +393,7 @@ def _validate(train: TrainSettings, where: str) -> None:
             f"{where}: demo_share must be in [0, 1) (the rest of a batch is the learner's own "
             f"frames), got {train.demo_share}"
         )
-    steps_per_batch = train.frames_per_batch // max(train.num_worlds, 1)
+    steps_per_batch = train.frames_per_batch // train.num_worlds  # both checked >= 1 above
     if train.n_step > 1 and train.n_step >= steps_per_batch:
         raise TrainConfigError(
             f"{where}: n_step={train.n_step} must be below the steps per world of a batch "

@@ -29,16 +29,19 @@ from torchrl.envs import MultiStepTransform
 from torchrl.objectives import DQNLoss
 from torchrl.objectives.utils import distance_loss
 
-GROUP = "robot"
-OBS = (GROUP, "observation")
-ACTION = (GROUP, "action")
-MASK = (GROUP, "mask")
-REWARD = (GROUP, "reward")
-TERMINATED = (GROUP, "terminated")
-EXPERT = (GROUP, "expert_action")
-LABELLED = (GROUP, "labelled")
-#: The per-robot ``gamma ** steps`` of an n-step target (``steps_to_next_obs`` per robot).
-STEPS = (GROUP, "steps_to_next_obs")
+from mrpp_bench.agents.keys import (
+    ACTION,
+    ACTION_VALUE,
+    EXPERT,
+    GROUP,  # noqa: F401  (re-exported: the group these keys live in)
+    LABELLED,
+    MASK,
+    OBS,
+    REWARD,
+    STEPS,
+    TERMINATED,
+)
+
 #: Where the 1-step part of an n-step frame is kept (observation, reward, flag).
 ONE_STEP = "one_step"
 PRIORITY_WEIGHT = "priority_weight"
@@ -124,8 +127,8 @@ class DQfDLoss(DQNLoss):
             if self.double_dqn:
                 online = self._q_values(next_observation, self.value_network_params.data)
                 best = online.get(ACTION).unsqueeze(-1)
-                return target.get((GROUP, "action_value")).gather(-1, best).squeeze(-1)
-            return target.get((GROUP, "action_value")).max(-1).values
+                return target.get(ACTION_VALUE).gather(-1, best).squeeze(-1)
+            return target.get(ACTION_VALUE).max(-1).values
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         mask = tensordict.get(MASK)
@@ -134,7 +137,7 @@ class DQfDLoss(DQNLoss):
             weights = torch.ones(mask.shape[0])
         weights = weights.to(torch.float32).reshape(mask.shape[0])
         q = self._q_values(tensordict.get(OBS), self.value_network_params)
-        action_value = q.get((GROUP, "action_value"))
+        action_value = q.get(ACTION_VALUE)
         chosen = action_value.gather(-1, tensordict.get(ACTION).long().unsqueeze(-1)).squeeze(-1)
 
         if self.n_step > 1:

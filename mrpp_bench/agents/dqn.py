@@ -49,14 +49,25 @@ from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate, ValueEstimators
 from mrpp_bench.agents.checkpoint import CheckpointError, EnvSignature, save_checkpoint
 from mrpp_bench.agents.config import DEMO_SEGMENT, TrainConfig, TrainSettings, check_skip_padding
 from mrpp_bench.agents.dqfd import (
-    EXPERT,
-    LABELLED,
     ONE_STEP,
     PRIORITY_WEIGHT,
-    STEPS,
     DQfDLoss,
     NStepFrames,
     frame_priorities,
+)
+from mrpp_bench.agents.keys import (
+    ACTION,
+    ACTION_VALUE,
+    CHOSEN,
+    DONE,
+    EXPERT,
+    GROUP,
+    LABELLED,
+    MASK,
+    OBS,
+    REWARD,
+    STEPS,
+    TERMINATED,
 )
 from mrpp_bench.agents.policy import DQNPolicy, build_qnet
 from mrpp_bench.agents.replay import REPLAY_FORMAT, make_replay_buffer
@@ -65,16 +76,6 @@ from mrpp_bench.core.libc import c_library
 from mrpp_bench.envs.registration import make
 from mrpp_bench.envs.torchrl_env import BatchedGridEnv
 
-GROUP = "robot"
-OBS = (GROUP, "observation")
-ACTION = (GROUP, "action")
-MASK = (GROUP, "mask")
-ACTION_VALUE = (GROUP, "action_value")
-CHOSEN = (GROUP, "chosen_action_value")
-REWARD = (GROUP, "reward")
-DONE = (GROUP, "done")
-TERMINATED = (GROUP, "terminated")
-TRUNCATED = (GROUP, "truncated")
 #: What the replay buffer keeps of a frame.
 STORED_KEYS = (
     OBS,
@@ -528,19 +529,16 @@ def train(
         if from_demos < train_cfg.batch_size:
             agent = buffer.sample(train_cfg.batch_size - from_demos)
             agent_index = agent.pop("index", None)
-            if PRIORITY_WEIGHT not in agent:
-                agent.set(PRIORITY_WEIGHT, torch.ones(agent.shape[0]))
             parts.append(agent)
         if from_demos:
             demos = demo_buffer.sample(from_demos)
             demos.pop("index", None)
-            demos.set(PRIORITY_WEIGHT, torch.ones(demos.shape[0]))
+            if train_cfg.prioritized:  # uniform rows: importance weight 1 beside the agent's
+                demos.set(PRIORITY_WEIGHT, torch.ones(demos.shape[0]))
             parts.append(demos)
         sample = parts[0] if len(parts) == 1 else torch.cat(parts)
         if train_cfg.skip_padding:
             sample = live_robot_rows(sample)
-        elif not uses_dqfd_loss(train_cfg) and not train_cfg.prioritized:
-            sample = sample.exclude(PRIORITY_WEIGHT)  # DQNLoss weights rows by it when present
         out = loss(sample)
         optimiser.zero_grad()
         out["loss"].backward()
@@ -550,9 +548,8 @@ def train(
         learner.target.step()
         updates += 1
         if train_cfg.prioritized and agent_index is not None:
-            td_error = out["td_error"] if "td_error" in out else sample["td_error"]
-            td_error = td_error.reshape(sample.get(MASK).shape)[: agent_index.shape[0]]
-            mask = sample.get(MASK)[: agent_index.shape[0]]
+            rows = agent_index.shape[0]  # the agent's rows come first
+            td_error, mask = out["td_error"][:rows], sample.get(MASK)[:rows]
             buffer.update_priority(agent_index, frame_priorities(td_error, mask))
 
     frames, segment, updates, wall_s, transitions = 0, 0, 0, 0.0, 0

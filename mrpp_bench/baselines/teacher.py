@@ -21,13 +21,13 @@ recovery, unlike ``astar``).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numba
 import numpy as np
 
 from mrpp_bench.baselines.base import Policy
-from mrpp_bench.core.search import bfs_distances
 from mrpp_bench.core.world import STAY, direction_to_relative
 
 _UNDECIDED = -2
@@ -83,23 +83,19 @@ def _teacher_kernel(obstacles, moving, robot_grid, positions, live, dist, out): 
 class CostToGoTeacher:
     """The teacher's moves for a stack of worlds, with the cost-to-go maps cached.
 
-    A map is computed once per (world, goal) and kept until ``forget(world)`` (call it when a
-    world starts a new episode: its map changes even where its goals do not).
+    The maps come from each world's own cache (``World.distances_to``); a robot's row is
+    refreshed when its goal changes or its slot holds another ``World`` (a new episode: a new
+    map, even where the goals are the same).
     """
 
     def __init__(self) -> None:
         self._dist: np.ndarray | None = None  # int32 [W, n, H, Wd]
         self._goal_of: np.ndarray | None = None  # [W, n, 2], the goal each row was made for
-        self._maps: dict[int, dict[tuple[int, int], np.ndarray]] = {}
-
-    def forget(self, world: int) -> None:
-        """Drop world ``world``'s maps (a new episode, so a new static map)."""
-        self._maps.pop(world, None)
-        if self._goal_of is not None:
-            self._goal_of[world] = -1
+        self._worlds: list[Any] = []  # the World each slot's rows were made for
 
     def directions(
         self,
+        worlds: Sequence[Any],
         obstacles: np.ndarray,
         moving: np.ndarray,
         robot_grid: np.ndarray,
@@ -111,6 +107,7 @@ class CostToGoTeacher:
         right) or ``STAY`` (also for robots not live).
 
         Args:
+            worlds: The ``World`` of each slot (``distances_to`` gives its maps).
             obstacles: ``bool [W, H, Wd]`` static obstacles.
             moving: ``bool [W, H, Wd]`` moving obstacles' cells.
             robot_grid: ``int64 [W, H, Wd]``, the robot index on each cell, -1 where none.
@@ -118,19 +115,21 @@ class CostToGoTeacher:
             goals: ``int64 [W, n, 2]``.
             live: ``bool [W, n]``, the robots that act.
         """
+        slots = worlds
         worlds, n = live.shape
         shape = (worlds, n, *obstacles.shape[1:])
         if self._dist is None or self._dist.shape != shape:
             self._dist = np.zeros(shape, dtype=np.int32)
             self._goal_of = np.full((worlds, n, 2), -1, dtype=np.int64)
+            self._worlds = [None] * worlds
+        for w, world in enumerate(slots):
+            if self._worlds[w] is not world:
+                self._goal_of[w] = -1
+                self._worlds[w] = world
         stale = live & (self._goal_of != goals).any(axis=-1)
         for w, k in np.argwhere(stale).tolist():
-            goal = (int(goals[w, k, 0]), int(goals[w, k, 1]))
-            maps = self._maps.setdefault(w, {})
-            if goal not in maps:
-                maps[goal] = bfs_distances(obstacles[w], goal)
-            self._dist[w, k] = maps[goal]
-            self._goal_of[w, k] = goal
+            self._dist[w, k] = slots[w].distances_to(goals[w, k])
+            self._goal_of[w, k] = goals[w, k]
         out = np.empty((worlds, n), dtype=np.int64)
         _teacher_kernel(
             np.ascontiguousarray(obstacles),
@@ -168,15 +167,15 @@ class CostToGoPolicy(Policy):
     ) -> None:
         super().reset(env, observations, infos, seed)
         self._teacher = CostToGoTeacher()
-        self._names = list(env.unwrapped.possible_agents)
+        self._index = {name: k for k, name in enumerate(env.unwrapped.possible_agents)}
 
     def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
         world = self.env.unwrapped.world
-        live = np.zeros(len(self._names), dtype=bool)
-        index = {name: k for k, name in enumerate(self._names)}
-        for agent in self.env.agents:
-            live[index[agent]] = True
+        index = self._index
+        live = np.zeros(len(index), dtype=bool)
+        live[[index[agent] for agent in self.env.agents]] = True
         directions = self._teacher.directions(
+            [world],
             world.obstacles[None],
             world.moving_grid[None],
             world.robot_grid[None],

@@ -78,10 +78,12 @@ class ObservationBuilder:
             out,
         )
         if self.guidance:
+            robots = np.ascontiguousarray(robots, dtype=np.int64)
             _fill_guidance(
                 goal_distances(world, robots),
                 world.positions,
-                np.ascontiguousarray(robots, dtype=np.int64),
+                robots,
+                np.arange(len(robots)),
                 self.radius if self.local else -1,
                 self.base_channels,
                 out,
@@ -117,42 +119,35 @@ class ObservationBuilder:
             out,
         )
         if self.guidance:
+            # Into the chosen robots' own rows (``_fill_stacked`` has just zeroed them).
             for i in range(w):
                 chosen = np.flatnonzero(robots[i])
-                if len(chosen) == 0:
-                    continue
-                block = np.zeros((len(chosen), *out.shape[2:]), dtype=out.dtype)
-                _fill_guidance(
-                    goal_distances(stack.worlds[i], chosen),
-                    stack.positions[i],
-                    chosen,
-                    self.radius if self.local else -1,
-                    self.base_channels,
-                    block,
-                )
-                base = self.base_channels
-                out[i, chosen, base:] = block[:, base:]
+                if len(chosen):
+                    _fill_guidance(
+                        goal_distances(stack.worlds[i], chosen),
+                        stack.positions[i],
+                        chosen,
+                        chosen,
+                        self.radius if self.local else -1,
+                        self.base_channels,
+                        out[i],
+                    )
 
 
 def goal_distances(world: World, robots: np.ndarray) -> np.ndarray:
     """``int32 (len(robots), H, W)``: each robot's breadth-first distance to its current goal
-    on the world's static map (-1 where unreachable), cached on the world per goal."""
-    from mrpp_bench.core.search import bfs_distances
-
-    cache = world.__dict__.setdefault("_goal_distance_cache", {})
+    on the world's static map (-1 where unreachable; ``World.distances_to``)."""
     out = np.empty((len(robots), world.height, world.width), dtype=np.int32)
     for k, i in enumerate(np.asarray(robots).tolist()):
-        goal = (int(world.goals[i, 0]), int(world.goals[i, 1]))
-        if goal not in cache:
-            cache[goal] = bfs_distances(world.obstacles, goal)
-        out[k] = cache[goal]
+        out[k] = world.distances_to(world.goals[i])
     return out
 
 
 @numba.njit(cache=True, nogil=True)
-def _fill_guidance(dist, positions, robots, radius, first, out):  # pragma: no cover
-    """Channels ``first .. first + 3`` of ``robots``' views: 1 where a step in that direction
-    lowers the robot's distance to its goal by one (``dist[k]`` is robot ``robots[k]``'s)."""
+def _fill_guidance(dist, positions, robots, rows, radius, first, out):  # pragma: no cover
+    """Channels ``first .. first + 3`` of ``robots``' views, written into ``out[rows[k]]``
+    (zeros on entry): 1 where a step in that direction lowers the robot's distance to its goal
+    by one (``dist[k]`` is robot ``robots[k]``'s)."""
     height, width = dist.shape[1], dist.shape[2]
     size_r, size_c = out.shape[2], out.shape[3]
     for k in range(robots.shape[0]):
@@ -173,7 +168,7 @@ def _fill_guidance(dist, positions, robots, radius, first, out):  # pragma: no c
                 for d in range(4):
                     nr, nc = rr + _DR[d], cc + _DC[d]
                     if 0 <= nr < height and 0 <= nc < width and dist[k, nr, nc] == here - 1:
-                        out[k, first + d, a, b] = 1.0
+                        out[rows[k], first + d, a, b] = 1.0
 
 
 @numba.njit(cache=True, nogil=True)

@@ -26,7 +26,7 @@ import numpy as np
 
 from mrpp_bench.core.config import EnvConfig
 from mrpp_bench.core.scenario import GoalStreams, Scenario
-from mrpp_bench.core.search import pair_distances
+from mrpp_bench.core.search import bfs_distances, pair_distances
 
 #: Directions as (d_row, d_col): 0 up, 1 down, 2 left, 3 right.
 DIRECTIONS = np.array([[-1, 0], [1, 0], [0, -1], [0, 1]], dtype=np.int64)
@@ -188,6 +188,17 @@ class World:
         # Scratch for the vertex-conflict count; the kernel leaves it all zero.
         self._target_count = np.zeros((self.height, self.width), dtype=np.int64)
         self._no_draws = np.zeros(len(self.moving_positions), dtype=np.float64)
+        self._distance_maps: dict[tuple[int, int], np.ndarray] = {}
+
+    def distances_to(self, goal: tuple[int, int]) -> np.ndarray:
+        """``int32 (H, W)`` breadth-first step distance from every cell to ``goal`` on this
+        episode's static map (-1 where unreachable), computed once per goal and kept (what
+        the guidance channels and the ``cost_to_go`` teacher read; do not write to it)."""
+        key = (int(goal[0]), int(goal[1]))
+        found = self._distance_maps.get(key)
+        if found is None:
+            found = self._distance_maps[key] = bfs_distances(self.obstacles, key)
+        return found
 
     def step(self, directions: np.ndarray) -> StepOutcome:
         """Advance one step.

@@ -281,8 +281,6 @@ class BatchedGridEnv(EnvBase):
         for k, name in enumerate(self._names):
             obs[k] = observations[name]
         self._obs_filled[i] = True
-        if self._teacher is not None:
-            self._teacher.forget(i)
         self._mask[i] = True
         self._done[i] = False
         self._terminated[i] = False
@@ -447,6 +445,7 @@ class BatchedGridEnv(EnvBase):
         """The teacher's action for every robot in the current state (0 for robots not live)."""
         stack = self._stack
         directions = self._teacher.directions(
+            stack.worlds,
             stack.obstacles,
             stack.moving_grid,
             stack.robot_grid,

@@ -9,6 +9,7 @@ import torch
 import mrpp_bench
 from mrpp_bench.baselines.teacher import CostToGoPolicy, CostToGoTeacher
 from mrpp_bench.core import load_ascii_map
+from mrpp_bench.core.search import bfs_distances
 from mrpp_bench.core.world import STAY
 
 UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3
@@ -26,9 +27,15 @@ def teacher_moves(ascii_map, robots, goals, moving=(), live=None, finished=()):
     for r, c in moving:
         moving_grid[r, c] = True
     live = np.array([k not in finished for k in range(n)]) if live is None else np.array(live)
+
+    class Map:  # the one thing the teacher asks of a World
+        def distances_to(self, goal):
+            return bfs_distances(grid, tuple(goal))
+
     return (
         CostToGoTeacher()
         .directions(
+            [Map()],
             grid[None],
             moving_grid[None],
             robot_grid[None],
@@ -102,7 +109,9 @@ def test_the_teacher_never_collides(env_id, overrides):
 @pytest.mark.parametrize(
     ("env_id", "overrides"),
     [
-        ("mrpp/PaperDynamic-v0", {}),  # moving obstacles, relative actions, removal
+        # Moving obstacles, relative actions, removal; episodes short enough that worlds start
+        # new ones on new maps with the same (shared) goal.
+        ("mrpp/PaperDynamic-v0", {"max_steps": 40}),
         ("mrpp/LifelongRandom-32x32-16r-v0", {"max_steps": 40}),  # new goals mid-episode
         ("mrpp/Random-16x16-4r-v0", {"on_goal": "stay", "max_steps": 40}),
     ],

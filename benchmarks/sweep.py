@@ -4,9 +4,11 @@ static protocol extrapolated, and the speed-up with workers (process pool and lo
 1. Per method, one chunk of ``--episodes`` (map, run) episodes played in this process
    (``run_chunk``, what a sweep's worker does) after a warm-up chunk (numba compiled, the
    checkpoint loaded): episodes/s on one core, and for the DQN the arithmetic of its cost:
-   robot-decisions per episode x time per robot-decision (its batched forward passes).
-2. The full static protocol (A* and shared DQN on mrpp/PaperStatic-v0, 5000 maps x 100 runs):
-   500 000 episodes per method at those rates on 2 cores.
+   robot-decisions per episode x time per robot-decision (its batched forward passes). Each
+   DQN twice: through one ``StackedWorlds`` (``stacked``, what sweeps and ``eval`` do) and
+   through each episode's PettingZoo env (``pettingzoo``, ``play_lockstep(stacked=False)``).
+2. The full static protocol (A* and a DQN on mrpp/PaperStatic-v0, 5000 maps x 100 runs):
+   500 000 episodes per method at those rates on 2 cores, for each static checkpoint.
 3. Scaling: the same sweep (``--scaling-episodes`` episodes of A* and of the DQN on
    PaperStatic) with the local backend and 1 worker, 2 workers, and a local Ray runtime of 2
    CPUs: wall time (pool or Ray start-up included) and speed-up against 1 worker.
@@ -18,20 +20,26 @@ Usage:
 from __future__ import annotations
 
 import argparse
+import functools
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from mrpp_bench.experiments import sweep as sweep_module
 from mrpp_bench.experiments.spec import EnvEntry, Experiment, Size
 from mrpp_bench.experiments.sweep import Chunk, run_chunk, sweep
+from mrpp_bench.rollout import play_lockstep
 
+PATHS = ("stacked", "pettingzoo")
 CASES = [
     ("mrpp/PaperStatic-v0", "astar", "astar"),
-    ("mrpp/PaperStatic-v0", "dqn", "dqn:checkpoints/paper_static_shared.pt"),
+    ("mrpp/PaperStatic-v0", "dqn shared", "dqn:checkpoints/paper_static_shared.pt"),
+    ("mrpp/PaperStatic-v0", "dqn demo", "dqn:checkpoints/paper_static_demo.pt"),
     ("mrpp/PaperDynamic-v0", "dstar_lite", "dstar_lite"),
-    ("mrpp/PaperDynamic-v0", "dqn", "dqn:checkpoints/paper_dynamic_shared.pt"),
+    ("mrpp/PaperDynamic-v0", "dqn shared", "dqn:checkpoints/paper_dynamic_shared.pt"),
+    ("mrpp/PaperDynamic-v0", "dqn demo", "dqn:checkpoints/paper_dynamic_demo.pt"),
 ]
 FULL_EPISODES = 5000 * 100
 CORES = 2
@@ -49,30 +57,39 @@ def per_method(episodes: int) -> dict[tuple[str, str], float]:
     print("|---|---|---|---|---|")
     rates = {}
     for env_id, label, spec in CASES:
-        run_chunk(_chunk(env_id, label, spec, 2, 4, 900_000))  # compile, load, warm caches
-        chunk = _chunk(env_id, label, spec, episodes // 10, 10, 0)
-        began = time.perf_counter()
-        table = run_chunk(chunk)
-        wall = time.perf_counter() - began
-        decisions = float(np.sum(table["steps"].to_numpy())) / chunk.episodes
-        rates[(env_id, label)] = chunk.episodes / wall
-        print(
-            f"| {env_id} | {label} | {chunk.episodes / wall:.1f} | {decisions:.1f} | "
-            f"{1e3 * wall / chunk.episodes:.2f} |"
-        )
+        for path in PATHS if spec.startswith("dqn:") else ("",):
+            # The sweep's worker plays a DQN's chunk through play_lockstep: pick its path.
+            sweep_module.play_lockstep = functools.partial(
+                play_lockstep, stacked=path != "pettingzoo"
+            )
+            name = f"{label} ({path})" if path else label
+            run_chunk(_chunk(env_id, label, spec, 2, 4, 900_000))  # compile, load, warm caches
+            chunk = _chunk(env_id, label, spec, episodes // 10, 10, 0)
+            began = time.perf_counter()
+            table = run_chunk(chunk)
+            wall = time.perf_counter() - began
+            decisions = float(np.sum(table["steps"].to_numpy())) / chunk.episodes
+            rates[(env_id, name)] = chunk.episodes / wall
+            print(
+                f"| {env_id} | {name} | {chunk.episodes / wall:.1f} | {decisions:.1f} | "
+                f"{1e3 * wall / chunk.episodes:.2f} |"
+            )
+    sweep_module.play_lockstep = play_lockstep
     return rates
 
 
 def full_protocol(rates: dict[tuple[str, str], float]) -> None:
     astar = rates[("mrpp/PaperStatic-v0", "astar")]
-    dqn = rates[("mrpp/PaperStatic-v0", "dqn")]
-    core_s = FULL_EPISODES / astar + FULL_EPISODES / dqn
-    print(
-        f"\nFull static protocol: {FULL_EPISODES} episodes x (A* at {astar:.1f}/s + DQN at "
-        f"{dqn:.1f}/s per core) = {FULL_EPISODES / astar:.0f} + {FULL_EPISODES / dqn:.0f} "
-        f"core-seconds = {core_s / 3600:.2f} core-hours; on {CORES} cores with perfect "
-        f"scaling {core_s / CORES / 3600:.2f} h"
-    )
+    for (env_id, name), dqn in rates.items():
+        if env_id != "mrpp/PaperStatic-v0" or not name.startswith("dqn"):
+            continue
+        core_s = FULL_EPISODES / astar + FULL_EPISODES / dqn
+        print(
+            f"\nFull static protocol with {name}: {FULL_EPISODES} episodes x (A* at "
+            f"{astar:.1f}/s + DQN at {dqn:.1f}/s per core) = {FULL_EPISODES / astar:.0f} + "
+            f"{FULL_EPISODES / dqn:.0f} core-seconds = {core_s / 3600:.2f} core-hours; on "
+            f"{CORES} cores with perfect scaling {core_s / CORES / 3600:.2f} h"
+        )
 
 
 def _experiment(episodes: int) -> Experiment:

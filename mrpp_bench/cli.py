@@ -166,8 +166,8 @@ def cold_cache(policies: Sequence[Any] = ()) -> bool:
 
     Every module under ``core/`` that uses ``numba.njit`` (the env's kernels) and, for the
     D* Lite policy (an instance, or the method name ``"dstar_lite"``),
-    ``baselines/dstar_lite.py`` (for ``pibt`` and ``lacam``, ``baselines/pibt.py``; for
-    ``cost_to_go``, ``baselines/teacher.py``) need a
+    ``baselines/dstar_lite.py`` (for ``pibt``, ``lacam`` and ``pibt_state``,
+    ``baselines/pibt.py``; for ``cost_to_go`` and ``pibt_state``, ``baselines/teacher.py``) need a
     ``{module}.*.nbi`` index in their cache
     folder (``__pycache__``, or under ``NUMBA_CACHE_DIR``); a module without one compiles on
     its first use. (Kernels compile lazily: a module no method calls is never compiled.)
@@ -179,9 +179,9 @@ def cold_cache(policies: Sequence[Any] = ()) -> bool:
     used = set()
     if names & {"dstar_lite", "DStarLitePolicy"}:
         used.add("dstar_lite")
-    if names & {"pibt", "lacam", "PIBTPolicy", "LaCAMPolicy"}:
+    if names & {"pibt", "lacam", "pibt_state", "PIBTPolicy", "LaCAMPolicy", "PIBTStatePolicy"}:
         used.add("pibt")  # LaCAM's configuration generator is the compiled PIBT step
-    if names & {"cost_to_go", "CostToGoPolicy"}:
+    if names & {"cost_to_go", "pibt_state", "CostToGoPolicy", "PIBTStatePolicy"}:
         used.add("teacher")
     for module in _kernel_modules():
         if module.parent.name == "baselines" and module.stem not in used:

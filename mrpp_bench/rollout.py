@@ -2,7 +2,8 @@
 
 The one loop every part of the suite plays through (``mrpp-bench eval``, sweeps, training's
 evaluations, recordings): ``run_episode`` plays one seeded episode and returns its trace and
-metric rows; ``play_lockstep`` and ``play_seeded`` play many with one batched call a step.
+metric rows; ``play_lockstep`` and ``play_seeded`` play many with one batched call a step (a
+DQN's through one ``StackedWorlds``: one compiled step for all of them).
 It sits below ``agents`` and ``experiments`` (both use it) and above ``envs`` and ``core``.
 """
 
@@ -359,6 +360,12 @@ def run_episode(
 LOCKSTEP_EPISODES = 64
 
 
+def plays_stacked(policy: Any) -> bool:
+    """True for batched policies that also act on stacked arrays (``act_stacked``, as
+    ``DQNPolicy``): ``play_lockstep`` then steps its episodes through one ``StackedWorlds``."""
+    return plays_in_lockstep(policy) and callable(getattr(policy, "act_stacked", None))
+
+
 def plays_in_lockstep(policy: Any) -> bool:
     """True for policies that can play many episodes with one call a step (``fork`` and
     ``act_together``, as ``DQNPolicy``: one forward pass for every live robot of them all)."""
@@ -374,14 +381,22 @@ def play_lockstep(
     env_id: str,
     finish: Callable[[Any, EpisodeResult], Any] | None = None,
     slots: int = LOCKSTEP_EPISODES,
+    stacked: bool | None = None,
 ) -> list[Any]:
     """Play ``episodes`` ``(seed, options, policy_seed)`` ``slots`` at a time with a batched
-    policy (``plays_in_lockstep``): each step, one ``act_together`` call for every episode in
-    play, each episode its own env and its own ``policy.fork()`` (with its own exploration
-    generator, so an episode's actions do not depend on its neighbours). Each episode's rows
-    are those ``run_episode`` gives for it, up to the last float bits of batched forward passes
-    (which could flip an exact tie between two actions); decision time is the call's wall time
-    shared equally among the robots it decided for.
+    policy (``plays_in_lockstep``): each step, one call for every episode in play, each episode
+    its own env and its own ``policy.fork()`` (with its own exploration generator, so an
+    episode's actions do not depend on its neighbours). Each episode's rows are those
+    ``run_episode`` gives for it, up to the last float bits of batched forward passes (which
+    could flip an exact tie between two actions); decision time is the call's wall time shared
+    equally among the robots it decided for.
+
+    With a policy that acts on arrays (``plays_stacked``) and plain envs, the slots' envs are
+    the worlds of one ``BatchedGridEnv``: a step is one ``act_stacked`` call on the stacked
+    observations and one compiled step of every world (``step_arrays``), with the traces
+    written from the worlds' arrays; no PettingZoo ``step`` and no per-robot dicts but the
+    traces' own. Otherwise each slot's env steps through PettingZoo after one
+    ``act_together`` call.
 
     Args:
         make_env: Makes one env (one per slot).
@@ -391,10 +406,18 @@ def play_lockstep(
         finish: ``finish(env, result)`` is stored for an episode instead of its result, called
             as it ends (before its env starts another episode).
         slots: Episodes in play at once.
+        stacked: Force the stacked path (True) or the PettingZoo one (False); default: the
+            stacked one where it applies.
 
     Returns:
         One entry per episode, in the order of ``episodes``.
     """
+    if stacked is None:
+        stacked = plays_stacked(policy)
+    if stacked:
+        envs, episodes = _stackable_envs(make_env, episodes, slots)
+        if envs is not None:
+            return _play_stacked(envs, policy, episodes, env_id, finish)
     pending = iter(enumerate(episodes))
     results: dict[int, Any] = {}
     name = _policy_name(policy)
@@ -432,6 +455,109 @@ def play_lockstep(
                 still.append(slot)
         in_play = still
     return [results[k] for k in range(len(results))]
+
+
+def _stackable_envs(
+    make_env: Callable[[], Any],
+    episodes: Iterable[tuple[int, Mapping[str, Any] | None, int]],
+    slots: int,
+) -> tuple[list[Any] | None, list[tuple[int, Mapping[str, Any] | None, int]]]:
+    """The slots' envs if they can be one ``BatchedGridEnv``'s worlds (plain
+    ``MultiRobotGridEnv`` s with ``float32`` observations), else None; and the episodes."""
+    from mrpp_bench.envs.mrpp_env import MultiRobotGridEnv
+
+    episodes = list(episodes)
+    envs = [make_env() for _ in range(max(1, min(slots, len(episodes))))]
+    plain = all(
+        type(env) is MultiRobotGridEnv and env.config.observation_dtype == "float32" for env in envs
+    )
+    return (envs if plain and episodes else None), episodes
+
+
+def _play_stacked(
+    envs: list[Any],
+    policy: Any,
+    episodes: list[tuple[int, Mapping[str, Any] | None, int]],
+    env_id: str,
+    finish: Callable[[Any, EpisodeResult], Any] | None,
+) -> list[Any]:
+    """``play_lockstep``'s stacked path (see there)."""
+    from mrpp_bench.envs.torchrl_env import BatchedGridEnv
+
+    batched = BatchedGridEnv(env_id, envs=envs, seed=None)
+    name = _policy_name(policy)
+    act_stacked = type(policy).act_stacked
+    twins = [policy.fork() for _ in envs]
+    plays: list[_StackedPlay | None] = [None] * len(envs)
+    index = [-1] * len(envs)
+    results: dict[int, Any] = {}
+    pending = iter(enumerate(episodes))
+
+    def begin(i: int) -> None:
+        entry = next(pending, None)
+        if entry is None:
+            plays[i] = None
+            return
+        index[i], (seed, options, reset_seed) = entry
+        observations, infos = batched.reset_world(i, seed, dict(options) if options else None)
+        plays[i] = _StackedPlay(envs[i], env_id, seed, options, infos)
+        twins[i].reset(envs[i], observations, infos, reset_seed)
+
+    for i in range(len(envs)):
+        begin(i)
+    while any(play is not None for play in plays):
+        live = batched.live
+        acting = live.copy()
+        began = time.perf_counter()
+        actions = act_stacked(twins, batched.observations, acting)
+        elapsed = time.perf_counter() - began
+        share = elapsed / max(1, int(acting.sum()))
+        rewards = batched.step_arrays(actions)
+        collisions = batched.stack.collision
+        for i, play in enumerate(plays):
+            if play is None:
+                continue
+            play.record(np.flatnonzero(acting[i]), collisions[i], rewards[i], share)
+            if envs[i].agents:
+                continue
+            result = play.result(name, twins[i])
+            results[index[i]] = result if finish is None else finish(envs[i], result)
+            begin(i)
+    return [results[k] for k in range(len(results))]
+
+
+class _StackedPlay(EpisodePlay):
+    """An ``EpisodePlay`` whose env steps inside a ``BatchedGridEnv`` (``_play_stacked``): the
+    reset is done, and each step is recorded from the world's arrays (the infos the env's own
+    ``step`` would return, built by its ``_infos``)."""
+
+    def __init__(
+        self,
+        env: Any,
+        env_id: str,
+        seed: int,
+        options: Mapping[str, Any] | None,
+        infos: dict[str, dict],
+    ) -> None:
+        self.env, self.env_id, self.seed = env, env_id, seed
+        self.map_seed = None if not options else options.get("map_seed")
+        self.keep_world = False
+        self.config_hash = env.config.config_hash()
+        self.reset_infos = infos
+        self.trace = EpisodeTrace(infos)
+        self.infos = dict(infos)
+        self._names = list(env.possible_agents)
+
+    def record(
+        self, acted: np.ndarray, collision: np.ndarray, rewards: np.ndarray, share: float
+    ) -> None:
+        """Record one step of the robots ``acted`` (indices), each decision ``share`` s."""
+        names = self._names
+        agents = [names[k] for k in acted.tolist()]
+        self.trace.record_decision(None, dict.fromkeys(agents, share))
+        infos = self.env._infos(acted, collision)
+        self.infos.update(infos)
+        self.trace.record(infos, dict(zip(agents, rewards[acted].tolist(), strict=True)))
 
 
 def play_seeded(

@@ -69,3 +69,59 @@ def test_lockstep_shares_each_call_among_the_robots_it_decided_for(monkeypatch):
         for robot, n in zip(result.robots, per, strict=True):
             want = sum(1000.0 / live_at[t] for t in range(n))
             assert robot.decision_ms == pytest.approx(want), robot.agent
+
+
+class _Stacked(_Batched):
+    """``_Batched`` that also acts on stacked arrays, drawing as ``act`` does."""
+
+    def fork(self):
+        return _Stacked()
+
+    @staticmethod
+    def act_stacked(policies, observations, live):
+        import numpy as np
+
+        actions = np.zeros(live.shape, dtype=np.int64)
+        for k, policy in enumerate(policies):
+            for robot in np.flatnonzero(live[k]):
+                actions[k, robot] = int(policy.rng.integers(5))
+        return actions
+
+
+@pytest.mark.parametrize(
+    ("env_id", "overrides"),
+    [
+        ("mrpp/PaperDynamic-v0", {"max_steps": 40}),  # relative actions, moving obstacles
+        ("mrpp/Moving-16x16-4r-v0", {"collision": "terminate", "guidance": "cost_to_go"}),
+        ("mrpp/LifelongRandom-32x32-16r-v0", {"max_steps": 30}),  # new goals on arrival
+        ("mrpp/Random-16x16-4r-v0", {"on_goal": "stay", "density": 0.0, "max_steps": 40}),
+    ],
+)
+def test_the_stacked_path_gives_the_rows_of_one_episode_at_a_time(env_id, overrides):
+    """``play_lockstep`` through one ``BatchedGridEnv`` (a policy with ``act_stacked``) writes
+    every row ``run_episode`` writes through PettingZoo, timing aside; with more episodes than
+    slots, so worlds start new episodes (with map seeds) while others play."""
+    import mrpp_bench
+    from mrpp_bench import rollout
+
+    make_env = lambda: mrpp_bench.make(env_id, **overrides)  # noqa: E731
+    episodes = [(seed, {"map_seed": 90 + seed // 2}, 1000 + seed) for seed in range(7)]
+    assert rollout.plays_stacked(_Stacked()) and not rollout.plays_stacked(_Batched())
+    stacked = rollout.play_lockstep(make_env, _Stacked(), episodes, env_id, slots=3)
+    env = make_env()
+    timing = {"decision_ms", "episode_decision_ms"}
+    paths = set()
+    for (seed, options, policy_seed), got in zip(episodes, stacked, strict=True):
+        want = rollout.run_episode(
+            env, _Batched(), seed, env_id=env_id, options=options, policy_seed=policy_seed
+        )
+        for a, b in zip(got.rows(), want.rows(), strict=True):
+            assert _same_with_nan(a, b, timing), (seed, a, b)
+        paths.add(tuple(row["cells_visited"] for row in got.rows()))
+    assert len(paths) > 1  # the episodes differ
+
+
+def _same_with_nan(a, b, skip):
+    return all(a[k] == b[k] or (a[k] != a[k] and b[k] != b[k]) for k in b if k not in skip) and set(
+        a
+    ) == set(b)

@@ -58,19 +58,22 @@ class EnvSignature:
             f"{self.num_robots} robots)"
         )
 
-    def mismatch(self, other: EnvSignature) -> list[str]:
+    def mismatch(self, other: EnvSignature, any_robot_count: bool = False) -> list[str]:
         """The fields (the id aside) in which ``other`` differs: a network for one cannot act
-        in the other."""
-        return [
-            name
-            for name in ("observation_shape", "action_set", "num_actions", "num_robots")
-            if getattr(self, name) != getattr(other, name)
-        ]
+        in the other. ``any_robot_count``: the robot count does not matter (one network shared
+        by the robots acts for any number of them)."""
+        fields = ("observation_shape", "action_set", "num_actions")
+        if not any_robot_count:
+            fields += ("num_robots",)
+        return [name for name in fields if getattr(self, name) != getattr(other, name)]
 
-    def check_matches(self, other: EnvSignature, path: str | Path, fix: str = "") -> None:
+    def check_matches(
+        self, other: EnvSignature, path: str | Path, fix: str = "", any_robot_count: bool = False
+    ) -> None:
         """Raise ``CheckpointError`` naming both if the network cannot act in ``other``
-        (``fix``: the flags that would make the env the checkpoint's, added to the message)."""
-        mismatch = self.mismatch(other)
+        (``fix``: the flags that would make the env the checkpoint's, added to the message;
+        ``any_robot_count`` as in ``mismatch``)."""
+        mismatch = self.mismatch(other, any_robot_count)
         if mismatch:
             how = (
                 f"play it on its own env with {fix} (or leave out --env: a dqn: checkpoint "

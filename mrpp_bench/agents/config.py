@@ -32,11 +32,14 @@ class NetworkConfig:
         share_params: One network for every robot (the study's shared Q) or one per robot.
         channels: Output channels of the 3x3 convolution blocks (each followed by 2x2 pooling).
         hidden: Widths of the fully connected layers before the Q head.
+        pool: The 2x2 pooling after each block; false: none (for small local views, where
+            pooling blurs which neighbour of the robot holds what; several times the cost).
     """
 
     share_params: bool = True
     channels: tuple[int, ...] = (8, 16, 32)
     hidden: tuple[int, ...] = (128,)
+    pool: bool = True
 
 
 @dataclass(frozen=True)
@@ -110,8 +113,8 @@ class TrainSettings:
             exponent ``priority_beta``.
         priority_alpha: How strongly priorities skew sampling (0: uniform).
         priority_beta: Importance-weight exponent (1: full correction).
-        expert: ``""`` (none) or ``"cost_to_go"``: the teacher whose action labels the frames
-            (``mrpp_bench.baselines.teacher``; batched backend only).
+        expert: ``""`` (none), ``"cost_to_go"`` or ``"pibt_state"``: the teacher whose action
+            labels the frames (``mrpp_bench.baselines.teacher``; batched backend only).
         demo_frames: Frames of teacher-driven episodes collected before learning starts (on
             their own seeds), kept for the whole run in a replay buffer of their own (DQfD's
             demonstrations). Counted apart from ``total_frames``; their time counts in the
@@ -207,7 +210,7 @@ _CHOICES = {
     "backend": ("batched", "pettingzoo"),
     "optimizer": ("rmsprop", "adam"),
     "loss": ("l2", "smooth_l1"),
-    "expert": ("", "cost_to_go"),
+    "expert": ("", "cost_to_go", "pibt_state"),
 }
 
 
@@ -430,7 +433,7 @@ def _validate(train: TrainSettings, where: str) -> None:
     if needs_expert and not train.expert:
         raise TrainConfigError(
             f'{where}: {", ".join(needs_expert)} need(s) a teacher: set expert = "cost_to_go" '
-            '(or recipe = "demo")'
+            'or "pibt_state" (or recipe = "demo")'
         )
     if train.expert and train.backend != "batched":
         raise TrainConfigError(

@@ -31,6 +31,7 @@ def build_qnet(checkpoint_or_config: Any, signature: EnvSignature) -> MultiRobot
         num_actions=signature.num_actions,
         channels=network.channels,
         hidden=network.hidden,
+        pool=network.pool,
     )
 
 
@@ -105,13 +106,20 @@ class DQNPolicy(Policy):
     ) -> None:
         super().reset(env, observations, infos, seed)
         here = EnvSignature.of(env)
-        if self.signature.mismatch(here):  # the fixing flags only when there is something to fix
+        shared = self.any_robot_count
+        if self.signature.mismatch(here, shared):  # the fixing flags only when there is a fix
             fix = fix_flags(self.signature.env_id, self.env_overrides, env)
-            self.signature.check_matches(here, self.source, fix)
+            self.signature.check_matches(here, self.source, fix, shared)
         self._agents = list(env.unwrapped.possible_agents)
         self._index = {agent: k for k, agent in enumerate(self._agents)}
         self._rng = np.random.default_rng(seed)
         self.q_values = {}
+
+    @property
+    def any_robot_count(self) -> bool:
+        """True for a network shared by the robots: it acts for any number of them (trained
+        with 16, played with 4 or 64: the generalisation tables of learned MAPF papers)."""
+        return bool(self.qnet.share_params)
 
     def fork(self) -> DQNPolicy:
         """A policy that shares this one's network (and settings) with its own episode state;
@@ -142,6 +150,11 @@ class DQNPolicy(Policy):
     @torch.no_grad()
     def q_of(self, observations: dict[str, Any]) -> dict[str, np.ndarray]:
         """Q values of the robots in ``observations`` (one forward pass)."""
+        if self.any_robot_count:  # one robot a row: any robot count goes
+            agents = list(observations)
+            rows = np.stack([as_unit_float(observations[agent]) for agent in agents])
+            q = self.qnet(torch.from_numpy(rows)[:, None])[:, 0]
+            return {agent: q[k].numpy() for k, agent in enumerate(agents)}
         q = self.qnet(torch.from_numpy(self._rows(observations, list(observations))[None]))
         return {agent: q[0, self._index[agent]].numpy() for agent in observations}
 
@@ -195,6 +208,46 @@ class DQNPolicy(Policy):
             for (k, robot), value in zip(group, values, strict=True):
                 q[k, robot] = value
         return [p._choose(q[k], live[k]) for k, p in enumerate(policies)]
+
+    @staticmethod
+    @torch.inference_mode()
+    def act_stacked(
+        policies: Sequence[DQNPolicy], observations: np.ndarray, live: np.ndarray
+    ) -> np.ndarray:
+        """``act_together`` on stacked arrays (``BatchedGridEnv``'s, as
+        ``mrpp_bench.rollout.play_lockstep`` plays evaluations): ``int64 [W, n]`` actions (0
+        for robots not live) from ``uint8 [W, n, C, H, W]`` 0/1 observations and the ``bool
+        [W, n]`` live mask, ``policies[k]`` world ``k``'s (``fork``), reset on its env. The
+        same choices as ``act_together``: greedy over the same network copies, then each
+        world's exploration drawn from its own generator for its live robots in index order.
+        """
+        qnet = policies[0].qnet
+        if any(p.qnet is not qnet for p in policies):
+            raise ValueError("act_stacked needs policies that share one network (use fork())")
+        worlds, n = live.shape
+        num_actions = policies[0].signature.num_actions
+        nets = policies[0]._frozen_nets
+        if nets is None:  # a network being trained: the whole stack through it
+            q = qnet(torch.from_numpy(observations)).numpy()
+        else:
+            q = np.zeros((worlds, n, num_actions), np.float32)
+            # The networks cast the 0/1 bytes to float themselves.
+            if len(nets) == 1:
+                if live.any():
+                    q[live] = nets[0](torch.from_numpy(observations[live])).numpy()
+            else:
+                for robot, net in enumerate(nets):
+                    rows = live[:, robot]
+                    if rows.any():
+                        q[rows, robot] = net(torch.from_numpy(observations[rows, robot])).numpy()
+        actions = q.argmax(axis=-1)
+        for k, policy in enumerate(policies):
+            if policy.epsilon > 0.0 and live[k].any():
+                robots = np.flatnonzero(live[k])
+                explore = policy._rng.random(len(robots)) < policy.epsilon
+                draws = policy._rng.integers(0, num_actions, len(robots))
+                actions[k, robots[explore]] = draws[explore]
+        return np.where(live, actions, 0).astype(np.int64)
 
 
 def parse_dqn_method(spec: str) -> DQNPolicy:

@@ -26,6 +26,8 @@ class GridQNet(nn.Module):
         num_actions: Q values per observation.
         channels: Output channels of each convolution block.
         hidden: Widths of the fully connected layers before the head.
+        pool: Pool after each block (False: none, so the cells next to the robot keep their
+            places in a small local view, at several times the cost).
     """
 
     def __init__(
@@ -35,6 +37,7 @@ class GridQNet(nn.Module):
         channels: Sequence[int] = (8, 16, 32),
         hidden: Sequence[int] = (128,),
         device: torch.device | str | None = None,
+        pool: bool = True,
     ) -> None:
         super().__init__()
         c, h, w = (int(v) for v in in_shape)
@@ -44,7 +47,7 @@ class GridQNet(nn.Module):
         layers: list[nn.Module] = []
         for out in channels:
             layers.append(nn.Conv2d(c, out, 3, padding=1, device=device))
-            if min(h, w) >= 2:
+            if pool and min(h, w) >= 2:
                 # Pool before ReLU: the same values as ReLU then pool (ReLU is monotone), with
                 # ReLU on a quarter of the cells (1.5x faster inference here).
                 layers.append(nn.MaxPool2d(2))
@@ -84,6 +87,7 @@ class MultiRobotQNet(MultiAgentNetBase):
         num_actions: Actions per robot.
         channels: Convolution block widths.
         hidden: Fully connected widths.
+        pool: Pool after each block (``GridQNet``).
     """
 
     def __init__(
@@ -95,7 +99,9 @@ class MultiRobotQNet(MultiAgentNetBase):
         channels: Sequence[int] = (8, 16, 32),
         hidden: Sequence[int] = (128,),
         device: torch.device | str | None = None,
+        pool: bool = True,
     ) -> None:
+        self.pool = bool(pool)
         self.in_shape = tuple(int(v) for v in in_shape)
         self.num_actions = int(num_actions)
         self.channels = tuple(int(v) for v in channels)
@@ -133,14 +139,18 @@ class MultiRobotQNet(MultiAgentNetBase):
         count = 1 if self.share_params else self.n_agents
         for k in range(count):
             params = self.params if self.share_params else self.params[k]
-            net = GridQNet(self.in_shape, self.num_actions, self.channels, self.hidden)
+            net = GridQNet(
+                self.in_shape, self.num_actions, self.channels, self.hidden, pool=self.pool
+            )
             state = {key: value.detach().clone() for key, value in params.flatten_keys(".").items()}
             net.load_state_dict(state)
             nets.append(net.eval().to(memory_format=torch.channels_last))
         return nets
 
     def _build_single_net(self, *, device: torch.device | str | None, **kwargs) -> nn.Module:
-        return GridQNet(self.in_shape, self.num_actions, self.channels, self.hidden, device)
+        return GridQNet(
+            self.in_shape, self.num_actions, self.channels, self.hidden, device, self.pool
+        )
 
     def _pre_forward_check(self, inputs: torch.Tensor) -> torch.Tensor:
         if inputs.ndim < 4 or tuple(inputs.shape[-3:]) != self.in_shape:

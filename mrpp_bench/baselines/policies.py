@@ -21,7 +21,7 @@ from mrpp_bench.baselines.dstar_lite import DStarLite
 from mrpp_bench.baselines.mapf import MAPF_POLICIES
 from mrpp_bench.baselines.prioritized import Reservations, prioritized_plan, space_time_astar
 from mrpp_bench.baselines.search import astar
-from mrpp_bench.baselines.teacher import CostToGoPolicy
+from mrpp_bench.baselines.teacher import CostToGoPolicy, PIBTStatePolicy
 from mrpp_bench.core.search import bfs_distances
 
 _EMPTY = NO_CELLS
@@ -710,15 +710,16 @@ POLICIES: dict[str, type] = {
     "windowed": WindowedPolicy,
     "random": RandomPolicy,
     "cost_to_go": CostToGoPolicy,
+    "pibt_state": PIBTStatePolicy,
     **MAPF_POLICIES,
 }
 
 
 def make_policy(name: str, **kwargs: Any) -> Policy:
     """A planner or solver policy by name: ``astar``, ``dstar_lite``, ``prioritized``,
-    ``windowed``, ``random``, ``cost_to_go`` (the DQN's teacher), or a MAPF solver of
-    ``mrpp_bench.baselines.mapf`` (``lacam``, ``pibt``, ``cbs``, ``lns``, ``pymapf_lacam``,
-    ``pymapf_pibt``)."""
+    ``windowed``, ``random``, ``cost_to_go`` and ``pibt_state`` (the DQN's teachers), or a
+    MAPF solver of ``mrpp_bench.baselines.mapf`` (``lacam``, ``pibt``, ``cbs``, ``lns``,
+    ``pymapf_lacam``, ``pymapf_pibt``)."""
     if name not in POLICIES:
         raise ValueError(f"unknown method {name!r}; choose one of {sorted(POLICIES)}")
     return POLICIES[name](**kwargs)

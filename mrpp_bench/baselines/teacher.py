@@ -1,4 +1,8 @@
-"""``cost_to_go``: a memoryless expert, the teacher of the DQN's ``demo`` recipe.
+"""Memoryless experts, the teachers of the DQN's ``demo`` recipes: ``cost_to_go`` and
+``pibt_state`` (``PIBTStateTeacher``: PIBT with priorities from the robots' cells, for maps
+where robots meet head-on).
+
+``cost_to_go``:
 
 Each live robot, in index order, steps to the first neighbour (up, down, left, right) one step
 closer to its goal on the static map (breadth-first cost-to-go) that is safe to enter, and waits
@@ -28,6 +32,7 @@ import numba
 import numpy as np
 
 from mrpp_bench.baselines.base import Policy
+from mrpp_bench.baselines.pibt import neighbour_table, pibt_step
 from mrpp_bench.core.world import STAY, direction_to_relative
 
 _UNDECIDED = -2
@@ -153,10 +158,138 @@ def directions_to_actions(
     return direction_to_relative(directions.reshape(-1), headings.reshape(-1)).reshape(shape)
 
 
-class CostToGoPolicy(Policy):
-    """The ``cost_to_go`` teacher as a method (see the module docstring)."""
+class PIBTStateTeacher:
+    """``pibt_state``: one PIBT step (``mrpp_bench.baselines.pibt``) from the current state,
+    with priorities from the robots' cells and fixed tie keys, and no following.
 
-    name = "cost_to_go"
+    PIBT's own priorities grow with the time a robot has spent away from its goal, so its
+    action depends on the episode's history. Here the robots decide in row-major order of
+    their cells (the robot higher up first, then the one further left), so the action depends
+    on the state alone, as an expert asked about a learner's states must, and of two robots
+    that meet, each can see in its local view which one goes first. It resolves what
+    ``cost_to_go`` cannot: head-on meetings (the later robot is pushed aside, by priority
+    inheritance). Unlike PIBT, a robot never enters a cell a robot holds at the start of the
+    step (it waits a step, and a train of robots moves from its head): a local view shows
+    robots but not whether they leave, and a learner taught to follow bumps into robots that
+    stay. Cells a moving obstacle holds or may enter next, and the cells of finished robots
+    left on the grid (``on_goal="stay"``), are blocked; a robot may always wait, so the
+    teacher never collides.
+
+    Measured (``mrpp-bench eval --method pibt_state --episodes 100 --seed 2000000``): 96.6%
+    of robots home on Random-32x32-16r, 96.3% on Moving-32x32-16r. Priorities by robot index
+    instead bring 100% and 99.6% (fixed for an episode, as PIBT's are under
+    ``on_goal="remove"``), but a local-view learner cannot see another robot's index: it
+    imitated that teacher to 75% (probes, 60k frames), this one to 90%.
+    """
+
+    def __init__(self) -> None:
+        self._dist: list[np.ndarray] = []  # per slot: int64 [n, H*W], unreachable H*W + 1
+        self._nbr: list[np.ndarray] = []
+        self._goal_of: np.ndarray | None = None
+        self._worlds: list[Any] = []
+        self._tie: np.ndarray | None = None
+
+    def _refresh(
+        self, slots: Sequence[Any], obstacles: np.ndarray, goals: np.ndarray, live: np.ndarray
+    ) -> None:
+        worlds, n = live.shape
+        if self._goal_of is None or self._goal_of.shape != goals.shape:
+            self._goal_of = np.full(goals.shape, -1, dtype=np.int64)
+            self._worlds = [None] * worlds
+            self._dist = [np.empty(0)] * worlds
+            self._nbr = [np.empty(0)] * worlds
+        for w, world in enumerate(slots):
+            if self._worlds[w] is not world:
+                self._worlds[w] = world
+                self._goal_of[w] = -1
+                cells = obstacles[w].size
+                self._dist[w] = np.full((n, cells), cells + 1, dtype=np.int64)
+                self._nbr[w] = neighbour_table(obstacles[w])
+        stale = live & (self._goal_of != goals).any(axis=-1)
+        for w, k in np.argwhere(stale).tolist():
+            row = slots[w].distances_to(goals[w, k]).ravel()
+            table = self._dist[w]
+            table[k] = np.where(row < 0, table.shape[1] + 1, row)
+            self._goal_of[w, k] = goals[w, k]
+
+    def directions(
+        self,
+        worlds: Sequence[Any],
+        obstacles: np.ndarray,
+        moving: np.ndarray,
+        robot_grid: np.ndarray,
+        positions: np.ndarray,
+        goals: np.ndarray,
+        live: np.ndarray,
+    ) -> np.ndarray:
+        """As ``CostToGoTeacher.directions``."""
+        self._refresh(worlds, obstacles, goals, live)
+        count, n = live.shape
+        height, width = obstacles.shape[1:]
+        if self._tie is None or self._tie.size != height * width:
+            # Fixed keys (the same in every episode), so equal-distance cells are ordered
+            # without a pattern the map's layout repeats, and the action stays a function of
+            # the state.
+            self._tie = np.random.default_rng(0).random(height * width)
+        threatened = moving.copy()
+        threatened[:, 1:] |= moving[:, :-1]
+        threatened[:, :-1] |= moving[:, 1:]
+        threatened[:, :, 1:] |= moving[:, :, :-1]
+        threatened[:, :, :-1] |= moving[:, :, 1:]
+        held = robot_grid >= 0
+        parked = np.zeros_like(held)  # finished robots still on the grid (on_goal="stay")
+        owner = np.where(held, robot_grid, 0)
+        parked[held] = ~np.take_along_axis(live, owner.reshape(count, -1), axis=1).reshape(
+            owner.shape
+        )[held]
+        blocked = (obstacles | threatened | parked).reshape(count, -1)
+        out = np.full((count, n), STAY, dtype=np.int64)
+        scratch_now = np.full(height * width, -1, dtype=np.int64)
+        scratch_next = np.full(height * width, -1, dtype=np.int64)
+        none = np.zeros(0, dtype=np.int64)
+        for w in range(count):
+            rows = np.flatnonzero(live[w]).astype(np.int64)
+            if not len(rows):
+                continue
+            now = positions[w, rows, 0] * width + positions[w, rows, 1]
+            # Priorities by cell, row-major (the robot higher up, then further left, first):
+            # of two robots that meet, either can see which one goes first.
+            order = np.argsort(now, kind="stable").astype(np.int64)
+            nxt = pibt_step(
+                now,
+                order,
+                rows,
+                self._dist[w],
+                self._nbr[w],
+                blocked[w],
+                self._tie,
+                none,
+                none,
+                scratch_now,
+                scratch_next,
+            )
+            if not len(nxt):  # PIBT found no valid joint step (not expected): all wait
+                continue
+            # No following: a robot whose cell is held at the start of the step waits instead
+            # (that robot may be leaving, but a local view cannot tell; a learner imitating
+            # the teacher then never bumps into a robot that stays).
+            holder = robot_grid[w].reshape(-1)[nxt]
+            nxt = np.where((holder >= 0) & (nxt != now), now, nxt)
+            step = nxt - now
+            out[w, rows] = np.select(
+                [step == -width, step == width, step == -1, step == 1], [0, 1, 2, 3], STAY
+            )
+        return out
+
+
+#: The teachers by name (``BatchedGridEnv(expert=...)``, ``TrainSettings.expert``).
+TEACHERS: dict[str, type] = {"cost_to_go": CostToGoTeacher, "pibt_state": PIBTStateTeacher}
+
+
+class _TeacherPolicy(Policy):
+    """A teacher played as a method, through PettingZoo, one world at a time."""
+
+    teacher_class: type = CostToGoTeacher
 
     def reset(
         self,
@@ -166,7 +299,7 @@ class CostToGoPolicy(Policy):
         seed: int | None = None,
     ) -> None:
         super().reset(env, observations, infos, seed)
-        self._teacher = CostToGoTeacher()
+        self._teacher = self.teacher_class()
         self._index = {name: k for k, name in enumerate(env.unwrapped.possible_agents)}
 
     def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
@@ -187,3 +320,17 @@ class CostToGoPolicy(Policy):
             directions[0], world.headings, self.env.unwrapped.config.action_set
         )
         return {agent: int(actions[index[agent]]) for agent in self.env.agents}
+
+
+class CostToGoPolicy(_TeacherPolicy):
+    """The ``cost_to_go`` teacher as a method (see the module docstring)."""
+
+    name = "cost_to_go"
+    teacher_class = CostToGoTeacher
+
+
+class PIBTStatePolicy(_TeacherPolicy):
+    """The ``pibt_state`` teacher as a method (see ``PIBTStateTeacher``)."""
+
+    name = "pibt_state"
+    teacher_class = PIBTStateTeacher

@@ -9,6 +9,7 @@ for training; the wrapper is the interoperable one.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -17,7 +18,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from mrpp_bench.baselines.teacher import CostToGoTeacher, directions_to_actions
+from mrpp_bench.baselines.teacher import TEACHERS, directions_to_actions
 from mrpp_bench.core.observation import ObservationBuilder
 from mrpp_bench.core.rewards import compute_rewards
 from mrpp_bench.core.world import (
@@ -36,7 +37,7 @@ GROUP = "robot"
 __all__ = ["EXPERTS", "GROUP", "BatchedGridEnv"]
 
 #: The experts ``BatchedGridEnv(expert=...)`` can label states with (None: no label).
-EXPERTS = (None, "cost_to_go")
+EXPERTS = (None, *TEACHERS)
 
 
 class BatchedGridEnv(EnvBase):
@@ -99,11 +100,15 @@ class BatchedGridEnv(EnvBase):
             potential-based shaping (Ng et al. 1999), which sums to ``k * (d_start - d_end)``
             over a robot's episode, so loops earn nothing (lifelong: per goal, from its issue
             to its arrival). Default 0: the id's reward, equal to the wrapper's.
-        expert: ``"cost_to_go"`` adds ``("robot", "expert_action")``, ``int64 [W, n]``, to every
-            state returned: the action ``mrpp_bench.baselines.teacher``'s memoryless expert
-            takes from exactly that state (the labels of the DQN's ``demo`` recipe; the
-            ``cost_to_go`` method acts the same through PettingZoo). Meaningful where the mask
-            is True. Default ``None``: no label.
+        expert: ``"cost_to_go"`` or ``"pibt_state"`` adds ``("robot", "expert_action")``,
+            ``int64 [W, n]``, to every state returned: the action that memoryless expert of
+            ``mrpp_bench.baselines.teacher`` takes from exactly that state (the labels of the
+            DQN's ``demo`` recipe; the method of the same name acts the same through
+            PettingZoo). Meaningful where the mask is True. Default ``None``: no label.
+        envs: The worlds' envs, made by the caller (``MultiRobotGridEnv`` s of ``env_id``, no
+            wrappers, ``float32`` observations): ``num_worlds`` and ``overrides`` are then
+            taken from them. Evaluation plays its episodes this way (``reset_world`` with each
+            episode's seed and options, ``step_arrays``; ``mrpp_bench.rollout``).
         **overrides: Config fields passed to ``mrpp_bench.make``, e.g. ``max_steps=64``.
 
     Example::
@@ -123,11 +128,21 @@ class BatchedGridEnv(EnvBase):
         device: torch.device | str = "cpu",
         shaping: float = 0.0,
         expert: str | None = None,
+        envs: Sequence[MultiRobotGridEnv] | None = None,
         **overrides: Any,
     ) -> None:
+        if envs is not None:
+            envs = list(envs)
+            for env in envs:
+                if not isinstance(env, MultiRobotGridEnv) or env.config != envs[0].config:
+                    raise ValueError(
+                        "envs must be MultiRobotGridEnvs of one config, without wrappers"
+                    )
+            num_worlds = len(envs)
+            overrides = {"observation_dtype": envs[0].config.observation_dtype}
         if expert not in EXPERTS:
             raise ValueError(f"expert={expert!r}: choose one of {sorted(map(str, EXPERTS))}")
-        self._teacher = None if expert is None else CostToGoTeacher()
+        self._teacher = None if expert is None else TEACHERS[expert]()
         if int(num_worlds) < 1:
             raise ValueError(f"num_worlds must be at least 1, got {num_worlds!r}")
         if shaping < 0:
@@ -144,7 +159,9 @@ class BatchedGridEnv(EnvBase):
         self.num_worlds = num_worlds
         self.overrides = dict(overrides)
         #: The worlds' PettingZoo envs (read ``envs[i].world`` for metrics or rendering).
-        self.envs: list[MultiRobotGridEnv] = [make(env_id, **overrides) for _ in range(num_worlds)]
+        self.envs: list[MultiRobotGridEnv] = (
+            envs if envs is not None else [make(env_id, **overrides) for _ in range(num_worlds)]
+        )
         first = self.envs[0]
         self.num_robots = n = len(first.possible_agents)
         self.obs_shape = tuple(first.observation_space(first.possible_agents[0]).shape)
@@ -273,10 +290,20 @@ class BatchedGridEnv(EnvBase):
             self._reset_world(i, None)
         return self._output(reward=None)
 
-    def _reset_world(self, i: int, seed: int | None) -> None:
+    def reset_world(
+        self, i: int, seed: int | None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
+        """Start a new episode in world ``i`` now, as ``envs[i].reset(seed=seed,
+        options=options)`` does (its return value); the state is then in the arrays the next
+        ``step_arrays`` reads (for players that manage episodes themselves, not collectors)."""
+        return self._reset_world(i, seed, options)
+
+    def _reset_world(
+        self, i: int, seed: int | None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
         """Start a new episode in world ``i`` (``seed`` None continues its sequence)."""
         env = self.envs[i]
-        observations, _ = env.reset(seed=seed)
+        observations, infos = env.reset(seed=seed, options=options)
         obs = self._obs[i]
         for k, name in enumerate(self._names):
             obs[k] = observations[name]
@@ -295,6 +322,7 @@ class BatchedGridEnv(EnvBase):
         if self._optimal is None:
             self._optimal = np.zeros((self.num_worlds, self.num_robots), dtype=optimal.dtype)
         self._optimal[i] = optimal
+        return observations, infos
 
     # -- step ---------------------------------------------------------------------------------
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -302,7 +330,31 @@ class BatchedGridEnv(EnvBase):
         if actions.device.type != "cpu":
             actions = actions.cpu()
         actions = actions.numpy().astype(np.int64, copy=False)
-        actions = actions.reshape(self.num_worlds, self.num_robots)
+        return self._output(reward=self.step_arrays(actions).astype(np.float32))
+
+    @property
+    def observations(self) -> np.ndarray:
+        """``uint8 [W, n, C, H, W]``: the current 0/1 observations (zero for robots done), the
+        array itself (read it before the next step)."""
+        return self._obs
+
+    @property
+    def live(self) -> np.ndarray:
+        """``bool [W, n]``: the robots that act from the current state (the array itself)."""
+        return self._mask
+
+    @property
+    def stack(self) -> StackedWorlds:
+        """The worlds' state after the last step (``collision``: each robot's code)."""
+        return self._stack
+
+    def step_arrays(self, actions: np.ndarray) -> np.ndarray:
+        """One step of every world from ``int64 [W, n]`` actions, without TensorDicts: the
+        rewards, ``float64 [W, n]`` (0 for robots not live; ``step`` gives them as float32).
+        ``observations``, ``live`` and the worlds' envs (``agents``) and arrays then hold the
+        new state, as ``step`` leaves them.
+        """
+        actions = np.asarray(actions).reshape(self.num_worlds, self.num_robots)
         acting = self._mask  # live at the start of the step (== every world's world.live)
         bad = acting & ((actions < 0) | (actions >= NUM_ACTIONS))
         if bad.any():
@@ -392,7 +444,7 @@ class BatchedGridEnv(EnvBase):
             before = np.abs(prev_positions - goals).sum(axis=-1)
             after = np.abs(positions - goals).sum(axis=-1)
             reward = reward + self.shaping * (before - after)
-        reward = np.where(active, reward, 0.0).astype(np.float32)
+        reward = np.where(active, reward, 0.0)  # float64, as the env's own step gives them
 
         # In place: assigning attributes of an EnvBase goes through its slow __setattr__.
         padded = ~active
@@ -400,7 +452,7 @@ class BatchedGridEnv(EnvBase):
         np.bitwise_or(truncated, padded, out=self._truncated)
         np.bitwise_or(self._terminated, self._truncated, out=self._done)
         self._mask[:] = live
-        return self._output(reward=reward)
+        return reward
 
     def _step_proc_data(self, next_tensordict_out: TensorDictBase) -> TensorDictBase:
         # EnvBase.step reshapes rewards and fills missing done keys here; ``_step`` already

@@ -235,7 +235,11 @@ def check_experiment(experiment: Experiment) -> dict[str, Any]:
                 if entry.methods is not None and label not in entry.methods:
                     continue
                 try:
-                    signature.check_matches(type(signature).of(env), spec)
+                    signature.check_matches(
+                        type(signature).of(env),
+                        spec,
+                        any_robot_count=bool(getattr(policy, "any_robot_count", False)),
+                    )
                 except ValueError as err:
                     raise _file_error(
                         experiment, f"methods.{label}", "methods", label, 0, f"{err} ({entry.id})"

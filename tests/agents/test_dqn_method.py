@@ -236,3 +236,20 @@ def test_uint8_observations_give_the_same_actions(trained):
         if dtype == "float32":
             expected = [r.cells for r in result.trace.robots.values()]
     assert [r.cells for r in result.trace.robots.values()] == expected
+
+
+def test_a_shared_network_plays_any_robot_count_and_a_per_robot_one_does_not(trained):
+    from mrpp_bench.agents.checkpoint import CheckpointError, load_checkpoint
+    from mrpp_bench.agents.policy import build_qnet
+
+    config, out, _ = trained
+    assert config.network.share_params and config.env["num_robots"] == 1
+    env = make(config.env_id, **{**config.env, "num_robots": 3})
+    result = run_episode(env, DQNPolicy.load(out / CHECKPOINT_FILE), 2_000_000)
+    assert len(result.robots) == 3 and result.episode.length > 0
+    signature = load_checkpoint(out / CHECKPOINT_FILE).signature
+    per_robot = dataclasses.replace(config.network, share_params=False)
+    policy = DQNPolicy(build_qnet(per_robot, signature), signature)
+    assert not policy.any_robot_count
+    with pytest.raises(CheckpointError, match="num_robots differ"):
+        run_episode(env, policy, 2_000_000)

@@ -40,6 +40,22 @@ def test_shared_has_one_parameter_set_per_robot_has_one_each():
     assert not torch.allclose(q_apart[:, 0], q_apart[:, 1])
 
 
+def test_pool_false_keeps_every_cell_and_a_checkpoint_rebuilds_it():
+    from mrpp_bench.agents.config import NetworkConfig
+    from mrpp_bench.agents.policy import build_qnet
+
+    pooled = MultiRobotQNet(2, True, (5, 11, 11), 5, channels=(4, 8), hidden=(16,))
+    flat = MultiRobotQNet(2, True, (5, 11, 11), 5, channels=(4, 8), hidden=(16,), pool=False)
+    # The head sees 8 channels x 11 x 11 cells without pooling, 8 x 2 x 2 with it.
+    assert flat.robot_networks()[0].head[0].in_features == 8 * 11 * 11
+    assert pooled.robot_networks()[0].head[0].in_features == 8 * 2 * 2
+    signature = EnvSignature("x", (5, 11, 11), "absolute", 5, 2)
+    rebuilt = build_qnet(NetworkConfig(channels=(4, 8), hidden=(16,), pool=False), signature)
+    rebuilt.load_state_dict(flat.state_dict())  # the same shapes: the config carries the option
+    x = torch.randint(0, 2, (3, 2, 5, 11, 11), dtype=torch.uint8)
+    assert torch.equal(rebuilt(x), flat(x))
+
+
 def test_per_robot_loop_equals_torchrls_vmap_in_values_and_gradients():
     torch.manual_seed(0)
     net = MultiRobotQNet(4, False, (6, 12, 10), 5, channels=(4, 8), hidden=(16,))

@@ -1,4 +1,5 @@
-"""The ``cost_to_go`` teacher: its rule on golden maps; the batched labels against the policy."""
+"""The teachers (``cost_to_go``, ``pibt_state``): their rules on golden maps; the batched labels
+against the policies."""
 
 from __future__ import annotations
 
@@ -7,7 +8,12 @@ import pytest
 import torch
 
 import mrpp_bench
-from mrpp_bench.baselines.teacher import CostToGoPolicy, CostToGoTeacher
+from mrpp_bench.baselines.teacher import (
+    CostToGoPolicy,
+    CostToGoTeacher,
+    PIBTStatePolicy,
+    PIBTStateTeacher,
+)
 from mrpp_bench.core import load_ascii_map
 from mrpp_bench.core.search import bfs_distances
 from mrpp_bench.core.world import STAY
@@ -15,7 +21,9 @@ from mrpp_bench.core.world import STAY
 UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3
 
 
-def teacher_moves(ascii_map, robots, goals, moving=(), live=None, finished=()):
+def teacher_moves(
+    ascii_map, robots, goals, moving=(), live=None, finished=(), teacher=CostToGoTeacher
+):
     """The teacher's directions on one world: ``robots`` and ``goals`` are (row, col) lists in
     index order; ``finished`` robots stay on the grid, not live."""
     grid = load_ascii_map(ascii_map).obstacles
@@ -33,7 +41,7 @@ def teacher_moves(ascii_map, robots, goals, moving=(), live=None, finished=()):
             return bfs_distances(grid, tuple(goal))
 
     return (
-        CostToGoTeacher()
+        teacher()
         .directions(
             [Map()],
             grid[None],
@@ -86,6 +94,44 @@ def test_robots_on_their_goal_or_cut_off_wait():
     assert teacher_moves("..#.", [(0, 3), (0, 0)], [(0, 3), (0, 3)]) == [STAY, STAY]
 
 
+def pibt_moves(*args, **kwargs):
+    return teacher_moves(*args, teacher=PIBTStateTeacher, **kwargs)
+
+
+def test_pibt_state_pushes_the_later_robot_aside_where_cost_to_go_deadlocks():
+    # Head-on in a corridor: cost_to_go waits for ever; the robot further left goes first and
+    # the other is pushed back, away from its own goal (it may not swap); the first waits for
+    # the cell to be free (no following).
+    robots, goals = [(0, 1), (0, 2)], [(0, 3), (0, 0)]
+    assert teacher_moves("....", robots, goals) == [STAY, STAY]
+    assert pibt_moves("....", robots, goals) == [STAY, RIGHT]
+    # The order is the cells', not the indices': with the indices swapped, the same robot
+    # (the one on the right) yields.
+    assert pibt_moves("....", robots[::-1], goals[::-1]) == [RIGHT, STAY]
+    # Row-major: the robot above goes first.
+    assert pibt_moves(".\n.\n.\n.", [(2, 0), (1, 0)], [(0, 0), (3, 0)]) == [DOWN, STAY]
+
+
+def test_pibt_state_never_enters_a_held_cell_so_a_train_moves_from_its_head():
+    robots, goals = [(0, 0), (0, 1), (0, 2)], [(0, 3), (0, 4), (0, 5)]
+    assert pibt_moves("......", robots, goals) == [STAY, STAY, RIGHT]
+    assert pibt_moves("......", robots[::-1], goals[::-1]) == [RIGHT, STAY, STAY]
+
+
+def test_pibt_state_waits_where_no_one_can_give_way_and_never_swaps():
+    assert pibt_moves("..", [(0, 0), (0, 1)], [(0, 1), (0, 0)]) == [STAY, STAY]
+
+
+def test_pibt_state_keeps_out_of_moving_obstacles_reach_and_parked_robots():
+    # Of the two shortest steps, right is next to a moving obstacle: down is taken; with the
+    # obstacle diagonally next to the robot, both are out and the robot waits.
+    assert pibt_moves("....\n....", [(0, 0)], [(1, 3)], moving=[(0, 2)]) == [DOWN]
+    assert pibt_moves("....\n....", [(0, 0)], [(1, 3)], moving=[(1, 1)]) == [STAY]
+    # A finished robot on its goal (on_goal="stay") is a wall: robot 0 cannot push it.
+    assert pibt_moves("...", [(0, 0), (0, 1)], [(0, 2), (0, 1)], finished=(1,)) == [STAY, STAY]
+
+
+@pytest.mark.parametrize("policy", [CostToGoPolicy, PIBTStatePolicy])
 @pytest.mark.parametrize(
     ("env_id", "overrides"),
     [
@@ -94,18 +140,22 @@ def test_robots_on_their_goal_or_cut_off_wait():
         ("mrpp/LifelongRandom-32x32-16r-v0", {"max_steps": 48}),
     ],
 )
-def test_the_teacher_never_collides(env_id, overrides):
+def test_the_teacher_never_collides(env_id, overrides, policy):
     from mrpp_bench.rollout import run_episode
 
     env = mrpp_bench.make(env_id, **overrides)
     moved = 0
     for seed in range(3):
-        result = run_episode(env, CostToGoPolicy(), seed)
+        result = run_episode(env, policy(), seed)
         assert sum(sum(robot.collisions.values()) for robot in result.trace.robots.values()) == 0
         moved += sum(len(set(robot.cells)) for robot in result.trace.robots.values())
     assert moved > 30
 
 
+@pytest.mark.parametrize(
+    ("expert", "policy_class"),
+    [("cost_to_go", CostToGoPolicy), ("pibt_state", PIBTStatePolicy)],
+)
 @pytest.mark.parametrize(
     ("env_id", "overrides"),
     [
@@ -116,13 +166,15 @@ def test_the_teacher_never_collides(env_id, overrides):
         ("mrpp/Random-16x16-4r-v0", {"on_goal": "stay", "max_steps": 40}),
     ],
 )
-def test_batched_labels_are_the_policys_action_in_the_very_state(env_id, overrides):
+def test_batched_labels_are_the_policys_action_in_the_very_state(
+    env_id, overrides, expert, policy_class
+):
     """``BatchedGridEnv(expert=...)`` labels each state it returns with what ``cost_to_go``
     (through the world's own env, one world at a time) would do there; the worlds are driven by
     random actions, as a learner's states are."""
     from mrpp_bench.envs.torchrl_env import BatchedGridEnv
 
-    env = BatchedGridEnv(env_id, num_worlds=3, seed=5, expert="cost_to_go", **overrides)
+    env = BatchedGridEnv(env_id, num_worlds=3, seed=5, expert=expert, **overrides)
     generator = torch.Generator().manual_seed(0)
     td = env.reset()
     compared = moved = 0
@@ -131,7 +183,7 @@ def test_batched_labels_are_the_policys_action_in_the_very_state(env_id, overrid
         mask = td["robot", "mask"].numpy()
         for i, world_env in enumerate(env.envs):
             names = list(world_env.possible_agents)
-            policy = CostToGoPolicy()
+            policy = policy_class()  # a fresh one: the label may depend on the state alone
             policy.reset(world_env, {}, {name: {} for name in names})
             wanted = policy.act({}, {})
             for k, name in enumerate(names):

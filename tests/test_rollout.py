@@ -125,3 +125,24 @@ def _same_with_nan(a, b, skip):
     return all(a[k] == b[k] or (a[k] != a[k] and b[k] != b[k]) for k in b if k not in skip) and set(
         a
     ) == set(b)
+
+
+def test_envs_the_stack_cannot_hold_play_through_pettingzoo(monkeypatch):
+    """``uint8`` observations (0/255: not the stack's 0/1 bytes) take the PettingZoo path."""
+    import mrpp_bench
+    from mrpp_bench import rollout
+
+    def refuse(policies, observations, live):
+        raise AssertionError("the stacked path was taken")
+
+    monkeypatch.setattr(_Stacked, "act_stacked", staticmethod(refuse))
+    make_env = lambda: mrpp_bench.make(  # noqa: E731
+        "mrpp/Random-16x16-4r-v0", observation_dtype="uint8", max_steps=20
+    )
+    episodes = [(seed, None, seed) for seed in range(3)]
+    results = rollout.play_lockstep(make_env, _Stacked(), episodes, "x", slots=2)
+    assert [r.seed for r in results] == [0, 1, 2]
+    with pytest.raises(AssertionError, match="stacked path"):
+        rollout.play_lockstep(
+            lambda: mrpp_bench.make("mrpp/Random-16x16-4r-v0"), _Stacked(), episodes, "x", slots=2
+        )

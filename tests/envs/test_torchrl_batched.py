@@ -312,3 +312,17 @@ def test_a_copied_batched_env_steps_its_own_worlds():
         assert (world.steps[world.live] == 3).all()
         assert np.array_equal(world.steps, twin._stack.steps[i])
     assert np.array_equal(env.envs[0].world.steps, before)
+
+
+def test_worlds_made_by_the_caller_must_be_plain_envs_of_one_config():
+    from supersuit import clip_reward_v0
+
+    same = [mrpp_bench.make("mrpp/Random-16x16-4r-v0") for _ in range(2)]
+    env = BatchedGridEnv("mrpp/Random-16x16-4r-v0", envs=same, seed=3)
+    assert env.num_worlds == 2 and env.envs == same
+    mixed = [same[0], mrpp_bench.make("mrpp/Random-16x16-4r-v0", max_steps=9)]
+    with pytest.raises(ValueError, match="one config, without wrappers"):
+        BatchedGridEnv("mrpp/Random-16x16-4r-v0", envs=mixed)
+    wrapped = [clip_reward_v0(mrpp_bench.make("mrpp/Random-16x16-4r-v0"))]
+    with pytest.raises(ValueError, match="one config, without wrappers"):
+        BatchedGridEnv("mrpp/Random-16x16-4r-v0", envs=wrapped)

@@ -9,6 +9,7 @@ It sits below ``agents`` and ``experiments`` (both use it) and above ``envs`` an
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -392,8 +393,8 @@ def play_lockstep(
     equally among the robots it decided for.
 
     With a policy that acts on arrays (``plays_stacked``) and plain envs, the slots' envs are
-    the worlds of one ``BatchedGridEnv``: a step is one ``act_stacked`` call on the stacked
-    observations and one compiled step of every world (``step_arrays``), with the traces
+    the worlds of one ``StackedEnvs``: a step is one ``act_stacked`` call on the stacked
+    observations and one compiled step of every world (``StackedEnvs.step``), with the traces
     written from the worlds' arrays; no PettingZoo ``step`` and no per-robot dicts but the
     traces' own. Otherwise each slot's env steps through PettingZoo after one
     ``act_together`` call.
@@ -462,7 +463,7 @@ def _stackable_envs(
     episodes: Iterable[tuple[int, Mapping[str, Any] | None, int]],
     slots: int,
 ) -> tuple[list[Any] | None, list[tuple[int, Mapping[str, Any] | None, int]]]:
-    """The slots' envs if they can be one ``BatchedGridEnv``'s worlds (plain
+    """The slots' envs if they can be one ``StackedEnvs``'s worlds (plain
     ``MultiRobotGridEnv`` s with ``float32`` observations), else None; and the episodes."""
     from mrpp_bench.envs.mrpp_env import MultiRobotGridEnv
 
@@ -481,17 +482,24 @@ def _play_stacked(
     env_id: str,
     finish: Callable[[Any, EpisodeResult], Any] | None,
 ) -> list[Any]:
-    """``play_lockstep``'s stacked path (see there)."""
-    from mrpp_bench.envs.torchrl_env import BatchedGridEnv
+    """Play ``episodes`` in the worlds of one ``StackedEnvs`` made of ``envs`` (one slot
+    each, a new episode as one ends). A policy with ``act_stacked`` (``plays_stacked``) decides
+    for every world in one call, each world its own ``fork()``; any other policy is copied per
+    slot and asked world by world through ``act``, with the observations and infos
+    ``run_episode`` would hand it, its actions checked the same way and its decision timed
+    the same way. Rows equal ``run_episode``'s, timing aside (tested)."""
+    from mrpp_bench.envs.stacked import StackedEnvs
 
-    batched = BatchedGridEnv(env_id, envs=envs, seed=None)
+    batched = StackedEnvs(envs)
     name = _policy_name(policy)
-    act_stacked = type(policy).act_stacked
-    twins = [policy.fork() for _ in envs]
+    together = plays_stacked(policy)
+    act_stacked = type(policy).act_stacked if together else None
+    twins = [policy.fork() if together else _fresh_copy(policy) for _ in envs]
     plays: list[_StackedPlay | None] = [None] * len(envs)
     index = [-1] * len(envs)
     results: dict[int, Any] = {}
     pending = iter(enumerate(episodes))
+    resets = callable(getattr(policy, "reset", None))
 
     def begin(i: int) -> None:
         entry = next(pending, None)
@@ -500,24 +508,36 @@ def _play_stacked(
             return
         index[i], (seed, options, reset_seed) = entry
         observations, infos = batched.reset_world(i, seed, dict(options) if options else None)
-        plays[i] = _StackedPlay(envs[i], env_id, seed, options, infos)
-        twins[i].reset(envs[i], observations, infos, reset_seed)
+        play = plays[i] = _StackedPlay(envs[i], env_id, seed, options, infos, observations)
+        start = time.perf_counter()
+        if resets:
+            _call_policy(twins[i], name, "reset", envs[i], observations, infos, reset_seed)
+        play.pending_s = time.perf_counter() - start  # counted with the first act
 
     for i in range(len(envs)):
         begin(i)
+    shape = batched.live.shape
     while any(play is not None for play in plays):
-        live = batched.live
-        acting = live.copy()
-        began = time.perf_counter()
-        actions = act_stacked(twins, batched.observations, acting)
-        elapsed = time.perf_counter() - began
-        share = elapsed / max(1, int(acting.sum()))
-        rewards = batched.step_arrays(actions)
+        acting = batched.live.copy()
+        if together:
+            began = time.perf_counter()
+            actions = act_stacked(twins, batched.observations, acting)
+            share = (time.perf_counter() - began) / max(1, int(acting.sum()))
+            for i, play in enumerate(plays):
+                if play is not None:
+                    play.decide(acting[i], share)
+        else:
+            actions = np.zeros(shape, dtype=np.int64)
+            for i, play in enumerate(plays):
+                if play is not None:
+                    actions[i] = play.ask(twins[i], name)
+        rewards = batched.step(actions)
         collisions = batched.stack.collision
+        observations = None if together else batched.observations
         for i, play in enumerate(plays):
             if play is None:
                 continue
-            play.record(np.flatnonzero(acting[i]), collisions[i], rewards[i], share)
+            play.record(i, acting[i], collisions[i], rewards[i], observations)
             if envs[i].agents:
                 continue
             result = play.result(name, twins[i])
@@ -527,7 +547,7 @@ def _play_stacked(
 
 
 class _StackedPlay(EpisodePlay):
-    """An ``EpisodePlay`` whose env steps inside a ``BatchedGridEnv`` (``_play_stacked``): the
+    """An ``EpisodePlay`` whose env steps inside a ``StackedEnvs`` (``_play_stacked``): the
     reset is done, and each step is recorded from the world's arrays (the infos the env's own
     ``step`` would return, built by its ``_infos``)."""
 
@@ -538,26 +558,115 @@ class _StackedPlay(EpisodePlay):
         seed: int,
         options: Mapping[str, Any] | None,
         infos: dict[str, dict],
+        observations: dict[str, Any],
     ) -> None:
         self.env, self.env_id, self.seed = env, env_id, seed
         self.map_seed = None if not options else options.get("map_seed")
         self.keep_world = False
         self.config_hash = env.config.config_hash()
+        self.observations = observations
         self.reset_infos = infos
         self.trace = EpisodeTrace(infos)
         self.infos = dict(infos)
+        self.pending_s = 0.0
         self._names = list(env.possible_agents)
+        self._index = {agent: k for k, agent in enumerate(self._names)}
+        self._known = frozenset(self._names)
+        self._ranges = _action_ranges(env)
+
+    def decide(self, acting: np.ndarray, share: float) -> None:
+        """Record a decision of a batched call, ``share`` seconds for each robot ``acting``
+        (this world's mask)."""
+        agents = [self._names[k] for k in np.flatnonzero(acting).tolist()]
+        self.trace.record_decision(None, dict.fromkeys(agents, share))
+
+    def ask(self, policy: Any, name: str) -> np.ndarray:
+        """``policy.act`` on this world, checked and recorded as ``run_episode`` does: the
+        world's row of actions (0 for robots not live)."""
+        agents = list(self.env.agents)
+        start = time.perf_counter()
+        actions = _call_policy(policy, name, "act", self.observations, self.infos)
+        elapsed = time.perf_counter() - start + self.pending_s
+        self.pending_s = 0.0
+        if not isinstance(actions, Mapping):
+            raise PolicyError(
+                f"{name}.act returned a {type(actions).__name__}; it must return a dict "
+                "{agent: action} with an action for every live robot (env.agents)"
+            )
+        _check_actions(self.env, name, actions, self._known, self._ranges)
+        searched = _mapping(policy, "searched")
+        share = elapsed / len(agents)
+        self.trace.record_decision(
+            {a: searched.get(a, ()) for a in agents}, dict.fromkeys(agents, share)
+        )
+        row = np.zeros(len(self._names), dtype=np.int64)
+        index = self._index
+        for agent in agents:
+            row[index[agent]] = int(np.asarray(actions[agent]).reshape(()))
+        return row
 
     def record(
-        self, acted: np.ndarray, collision: np.ndarray, rewards: np.ndarray, share: float
+        self,
+        world: int,
+        acting: np.ndarray,
+        collision: np.ndarray,
+        rewards: np.ndarray,
+        observations: np.ndarray | None,
     ) -> None:
-        """Record one step of the robots ``acted`` (indices), each decision ``share`` s."""
+        """Record the step of world ``world`` for its robots ``acting`` (a mask); with
+        ``observations`` (the stack's), keep theirs as the env's ``step`` returns them."""
         names = self._names
+        acted = np.flatnonzero(acting)
         agents = [names[k] for k in acted.tolist()]
-        self.trace.record_decision(None, dict.fromkeys(agents, share))
         infos = self.env._infos(acted, collision)
         self.infos.update(infos)
         self.trace.record(infos, dict(zip(agents, rewards[acted].tolist(), strict=True)))
+        if observations is not None:
+            mine = observations[world]
+            self.observations = {
+                agent: mine[k].astype(np.float32)
+                for agent, k in zip(agents, acted.tolist(), strict=True)
+            }
+
+
+#: Episodes a planner plays at once in ``play_episodes`` (one copy of the policy each).
+STACKED_PLANNER_EPISODES = 16
+
+
+def _fresh_copy(policy: Any) -> Any:
+    """A copy of ``policy`` to reset on another episode: its envs are shared, not copied
+    (``reset`` replaces them), everything else is its own."""
+    memo = {id(v): v for v in vars(policy).values() if hasattr(v, "possible_agents")}
+    return copy.deepcopy(policy, memo)
+
+
+def play_episodes(
+    make_env: Callable[[], Any],
+    policy: Any,
+    episodes: Iterable[tuple[int, Mapping[str, Any] | None, int]],
+    env_id: str,
+    finish: Callable[[Any, EpisodeResult], Any] | None = None,
+    env: Any | None = None,
+) -> list[Any]:
+    """Play ``episodes`` ``(seed, options, policy_seed)`` the fastest way that gives
+    ``run_episode``'s rows: a batched policy in lockstep (``play_lockstep``); one of the suite's
+    own methods (``mrpp_bench.baselines``) ``STACKED_PLANNER_EPISODES`` at a time in the worlds
+    of one ``StackedEnvs`` (a copy of the policy each, asked world by world: no PettingZoo
+    ``step``); anyone else's one episode at a time through ``run_episode`` on ``env``
+    (``make_env()`` if None). ``finish`` as in ``play_lockstep``."""
+    episodes = list(episodes)
+    if plays_in_lockstep(policy):
+        return play_lockstep(make_env, policy, episodes, env_id, finish)
+    if _is_ours(policy):
+        envs, episodes = _stackable_envs(make_env, episodes, STACKED_PLANNER_EPISODES)
+        if envs is not None:
+            return _play_stacked(envs, policy, episodes, env_id, finish)
+    env = env if env is not None else make_env()
+    results = []
+    for seed, options, reset_seed in episodes:
+        result = run_episode(env, policy, seed, env_id, options=options, policy_seed=reset_seed)
+        results.append(result if finish is None else finish(env, result))
+    return results
 
 
 def play_seeded(
@@ -567,13 +676,10 @@ def play_seeded(
     env_id: str,
     env: Any | None = None,
 ) -> list[EpisodeResult]:
-    """One episode per seed ``s``, reset with ``s`` and the policy seeded ``s``: a batched
-    policy (``plays_in_lockstep``: a DQN) plays ``LOCKSTEP_EPISODES`` at once
-    (``play_lockstep``), any other one episode at a time on ``env`` (``make_env()`` if None)."""
-    if plays_in_lockstep(policy):
-        return play_lockstep(make_env, policy, ((s, None, s) for s in seeds), env_id)
-    env = env if env is not None else make_env()
-    return [run_episode(env, policy, s, env_id=env_id) for s in seeds]
+    """One episode per seed ``s``, reset with ``s`` and the policy seeded ``s``
+    (``play_episodes``: a DQN in lockstep, the suite's planners in stacked worlds, other
+    policies one episode at a time on ``env``, ``make_env()`` if None)."""
+    return play_episodes(make_env, policy, ((s, None, s) for s in seeds), env_id, env=env)
 
 
 @dataclass

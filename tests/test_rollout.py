@@ -146,3 +146,44 @@ def test_envs_the_stack_cannot_hold_play_through_pettingzoo(monkeypatch):
         rollout.play_lockstep(
             lambda: mrpp_bench.make("mrpp/Random-16x16-4r-v0"), _Stacked(), episodes, "x", slots=2
         )
+
+
+@pytest.mark.parametrize(
+    ("env_id", "overrides", "methods"),
+    [
+        ("mrpp/PaperDynamic-v0", {"max_steps": 60}, ("astar", "dstar_lite", "pibt_state")),
+        ("mrpp/Moving-16x16-4r-v0", {"collision": "terminate"}, ("prioritized", "pibt", "random")),
+        ("mrpp/LifelongRandom-32x32-16r-v0", {"max_steps": 30}, ("windowed", "pibt")),
+        ("mrpp/Random-16x16-4r-v0", {"on_goal": "stay"}, ("lacam", "cost_to_go", "astar")),
+    ],
+)
+def test_planners_in_stacked_worlds_give_the_rows_of_one_episode_at_a_time(
+    env_id, overrides, methods
+):
+    """``play_episodes`` plays the suite's planners in the worlds of one ``BatchedGridEnv`` (a
+    copy of the policy each): every row, planner counters and searched cells included, is the
+    one ``run_episode`` writes through PettingZoo, timing aside."""
+    import mrpp_bench
+    from mrpp_bench import rollout
+    from mrpp_bench.baselines.policies import make_policy
+
+    make_env = lambda: mrpp_bench.make(env_id, **overrides)  # noqa: E731
+    episodes = [(seed, {"map_seed": 50 + seed // 2}, 7 + seed) for seed in range(20)]
+    timing = {"decision_ms", "episode_decision_ms", "solver_ms"}
+    calls = []
+    step = rollout.EpisodePlay.step
+    for method in methods:
+        policy = make_policy(method)
+        rollout.EpisodePlay.step = lambda *a, **k: calls.append(1) or step(*a, **k)
+        try:
+            stacked = rollout.play_episodes(make_env, policy, episodes, env_id)
+        finally:
+            rollout.EpisodePlay.step = step
+        assert not calls  # no PettingZoo step
+        env = make_env()
+        for (seed, options, policy_seed), got in zip(episodes, stacked, strict=True):
+            want = rollout.run_episode(
+                env, policy, seed, env_id=env_id, options=options, policy_seed=policy_seed
+            )
+            for a, b in zip(got.rows(), want.rows(), strict=True):
+                assert _same_with_nan(a, b, timing), (method, seed, a, b)

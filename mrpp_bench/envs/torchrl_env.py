@@ -19,16 +19,10 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from mrpp_bench.baselines.teacher import TEACHERS, directions_to_actions
-from mrpp_bench.core.observation import ObservationBuilder
-from mrpp_bench.core.rewards import compute_rewards
-from mrpp_bench.core.world import (
-    STAY,
-    StackedWorlds,
-    direction_to_relative,
-    relative_to_direction,
-)
+from mrpp_bench.core.world import StackedWorlds
 from mrpp_bench.envs.mrpp_env import NUM_ACTIONS, MultiRobotGridEnv
 from mrpp_bench.envs.registration import make
+from mrpp_bench.envs.stacked import StackedEnvs, check_worlds
 
 #: The group of every robot: ``PettingZooWrapper``'s default group map puts ``robot_0 ..
 #: robot_{n-1}`` (names ``<prefix>_<int>``) in one group named by the prefix.
@@ -107,8 +101,9 @@ class BatchedGridEnv(EnvBase):
             PettingZoo). Meaningful where the mask is True. Default ``None``: no label.
         envs: The worlds' envs, made by the caller (``MultiRobotGridEnv`` s of ``env_id``, no
             wrappers, ``float32`` observations): ``num_worlds`` and ``overrides`` are then
-            taken from them. Evaluation plays its episodes this way (``reset_world`` with each
-            episode's seed and options, ``step_arrays``; ``mrpp_bench.rollout``).
+            taken from them, and no world is reset until the caller resets it (``reset``, or
+            ``reset_world`` with an episode's seed and options, as evaluation plays them:
+            ``mrpp_bench.rollout``).
         **overrides: Config fields passed to ``mrpp_bench.make``, e.g. ``max_steps=64``.
 
     Example::
@@ -133,11 +128,7 @@ class BatchedGridEnv(EnvBase):
     ) -> None:
         if envs is not None:
             envs = list(envs)
-            for env in envs:
-                if not isinstance(env, MultiRobotGridEnv) or env.config != envs[0].config:
-                    raise ValueError(
-                        "envs must be MultiRobotGridEnvs of one config, without wrappers"
-                    )
+            check_worlds(envs)
             num_worlds = len(envs)
             overrides = {"observation_dtype": envs[0].config.observation_dtype}
         if expert not in EXPERTS:
@@ -145,14 +136,11 @@ class BatchedGridEnv(EnvBase):
         self._teacher = None if expert is None else TEACHERS[expert]()
         if int(num_worlds) < 1:
             raise ValueError(f"num_worlds must be at least 1, got {num_worlds!r}")
-        if shaping < 0:
-            raise ValueError(f"shaping={shaping}: give 0 (none) or a positive weight")
         if overrides.get("observation_dtype", "float32") != "float32":
             raise ValueError(
                 f"observation_dtype={overrides['observation_dtype']!r}: BatchedGridEnv always "
                 "stores observations as uint8 0/1 images (spec Bounded(0, 1)); drop the override"
             )
-        self.shaping = float(shaping)
         num_worlds = int(num_worlds)
         super().__init__(device=device, batch_size=torch.Size([num_worlds]))
         self.env_id = env_id
@@ -162,40 +150,14 @@ class BatchedGridEnv(EnvBase):
         self.envs: list[MultiRobotGridEnv] = (
             envs if envs is not None else [make(env_id, **overrides) for _ in range(num_worlds)]
         )
-        first = self.envs[0]
-        self.num_robots = n = len(first.possible_agents)
-        self.obs_shape = tuple(first.observation_space(first.possible_agents[0]).shape)
-        config = first.config
-        self._max_steps = config.max_steps
-        self._reward_kind = config.reward
-        self._relative = config.action_set == "relative"
-        self._needs_relative = config.reward in ("paper", "paper_astar")
-        self._lifelong = config.on_goal == "next"
-        self._names = list(first.possible_agents)
-        # The builder every world's env makes for itself (the same observations).
-        self._observer = ObservationBuilder(
-            config.view,
-            config.view_radius,
-            config.action_set == "relative",
-            config.guidance != "none",
-        )
+        self._core = StackedEnvs(self.envs, shaping)
+        self.num_robots = self._core.num_robots
+        self.obs_shape = self._core.obs_shape
+        self._relative = self._core.relative
         self._make_specs()
-
-        w = num_worlds
-        # Persistent state: the last observation of every world (zero for finished robots),
-        # which robots act next, and the last flags (returned as is for worlds not reset).
-        self._obs = np.zeros((w, n, *self.obs_shape), dtype=np.uint8)
-        self._obs_filled = np.zeros((w, n), dtype=bool)
-        self._mask = np.zeros((w, n), dtype=bool)
-        self._done = np.zeros((w, n), dtype=bool)
-        self._terminated = np.zeros((w, n), dtype=bool)
-        self._truncated = np.zeros((w, n), dtype=bool)
-        # Per-step scratch for the vectorised reward call.
-        self._prev_positions = np.zeros((w, n, 2), dtype=np.int64)
-        self._optimal: np.ndarray | None = None  # dtype taken from the first scenario
-        self._stack: StackedWorlds | None = None  # made at the first reset (the map's size)
         self._seed = seed
-        self._seed_worlds(seed)
+        if envs is None:
+            self._seed_worlds(seed)
 
     # -- specs --------------------------------------------------------------------------------
     def _make_specs(self) -> None:
@@ -293,36 +255,12 @@ class BatchedGridEnv(EnvBase):
     def reset_world(
         self, i: int, seed: int | None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
-        """Start a new episode in world ``i`` now, as ``envs[i].reset(seed=seed,
-        options=options)`` does (its return value); the state is then in the arrays the next
-        ``step_arrays`` reads (for players that manage episodes themselves, not collectors)."""
-        return self._reset_world(i, seed, options)
+        """``StackedEnvs.reset_world``: a new episode in world ``i`` now, outside TorchRL's
+        reset (for players that manage episodes themselves, not collectors)."""
+        return self._core.reset_world(i, seed, options)
 
-    def _reset_world(
-        self, i: int, seed: int | None, options: dict[str, Any] | None = None
-    ) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
-        """Start a new episode in world ``i`` (``seed`` None continues its sequence)."""
-        env = self.envs[i]
-        observations, infos = env.reset(seed=seed, options=options)
-        obs = self._obs[i]
-        for k, name in enumerate(self._names):
-            obs[k] = observations[name]
-        self._obs_filled[i] = True
-        self._mask[i] = True
-        self._done[i] = False
-        self._terminated[i] = False
-        self._truncated[i] = False
-        world = env.world
-        if self._stack is None:
-            self._stack = StackedWorlds(
-                env.config, self.num_worlds, world.height, world.width, self.num_robots
-            )
-        self._stack.bind(i, world)  # the world's arrays become views of the stack's row i
-        optimal = world.scenario.optimal_lengths
-        if self._optimal is None:
-            self._optimal = np.zeros((self.num_worlds, self.num_robots), dtype=optimal.dtype)
-        self._optimal[i] = optimal
-        return observations, infos
+    def _reset_world(self, i: int, seed: int | None) -> None:
+        self._core.reset_world(i, seed)
 
     # -- step ---------------------------------------------------------------------------------
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -334,125 +272,23 @@ class BatchedGridEnv(EnvBase):
 
     @property
     def observations(self) -> np.ndarray:
-        """``uint8 [W, n, C, H, W]``: the current 0/1 observations (zero for robots done), the
-        array itself (read it before the next step)."""
-        return self._obs
+        """``StackedEnvs.observations`` (uint8 0/1, the array itself)."""
+        return self._core.obs
 
     @property
     def live(self) -> np.ndarray:
-        """``bool [W, n]``: the robots that act from the current state (the array itself)."""
-        return self._mask
+        """``StackedEnvs.live``: the robots that act from the current state."""
+        return self._core.mask
 
     @property
     def stack(self) -> StackedWorlds:
-        """The worlds' state after the last step (``collision``: each robot's code)."""
-        return self._stack
+        """The worlds' ``StackedWorlds`` (None before the first reset)."""
+        return self._core.stack
 
     def step_arrays(self, actions: np.ndarray) -> np.ndarray:
-        """One step of every world from ``int64 [W, n]`` actions, without TensorDicts: the
-        rewards, ``float64 [W, n]`` (0 for robots not live; ``step`` gives them as float32).
-        ``observations``, ``live`` and the worlds' envs (``agents``) and arrays then hold the
-        new state, as ``step`` leaves them.
-        """
-        actions = np.asarray(actions).reshape(self.num_worlds, self.num_robots)
-        acting = self._mask  # live at the start of the step (== every world's world.live)
-        bad = acting & ((actions < 0) | (actions >= NUM_ACTIONS))
-        if bad.any():
-            w, k = np.argwhere(bad)[0].tolist()
-            raise ValueError(
-                f"action for robot_{k} of world {w} is {int(actions[w, k])}, outside "
-                f"Discrete({NUM_ACTIONS}): use 0..{NUM_ACTIONS - 1}"
-            )
-        # MultiRobotGridEnv.step over all worlds at once: the rules of World.step in one
-        # compiled loop over the stacked worlds (StackedWorlds), the rest vectorised.
-        chosen = np.where(acting, actions, -1)
-        stack, envs = self._stack, self.envs
-        headings = stack.headings  # the worlds' own (views)
-        if self._relative:
-            directions = relative_to_direction(np.maximum(chosen, 0), headings)
-            relative_actions = chosen
-        else:
-            directions = np.where(chosen > 0, chosen - 1, STAY)
-            relative_actions = (
-                direction_to_relative(directions.reshape(-1), headings.reshape(-1)).reshape(
-                    directions.shape
-                )
-                if self._needs_relative
-                else None
-            )
-
-        prev_positions, obs = self._prev_positions, self._obs
-        for i, env in enumerate(envs):
-            if env.world is not stack.worlds[i]:
-                raise RuntimeError(
-                    f"world {i} was reset outside BatchedGridEnv (envs[{i}].reset()): reset "
-                    "through the batched env instead (env.reset(), or a '_reset' entry)"
-                )
-        active = acting.copy()  # robots live at the start of the step
-        stepping = active.any(axis=1)  # a world whose episode is over is not stepped
-        prev_positions[...] = stack.positions
-        if self._lifelong:
-            # As MultiRobotGridEnv.step: arrivals are scored on the goal reached (the step
-            # replaces it), its bound and the steps since its issue.
-            goals, lengths = stack.goals.copy(), stack.goal_lb.copy()
-            issued = stack.goal_issued.copy()
-        stack.step(directions, stepping)
-        positions, steps = stack.positions, stack.steps
-        reached, collision = stack.step_reached, stack.collision
-        live = stack.live  # the worlds' own flags (views): after the step, before time-outs
-        max_steps, names = self._max_steps, self._names
-        stepped = np.flatnonzero(stepping).tolist()
-        out_of_time = [i for i in stepped if stack.worlds[i].t >= max_steps]
-        # Observations of the robots live at the start of the step (as env.step gives).
-        self._observer.build_stacked(stack, active, obs)
-
-        # The end of MultiRobotGridEnv.step, over all worlds at once.
-        terminated = (active & ~live) if self._lifelong else reached | (active & ~live)
-        truncated = np.zeros_like(terminated)
-        for i in out_of_time:
-            truncated[i] = active[i] & ~terminated[i]
-            live[i] = False
-        finished = terminated | truncated
-        for i in np.flatnonzero(finished.any(axis=1)).tolist():
-            envs[i].agents = [names[k] for k in np.flatnonzero(live[i]).tolist()]
-        stale = self._obs_filled & ~active
-        if stale.any():  # robots done at the step before: zero observation from now on
-            obs[stale] = 0
-            self._obs_filled &= active
-        collided = collision > 0
-        if self._lifelong:
-            clock = np.array([0 if w is None else w.t for w in stack.worlds], dtype=np.int64)
-            steps = clock[:, None] - issued
-        else:
-            goals, lengths = stack.goals, self._optimal
-
-        reward = compute_rewards(
-            self._reward_kind,
-            prev_positions.reshape(-1, 2),
-            positions.reshape(-1, 2),
-            goals.reshape(-1, 2),
-            np.maximum(relative_actions, 0).reshape(-1)
-            if relative_actions is not None
-            else chosen.reshape(-1),
-            collided.reshape(-1),
-            reached.reshape(-1),
-            steps.reshape(-1),
-            lengths.reshape(-1),
-        ).reshape(active.shape)
-        if self.shaping:
-            # Potential-based shaping, -k * (Manhattan distance to the goal): see Arguments.
-            before = np.abs(prev_positions - goals).sum(axis=-1)
-            after = np.abs(positions - goals).sum(axis=-1)
-            reward = reward + self.shaping * (before - after)
-        reward = np.where(active, reward, 0.0)  # float64, as the env's own step gives them
-
-        # In place: assigning attributes of an EnvBase goes through its slow __setattr__.
-        padded = ~active
-        np.bitwise_or(terminated, padded, out=self._terminated)
-        np.bitwise_or(truncated, padded, out=self._truncated)
-        np.bitwise_or(self._terminated, self._truncated, out=self._done)
-        self._mask[:] = live
-        return reward
+        """``StackedEnvs.step``: one step from ``int64 [W, n]`` actions, without TensorDicts;
+        the ``float64 [W, n]`` rewards (``step`` gives them as float32)."""
+        return self._core.step(actions)
 
     def _step_proc_data(self, next_tensordict_out: TensorDictBase) -> TensorDictBase:
         # EnvBase.step reshapes rewards and fills missing done keys here; ``_step`` already
@@ -467,10 +303,11 @@ class BatchedGridEnv(EnvBase):
     def _output(self, reward: np.ndarray | None) -> TensorDictBase:
         """A new TensorDict of the current state (copies: later steps do not change it)."""
         w, n = self.num_worlds, self.num_robots
-        done, terminated, truncated = self._done, self._terminated, self._truncated
+        core = self._core
+        done, terminated, truncated = core.done, core.terminated, core.truncated
         group = {
-            "observation": torch.from_numpy(self._obs.copy()),
-            "mask": torch.from_numpy(self._mask.copy()),
+            "observation": torch.from_numpy(core.obs.copy()),
+            "mask": torch.from_numpy(core.mask.copy()),
             "done": torch.from_numpy(done.reshape(w, n, 1).copy()),
             "terminated": torch.from_numpy(terminated.reshape(w, n, 1).copy()),
             "truncated": torch.from_numpy(truncated.reshape(w, n, 1).copy()),
@@ -495,7 +332,7 @@ class BatchedGridEnv(EnvBase):
 
     def _expert_actions(self) -> np.ndarray:
         """The teacher's action for every robot in the current state (0 for robots not live)."""
-        stack = self._stack
+        stack, mask = self._core.stack, self._core.mask
         directions = self._teacher.directions(
             stack.worlds,
             stack.obstacles,
@@ -503,12 +340,12 @@ class BatchedGridEnv(EnvBase):
             stack.robot_grid,
             stack.positions,
             stack.goals,
-            self._mask,
+            mask,
         )
         actions = directions_to_actions(
             directions, stack.headings, "relative" if self._relative else "absolute"
         )
-        return np.where(self._mask, actions, 0)
+        return np.where(mask, actions, 0)
 
     def close(self, *, raise_if_closed: bool = True) -> None:
         for env in self.envs:

@@ -47,9 +47,9 @@ from mrpp_bench.experiments.spec import Experiment, ExperimentError, _line_of
 from mrpp_bench.rollout import (
     LOCKSTEP_EPISODES,
     EpisodeResult,
+    play_episodes,
     play_lockstep,
     plays_in_lockstep,
-    run_episode,
 )
 
 MANIFEST = "manifest.json"
@@ -310,20 +310,22 @@ def _play_chunk(chunk: Chunk) -> pa.Table:
         for result, map_seed, run, cells in _lockstep(chunk, policy):
             rows.extend(_rows(chunk, result, map_seed, run, cells))
     else:
+        # The suite's planners in stacked worlds, users' policies one episode at a time.
         env = _cached(
             ("env", chunk.env_id, chunk.overrides),
             lambda: make(chunk.env_id, **dict(chunk.overrides)),
         )
-        for map_seed, run in chunk.episode_keys():
-            result = run_episode(
-                env,
-                policy,
-                run,
-                env_id=chunk.env_id,
-                options={"map_seed": map_seed},
-                policy_seed=policy_seed(map_seed, run),
-            )
-            rows.extend(_rows(chunk, result, map_seed, run, _static_cells(env)))
+        keys = list(chunk.episode_keys())
+        played = play_episodes(
+            lambda: make(chunk.env_id, **dict(chunk.overrides)),
+            policy,
+            ((run, {"map_seed": m}, policy_seed(m, run)) for m, run in keys),
+            chunk.env_id,
+            finish=lambda env, result: (result, _static_cells(env)),
+            env=env,
+        )
+        for (map_seed, run), (result, cells) in zip(keys, played, strict=True):
+            rows.extend(_rows(chunk, result, map_seed, run, cells))
     return pa.Table.from_pylist(rows)
 
 

@@ -307,10 +307,10 @@ def test_a_copied_batched_env_steps_its_own_worlds():
         td = twin.step(td)["next"]
     for i in range(2):
         world = twin.envs[i].world
-        assert world is twin._stack.worlds[i]
-        assert np.shares_memory(world.positions, twin._stack.positions)
+        assert world is twin.stack.worlds[i]
+        assert np.shares_memory(world.positions, twin.stack.positions)
         assert (world.steps[world.live] == 3).all()
-        assert np.array_equal(world.steps, twin._stack.steps[i])
+        assert np.array_equal(world.steps, twin.stack.steps[i])
     assert np.array_equal(env.envs[0].world.steps, before)
 
 

@@ -5,8 +5,9 @@ static protocol extrapolated, and the speed-up with workers (process pool and lo
    (``run_chunk``, what a sweep's worker does) after a warm-up chunk (numba compiled, the
    checkpoint loaded): episodes/s on one core, and for the DQN the arithmetic of its cost:
    robot-decisions per episode x time per robot-decision (its batched forward passes). Each
-   DQN twice: through one ``StackedWorlds`` (``stacked``, what sweeps and ``eval`` do) and
-   through each episode's PettingZoo env (``pettingzoo``, ``play_lockstep(stacked=False)``).
+   method twice: in the worlds of one ``StackedEnvs`` (``stacked``, what sweeps and ``eval``
+   do) and through each episode's PettingZoo env (``pettingzoo``: the DQN 64 episodes in
+   lockstep, a planner one episode at a time).
 2. The full static protocol (A* and a DQN on mrpp/PaperStatic-v0, 5000 maps x 100 runs):
    500 000 episodes per method at those rates on 2 cores, for each static checkpoint.
 3. Scaling: the same sweep (``--scaling-episodes`` episodes of A* and of the DQN on
@@ -30,7 +31,7 @@ import numpy as np
 from mrpp_bench.experiments import sweep as sweep_module
 from mrpp_bench.experiments.spec import EnvEntry, Experiment, Size
 from mrpp_bench.experiments.sweep import Chunk, run_chunk, sweep
-from mrpp_bench.rollout import play_lockstep
+from mrpp_bench.rollout import play_episodes, play_lockstep
 
 PATHS = ("stacked", "pettingzoo")
 CASES = [
@@ -57,12 +58,13 @@ def per_method(episodes: int) -> dict[tuple[str, str], float]:
     print("|---|---|---|---|---|")
     rates = {}
     for env_id, label, spec in CASES:
-        for path in PATHS if spec.startswith("dqn:") else ("",):
-            # The sweep's worker plays a DQN's chunk through play_lockstep: pick its path.
-            sweep_module.play_lockstep = functools.partial(
-                play_lockstep, stacked=path != "pettingzoo"
-            )
-            name = f"{label} ({path})" if path else label
+        for path in PATHS:
+            # The sweep's worker plays a chunk through play_lockstep (a DQN) or play_episodes
+            # (a planner): pick their path.
+            stacked = path != "pettingzoo"
+            sweep_module.play_lockstep = functools.partial(play_lockstep, stacked=stacked)
+            sweep_module.play_episodes = functools.partial(play_episodes, stacked=stacked)
+            name = f"{label} ({path})"
             run_chunk(_chunk(env_id, label, spec, 2, 4, 900_000))  # compile, load, warm caches
             chunk = _chunk(env_id, label, spec, episodes // 10, 10, 0)
             began = time.perf_counter()
@@ -75,18 +77,21 @@ def per_method(episodes: int) -> dict[tuple[str, str], float]:
                 f"{1e3 * wall / chunk.episodes:.2f} |"
             )
     sweep_module.play_lockstep = play_lockstep
+    sweep_module.play_episodes = play_episodes
     return rates
 
 
 def full_protocol(rates: dict[tuple[str, str], float]) -> None:
-    astar = rates[("mrpp/PaperStatic-v0", "astar")]
     for (env_id, name), dqn in rates.items():
         if env_id != "mrpp/PaperStatic-v0" or not name.startswith("dqn"):
             continue
+        path = name[name.index("(") :]
+        astar = rates[("mrpp/PaperStatic-v0", f"astar {path}")]
         core_s = FULL_EPISODES / astar + FULL_EPISODES / dqn
         print(
-            f"\nFull static protocol with {name}: {FULL_EPISODES} episodes x (A* at "
-            f"{astar:.1f}/s + DQN at {dqn:.1f}/s per core) = {FULL_EPISODES / astar:.0f} + "
+            f"\nFull static protocol with {name} and astar {path}: {FULL_EPISODES} episodes "
+            f"x (A* at {astar:.1f}/s + DQN at {dqn:.1f}/s per core) = "
+            f"{FULL_EPISODES / astar:.0f} + "
             f"{FULL_EPISODES / dqn:.0f} core-seconds = {core_s / 3600:.2f} core-hours; on "
             f"{CORES} cores with perfect scaling {core_s / CORES / 3600:.2f} h"
         )

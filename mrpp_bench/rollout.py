@@ -647,17 +647,19 @@ def play_episodes(
     env_id: str,
     finish: Callable[[Any, EpisodeResult], Any] | None = None,
     env: Any | None = None,
+    stacked: bool = True,
 ) -> list[Any]:
     """Play ``episodes`` ``(seed, options, policy_seed)`` the fastest way that gives
     ``run_episode``'s rows: a batched policy in lockstep (``play_lockstep``); one of the suite's
     own methods (``mrpp_bench.baselines``) ``STACKED_PLANNER_EPISODES`` at a time in the worlds
     of one ``StackedEnvs`` (a copy of the policy each, asked world by world: no PettingZoo
     ``step``); anyone else's one episode at a time through ``run_episode`` on ``env``
-    (``make_env()`` if None). ``finish`` as in ``play_lockstep``."""
+    (``make_env()`` if None). ``finish`` as in ``play_lockstep``; ``stacked=False`` plays
+    through PettingZoo only (lockstep for a batched policy, else one at a time), to compare."""
     episodes = list(episodes)
     if plays_in_lockstep(policy):
-        return play_lockstep(make_env, policy, episodes, env_id, finish)
-    if _is_ours(policy):
+        return play_lockstep(make_env, policy, episodes, env_id, finish, stacked=stacked)
+    if stacked and _is_ours(policy):
         envs, episodes = _stackable_envs(make_env, episodes, STACKED_PLANNER_EPISODES)
         if envs is not None:
             return _play_stacked(envs, policy, episodes, env_id, finish)

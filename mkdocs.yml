@@ -50,6 +50,7 @@ nav:
       - The study's static tables: results/study-static.md
       - Full static protocol: results/paper-static-full.md
       - Training archive: results/training-archive.md
+      - General-family DQNs: results/general-demo.md
       - Checkpoints: checkpoints.md
       - Benchmarks: benchmarks.md
   - API reference: api.md

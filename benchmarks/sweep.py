@@ -34,22 +34,25 @@ from mrpp_bench.experiments.sweep import Chunk, run_chunk, sweep
 from mrpp_bench.rollout import play_episodes, play_lockstep
 
 PATHS = ("stacked", "pettingzoo")
+GUIDANCE = (("guidance", "cost_to_go"),)  # what the demo checkpoints read
 CASES = [
-    ("mrpp/PaperStatic-v0", "astar", "astar"),
-    ("mrpp/PaperStatic-v0", "dqn shared", "dqn:checkpoints/paper_static_shared.pt"),
-    ("mrpp/PaperStatic-v0", "dqn demo", "dqn:checkpoints/paper_static_demo.pt"),
-    ("mrpp/PaperDynamic-v0", "dstar_lite", "dstar_lite"),
-    ("mrpp/PaperDynamic-v0", "dqn shared", "dqn:checkpoints/paper_dynamic_shared.pt"),
-    ("mrpp/PaperDynamic-v0", "dqn demo", "dqn:checkpoints/paper_dynamic_demo.pt"),
+    ("mrpp/PaperStatic-v0", "astar", "astar", ()),
+    ("mrpp/PaperStatic-v0", "dqn shared", "dqn:checkpoints/paper_static_shared.pt", ()),
+    ("mrpp/PaperStatic-v0", "dqn demo", "dqn:checkpoints/paper_static_demo.pt", GUIDANCE),
+    ("mrpp/PaperDynamic-v0", "dstar_lite", "dstar_lite", ()),
+    ("mrpp/PaperDynamic-v0", "dqn shared", "dqn:checkpoints/paper_dynamic_shared.pt", ()),
+    ("mrpp/PaperDynamic-v0", "dqn demo", "dqn:checkpoints/paper_dynamic_demo.pt", GUIDANCE),
 ]
 FULL_EPISODES = 5000 * 100
 CORES = 2
 
 
-def _chunk(env_id: str, label: str, spec: str, maps: int, runs: int, base: int) -> Chunk:
+def _chunk(
+    env_id: str, label: str, spec: str, overrides: tuple, maps: int, runs: int, base: int
+) -> Chunk:
     if spec.startswith("dqn:"):
         spec = f"dqn:{Path(spec.removeprefix('dqn:')).resolve()}"
-    return Chunk(0, env_id, (), label, spec, base, 0, maps, runs)
+    return Chunk(0, env_id, overrides, label, spec, base, 0, maps, runs)
 
 
 def per_method(episodes: int) -> dict[tuple[str, str], float]:
@@ -57,7 +60,7 @@ def per_method(episodes: int) -> dict[tuple[str, str], float]:
     print("| env | method | episodes/s (1 core) | robot-decisions per episode | ms per episode |")
     print("|---|---|---|---|---|")
     rates = {}
-    for env_id, label, spec in CASES:
+    for env_id, label, spec, overrides in CASES:
         for path in PATHS:
             # The sweep's worker plays a chunk through play_lockstep (a DQN) or play_episodes
             # (a planner): pick their path.
@@ -65,8 +68,9 @@ def per_method(episodes: int) -> dict[tuple[str, str], float]:
             sweep_module.play_lockstep = functools.partial(play_lockstep, stacked=stacked)
             sweep_module.play_episodes = functools.partial(play_episodes, stacked=stacked)
             name = f"{label} ({path})"
-            run_chunk(_chunk(env_id, label, spec, 2, 4, 900_000))  # compile, load, warm caches
-            chunk = _chunk(env_id, label, spec, episodes // 10, 10, 0)
+            warm_up = _chunk(env_id, label, spec, overrides, 2, 4, 900_000)
+            run_chunk(warm_up)  # compile, load, warm caches
+            chunk = _chunk(env_id, label, spec, overrides, episodes // 10, 10, 0)
             began = time.perf_counter()
             table = run_chunk(chunk)
             wall = time.perf_counter() - began

@@ -67,12 +67,16 @@ COPIED_PAGES = {
     "experiments/results/paper_static_full/README.md": "results/paper-static-full.md",
     "experiments/results/paper_static_paper/report.md": "results/study-static.md",
     "experiments/results/training_archive/README.md": "results/training-archive.md",
+    "experiments/results/general_demo_paper/README.md": "results/general-demo.md",
     "checkpoints/README.md": "checkpoints.md",
     "benchmarks/RESULTS.md": "benchmarks.md",
 }
 COPIED_FIGURES = {
     "experiments/results/reference/figures/scaling.png": "results/reference/scaling.png",
     "experiments/results/lifelong/figures/throughput.png": "results/lifelong/throughput.png",
+    "experiments/results/general_demo_paper/figures/scaling.png": (
+        "results/general-demo/scaling.png"
+    ),
     "experiments/results/paper_static_paper/figures/e00-mrpp_PaperStatic-v0-search-range.png": (
         "results/study-static/search-range.png"
     ),

@@ -312,13 +312,15 @@ def write_report(out: str | Path) -> Path:
                 else:
                     lines += _static_section(situation_tables(pairs), planner, learned)
                 figures += _figures(out, k, env_id, pairs, planner, learned, moving)
-        tables = {
-            env["id"]: method_table(
+        tables = {}
+        # One row per id: the plain id, or one whose overrides change what the methods see
+        # but not the episodes (the guidance channels a checkpoint reads).
+        for env in sorted(manifest["envs"], key=lambda e: bool(e["overrides"])):
+            if set(env["overrides"]) - OBSERVATION_ONLY or env["id"] in tables:
+                continue
+            tables[env["id"]] = method_table(
                 rows, episodes, env["id"], env["config_hash"], _method_order(manifest)
             )
-            for env in manifest["envs"]
-            if not env["overrides"]
-        }
         summary = write_summary(out, tables)
         families = scaling_groups(list(tables))
         if families:
@@ -342,6 +344,10 @@ def write_report(out: str | Path) -> Path:
         tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
 
+
+#: Config fields that change the observations but not the episodes: an env with only these
+#: overridden stands for its id in ``summary.parquet`` and the scaling tables.
+OBSERVATION_ONLY = frozenset({"guidance", "observation_dtype"})
 
 #: Columns of ``summary.parquet``: one row per (env, method).
 SUMMARY_FIELDS = (

@@ -145,3 +145,36 @@ def test_the_lifelong_experiment_covers_every_lifelong_id_with_the_methods_that_
         playing = [label for label, _, why in env_methods(experiment, k) if why is None]
         assert {"pibt", "windowed", "astar"} <= set(playing), entry.id
         assert ("dstar_lite" in playing) == ("Moving" in entry.id)
+
+
+def test_an_id_with_observation_only_overrides_stands_for_the_id_in_the_summary(tmp_path):
+    path = tmp_path / "obs.toml"
+    path.write_text(
+        """
+name = "obs"
+base_seed = 7
+chunk_episodes = 4
+
+[[envs]]
+id = "mrpp/Random-16x16-4r-v0"
+overrides = { guidance = "cost_to_go" }
+
+[[envs]]
+id = "mrpp/Moving-16x16-4r-v0"
+overrides = { max_steps = 20 }
+
+[methods]
+pibt = "pibt"
+
+[sizes.quick]
+maps = 2
+runs = 1
+""",
+        encoding="utf-8",
+    )
+    out = tmp_path / "out"
+    sweep(load_experiment(path), out=out, workers=1, progress=False, record=False)
+    write_report(out)
+    ids = {r["env_id"] for r in pq.read_table(out / "summary.parquet").to_pylist()}
+    # The guidance channels change what a method sees, not the episode; a step limit does.
+    assert ids == {"mrpp/Random-16x16-4r-v0"}

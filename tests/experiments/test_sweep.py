@@ -719,8 +719,13 @@ def test_an_interrupt_while_a_chunk_is_recorded_waits_until_the_manifest_lists_i
         real_write(path, data)
 
     monkeypatch.setattr(sweep_module, "_write_json", interrupted_write)
-    with pytest.raises(KeyboardInterrupt):
-        run(experiment, out)
+    # Python's own handler, whatever an earlier test in this process left in place.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run(experiment, out)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     manifest = json.loads((out / MANIFEST).read_text())
     on_disk = {p.name for p in (out / "chunks").glob("*.parquet")}
     assert on_disk and on_disk == {Path(c["file"]).name for c in manifest["chunks"].values()}

@@ -85,18 +85,55 @@ def _teacher_kernel(obstacles, moving, robot_grid, positions, live, dist, out): 
                 claimed[decided[k] // width, decided[k] % width] = -1
 
 
-class CostToGoTeacher:
-    """The teacher's moves for a stack of worlds, with the cost-to-go maps cached.
-
-    The maps come from each world's own cache (``World.distances_to``); a robot's row is
-    refreshed when its goal changes or its slot holds another ``World`` (a new episode: a new
-    map, even where the goals are the same).
-    """
+class _GoalMaps:
+    """Each robot's distance map to its goal, per slot of a stack of worlds, kept between
+    calls: the maps come from each world's own cache (``World.distances_to``); a robot's map
+    is refreshed when its goal changes or its slot holds another ``World`` (a new episode: a
+    new map, even where the goals are the same). Subclasses store the maps their way."""
 
     def __init__(self) -> None:
-        self._dist: np.ndarray | None = None  # int32 [W, n, H, Wd]
-        self._goal_of: np.ndarray | None = None  # [W, n, 2], the goal each row was made for
-        self._worlds: list[Any] = []  # the World each slot's rows were made for
+        self._shape: tuple | None = None
+        self._goal_of = np.empty((0, 0, 2), dtype=np.int64)  # the goal each map was made for
+        self._worlds: list[Any] = []  # the World each slot's maps were made for
+
+    def _allocate(self, obstacles: np.ndarray, n: int) -> None:
+        """Room for ``n`` maps a slot (the stack's shape changed)."""
+
+    def _new_world(self, w: int, obstacles: np.ndarray) -> None:
+        """Slot ``w`` holds a new ``World`` with static map ``obstacles``."""
+
+    def _store(self, w: int, k: int, distances: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def _refresh(
+        self, slots: Sequence[Any], obstacles: np.ndarray, goals: np.ndarray, live: np.ndarray
+    ) -> None:
+        worlds, n = live.shape
+        if self._shape != (goals.shape, obstacles.shape):
+            self._shape = (goals.shape, obstacles.shape)
+            self._goal_of = np.full(goals.shape, -1, dtype=np.int64)
+            self._worlds = [None] * worlds
+            self._allocate(obstacles, n)
+        for w, world in enumerate(slots):
+            if self._worlds[w] is not world:
+                self._worlds[w] = world
+                self._goal_of[w] = -1
+                self._new_world(w, obstacles[w])
+        stale = live & (self._goal_of != goals).any(axis=-1)
+        for w, k in np.argwhere(stale).tolist():
+            self._store(w, k, slots[w].distances_to(goals[w, k]))
+            self._goal_of[w, k] = goals[w, k]
+
+
+class CostToGoTeacher(_GoalMaps):
+    """The teacher's moves for a stack of worlds, with the cost-to-go maps cached
+    (``_GoalMaps``)."""
+
+    def _allocate(self, obstacles: np.ndarray, n: int) -> None:
+        self._dist = np.zeros((len(obstacles), n, *obstacles.shape[1:]), dtype=np.int32)
+
+    def _store(self, w: int, k: int, distances: np.ndarray) -> None:
+        self._dist[w, k] = distances
 
     def directions(
         self,
@@ -120,22 +157,8 @@ class CostToGoTeacher:
             goals: ``int64 [W, n, 2]``.
             live: ``bool [W, n]``, the robots that act.
         """
-        slots = worlds
-        worlds, n = live.shape
-        shape = (worlds, n, *obstacles.shape[1:])
-        if self._dist is None or self._dist.shape != shape:
-            self._dist = np.zeros(shape, dtype=np.int32)
-            self._goal_of = np.full((worlds, n, 2), -1, dtype=np.int64)
-            self._worlds = [None] * worlds
-        for w, world in enumerate(slots):
-            if self._worlds[w] is not world:
-                self._goal_of[w] = -1
-                self._worlds[w] = world
-        stale = live & (self._goal_of != goals).any(axis=-1)
-        for w, k in np.argwhere(stale).tolist():
-            self._dist[w, k] = slots[w].distances_to(goals[w, k])
-            self._goal_of[w, k] = goals[w, k]
-        out = np.empty((worlds, n), dtype=np.int64)
+        self._refresh(worlds, obstacles, goals, live)
+        out = np.empty(live.shape, dtype=np.int64)
         _teacher_kernel(
             np.ascontiguousarray(obstacles),
             np.ascontiguousarray(moving),
@@ -158,7 +181,7 @@ def directions_to_actions(
     return direction_to_relative(directions.reshape(-1), headings.reshape(-1)).reshape(shape)
 
 
-class PIBTStateTeacher:
+class PIBTStateTeacher(_GoalMaps):
     """``pibt_state``: one PIBT step (``mrpp_bench.baselines.pibt``) from the current state,
     with priorities from the robots' cells and fixed tie keys, and no following.
 
@@ -183,34 +206,22 @@ class PIBTStateTeacher:
     """
 
     def __init__(self) -> None:
-        self._dist: list[np.ndarray] = []  # per slot: int64 [n, H*W], unreachable H*W + 1
-        self._nbr: list[np.ndarray] = []
-        self._goal_of: np.ndarray | None = None
-        self._worlds: list[Any] = []
+        super().__init__()
         self._tie: np.ndarray | None = None
 
-    def _refresh(
-        self, slots: Sequence[Any], obstacles: np.ndarray, goals: np.ndarray, live: np.ndarray
-    ) -> None:
-        worlds, n = live.shape
-        if self._goal_of is None or self._goal_of.shape != goals.shape:
-            self._goal_of = np.full(goals.shape, -1, dtype=np.int64)
-            self._worlds = [None] * worlds
-            self._dist = [np.empty(0)] * worlds
-            self._nbr = [np.empty(0)] * worlds
-        for w, world in enumerate(slots):
-            if self._worlds[w] is not world:
-                self._worlds[w] = world
-                self._goal_of[w] = -1
-                cells = obstacles[w].size
-                self._dist[w] = np.full((n, cells), cells + 1, dtype=np.int64)
-                self._nbr[w] = neighbour_table(obstacles[w])
-        stale = live & (self._goal_of != goals).any(axis=-1)
-        for w, k in np.argwhere(stale).tolist():
-            row = slots[w].distances_to(goals[w, k]).ravel()
-            table = self._dist[w]
-            table[k] = np.where(row < 0, table.shape[1] + 1, row)
-            self._goal_of[w, k] = goals[w, k]
+    def _allocate(self, obstacles: np.ndarray, n: int) -> None:
+        # Per slot, PIBT's tables: int64 [n, H*W] distances (unreachable H*W + 1, sorted
+        # last) and the neighbour table of the slot's map.
+        self._dist = [np.full((n, obstacles[0].size), obstacles[0].size + 1)] * len(obstacles)
+        self._nbr = [np.empty((0, 4), dtype=np.int64)] * len(obstacles)
+
+    def _new_world(self, w: int, obstacles: np.ndarray) -> None:
+        self._dist[w] = np.full(self._dist[w].shape, obstacles.size + 1, dtype=np.int64)
+        self._nbr[w] = neighbour_table(obstacles)
+
+    def _store(self, w: int, k: int, distances: np.ndarray) -> None:
+        row = distances.ravel()
+        self._dist[w][k] = np.where(row < 0, row.size + 1, row)
 
     def directions(
         self,

@@ -549,7 +549,7 @@ class PrioritizedPolicy(_PlannerBase):
         run through their cells unless a full plan held them there)."""
         t0 = self._t
         failed = []
-        reservations = Reservations()
+        reservations = Reservations(self._static.shape)
         moving_now = set(movers)
         for agent in self._env.agents:
             if agent in moving_now:
@@ -560,14 +560,14 @@ class PrioritizedPolicy(_PlannerBase):
             # After its schedule a robot waits where it ends (one that arrives with
             # on_goal="remove" leaves).
             if not (self._remove and rest[-1] == infos[agent]["goal"]):
-                end = len(rest) - 1
-                reservations.forever[rest[-1]] = min(reservations.forever.get(rest[-1], end), end)
+                end, (r, c) = len(rest) - 1, rest[-1]
+                reservations.forever[r, c] = min(reservations.forever[r, c], end)
         for agent in movers:
-            reservations.vertex.add((0, *infos[agent]["cell"]))
+            reservations.hold(0, infos[agent]["cell"])
         reservations.add_transient(self._avoid(state, set()))
         for agent in movers:
             cell, goal = tuple(infos[agent]["cell"]), tuple(infos[agent]["goal"])
-            reservations.vertex.discard((0, *cell))
+            reservations.release(0, cell)
             distance = bfs_distances(self._static, goal) if self.heuristic == "distance" else None
             plan = space_time_astar(
                 self._static,

@@ -16,43 +16,130 @@ ranges stay comparable between methods.
 
 from __future__ import annotations
 
-import heapq
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from mrpp_bench.core.search import bfs_distances
 
-_MOVES = ((0, 0), (-1, 0), (1, 0), (0, -1), (0, 1))  # wait first: ties prefer waiting late
+# The moves, wait first (ties prefer waiting late); a reserved move out of a cell is stored as
+# the bit ``1 << k`` of its index here.
+_MOVE_DR = np.array([0, -1, 1, 0, 0], dtype=np.int64)
+_MOVE_DC = np.array([0, 0, 0, -1, 1], dtype=np.int64)
+_OPPOSITE = np.array([0, 2, 1, 4, 3], dtype=np.int64)
+#: ``Reservations.forever`` of a cell nobody holds for good.
+NEVER = np.iinfo(np.int64).max
 
 
-@dataclass
 class Reservations:
-    """Cells and moves taken by already-planned robots, by time step."""
+    """Cells and moves taken by already-planned robots, by time step, as dense arrays.
 
-    vertex: set[tuple[int, int, int]] = field(default_factory=set)  # (t, r, c)
-    edge: set[tuple[int, int, int, int, int]] = field(default_factory=set)  # (t, r0, c0, r1, c1)
-    forever: dict[tuple[int, int], int] = field(default_factory=dict)  # cell -> from time t
-    last_use: dict[tuple[int, int], int] = field(default_factory=dict)  # cell -> last time held
+    Attributes:
+        vertex: ``bool (T, H, W)``: a robot holds the cell at time ``t`` (the time axis grows as
+            paths need it; times beyond it are free).
+        edge: ``uint8 (T, H, W)``: bit ``k`` set when a robot leaves the cell at ``t`` by move
+            ``k`` (1 up, 2 down, 3 left, 4 right), for swap checks.
+        forever: ``int64 (H, W)``: the time from which a robot holds the cell for good
+            (``NEVER`` if none).
+        last_use: ``int64 (H, W)``: the last time a planned path holds the cell (-1 if none).
+    """
+
+    def __init__(self, shape: tuple[int, int], steps: int = 64) -> None:
+        height, width = shape
+        self.vertex = np.zeros((max(steps, 1), height, width), dtype=np.bool_)
+        self.edge = np.zeros((max(steps, 1), height, width), dtype=np.uint8)
+        self.forever = np.full((height, width), NEVER, dtype=np.int64)
+        self.last_use = np.full((height, width), -1, dtype=np.int64)
+        self._scratch = _Scratch()
+
+    def _reach(self, t: int) -> None:
+        """Grow the time axis so that time ``t`` has a slot."""
+        steps = self.vertex.shape[0]
+        if t < steps:
+            return
+        grown = max(2 * steps, t + 1)
+        extra = (grown - steps, *self.vertex.shape[1:])
+        self.vertex = np.concatenate([self.vertex, np.zeros(extra, dtype=np.bool_)])
+        self.edge = np.concatenate([self.edge, np.zeros(extra, dtype=np.uint8)])
+
+    def hold(self, t: int, cell: tuple[int, int]) -> None:
+        """Reserve ``cell`` at time ``t``."""
+        self._reach(t)
+        self.vertex[t, cell[0], cell[1]] = True
+
+    def release(self, t: int, cell: tuple[int, int]) -> None:
+        """Free ``cell`` at time ``t``."""
+        if t < self.vertex.shape[0]:
+            self.vertex[t, cell[0], cell[1]] = False
 
     def blocked(self, t: int, cell: tuple[int, int]) -> bool:
-        since = self.forever.get(cell)
-        return (t, *cell) in self.vertex or (since is not None and t >= since)
+        """Whether a robot holds ``cell`` at time ``t``."""
+        held = t < self.vertex.shape[0] and bool(self.vertex[t, cell[0], cell[1]])
+        return held or t >= self.forever[cell[0], cell[1]]
 
     def add_transient(self, transient: dict[tuple[int, int], int]) -> None:
         """Keep each cell clear from time 1 to its time (``cell -> last blocked t``)."""
         for (r, c), until in transient.items():
-            for t in range(1, until + 1):
-                self.vertex.add((t, r, c))
+            self._reach(until)
+            self.vertex[1 : until + 1, r, c] = True
 
-    def add_path(self, path: list[tuple[int, int]], stays_at_goal: bool) -> None:
-        for t, cell in enumerate(path):
-            self.vertex.add((t, *cell))
-            self.last_use[cell] = max(self.last_use.get(cell, -1), t)
-            if t + 1 < len(path) and path[t + 1] != cell:
-                self.edge.add((t, *cell, *path[t + 1]))
+    def add_path(self, path: Sequence[tuple[int, int]] | np.ndarray, stays_at_goal: bool) -> None:
+        """Reserve a timed path (``path[t]`` the cell at time ``t``); with ``stays_at_goal`` its
+        last cell is held for good from its arrival."""
+        cells = np.asarray(path, dtype=np.int64).reshape(-1, 2)
+        if len(cells) == 0:
+            return
+        self._reach(len(cells) - 1)
+        times = np.arange(len(cells))
+        rows, cols = cells[:, 0], cells[:, 1]
+        self.vertex[times, rows, cols] = True
+        np.maximum.at(self.last_use, (rows, cols), times)
+        step = cells[1:] - cells[:-1]
+        moved = np.abs(step).sum(axis=1) == 1
+        # Move index of each step: up 1, down 2, left 3, right 4.
+        code = np.where(
+            step[:, 0] == -1, 1, np.where(step[:, 0] == 1, 2, np.where(step[:, 1] == -1, 3, 4))
+        )
+        at = times[:-1][moved]
+        np.bitwise_or.at(
+            self.edge, (at, rows[:-1][moved], cols[:-1][moved]), (1 << code[moved]).astype(np.uint8)
+        )
         if stays_at_goal:
-            self.forever[path[-1]] = len(path) - 1
+            self.forever[rows[-1], cols[-1]] = len(cells) - 1
+
+
+class _Scratch:
+    """Search buffers reused between the searches on one ``Reservations`` (a stamp marks the
+    hash slots the current search wrote, so nothing is cleared between searches)."""
+
+    def __init__(self) -> None:
+        self.capacity = 0
+        self.stamp = 0
+        self.heap = np.empty(0, dtype=np.int64)
+        self.expanded = np.empty(0, dtype=np.int64)
+
+    def ensure(self, states: int, max_expansions: int) -> None:
+        pushes = min(5 * max_expansions + 1, states)
+        capacity = 1024
+        while capacity < 2 * pushes:
+            capacity *= 2
+        if capacity > self.capacity:
+            self.capacity = capacity
+            self.slot_stamp = np.zeros(capacity, dtype=np.int32)
+            self.slot_key = np.empty(capacity, dtype=np.int64)
+            self.slot_parent = np.empty(capacity, dtype=np.int64)
+            self.heap = np.empty(pushes + 1, dtype=np.int64)
+            self.stamp = 0
+        if len(self.heap) < pushes + 1:
+            self.heap = np.empty(pushes + 1, dtype=np.int64)
+        if len(self.expanded) < max_expansions:
+            self.expanded = np.empty(max_expansions, dtype=np.int64)
+        self.stamp += 1
+        if self.stamp == np.iinfo(np.int32).max:
+            self.slot_stamp[:] = 0
+            self.stamp = 1
 
 
 @dataclass(frozen=True)
@@ -79,6 +166,10 @@ class PrioritizedResult:
         return all(plan.found for plan in self.plans)
 
 
+def _bits(n: int) -> int:
+    return max(int(n).bit_length(), 1)
+
+
 def space_time_astar(
     obstacles: np.ndarray,
     start: tuple[int, int],
@@ -92,6 +183,11 @@ def space_time_astar(
     window: int | None = None,
 ) -> RobotPlan:
     """Earliest conflict-free path of one robot, or an empty plan within the bounds.
+
+    OPEN is ordered by ``f = t + h``, then the later time, then the row and the column of the
+    cell, so the search is deterministic; an expansion is a pop from OPEN (each space-time state
+    enters OPEN once). The loop is compiled (``_search``); ``tests/baselines/prioritized_python.py``
+    keeps the pure-Python search it must match exactly.
 
     With a ``window`` ``w`` (windowed planning, as in RHCR), conflicts are resolved for the
     first ``w`` steps only: the path ends at the goal or at time ``w``, whichever the search
@@ -110,60 +206,211 @@ def space_time_astar(
         heuristic: ``"manhattan"`` or ``"distance"`` (see the module docstring).
         window: Steps whose conflicts are resolved (None: all, up to ``horizon``).
     """
+    obstacles = np.asarray(obstacles, dtype=np.bool_)
     height, width = obstacles.shape
+    nothing = np.zeros((0, 2), dtype=np.int64)
     if heuristic == "distance":
         if distance is None:
             distance = bfs_distances(obstacles, goal)
         if distance[start] < 0:
-            return RobotPlan(np.zeros((0, 2), dtype=np.int64), 0, np.zeros((0, 2), dtype=np.int64))
+            return RobotPlan(nothing, 0, nothing)
+        table = np.asarray(distance, dtype=np.int64)
+        use_table = True
     elif heuristic == "manhattan":
-        rows, cols = np.indices((height, width))
-        distance = np.abs(rows - goal[0]) + np.abs(cols - goal[1])
+        table = np.zeros((1, 1), dtype=np.int64)
+        use_table = False
     else:
         raise ValueError(f"heuristic must be 'manhattan' or 'distance', got {heuristic!r}")
-    # OPEN entries: (f, -t, r, c, t); larger t (= g) first on equal f.
-    open_list = [(int(distance[start]), 0, start[0], start[1], 0)]
-    parent: dict[tuple[int, int, int], tuple[int, int, int] | None] = {(0, *start): None}
-    closed: set[tuple[int, int, int]] = set()
-    expanded: list[tuple[int, int]] = []
-    while open_list and len(expanded) < max_expansions:
-        _, _, r, c, t = heapq.heappop(open_list)
-        state = (t, r, c)
-        if state in closed:
-            continue
-        closed.add(state)
-        expanded.append((r, c))
-        at_goal = (r, c) == goal and _may_finish(reservations, goal, t, stays_at_goal)
-        if at_goal or (window is not None and t >= window):
-            path = []
-            node: tuple[int, int, int] | None = state
-            while node is not None:
-                path.append(node[1:])
-                node = parent[node]
-            return RobotPlan(
-                np.array(path[::-1], dtype=np.int64), len(expanded), np.array(expanded)
-            )
+    horizon = int(horizon)
+    # OPEN keys pack (f, latest time first, row, column) into one int64.
+    col_bits, row_bits, time_bits = _bits(width), _bits(height), _bits(horizon + 1)
+    f_bound = horizon + 1 + (height * width if use_table else height + width)
+    if col_bits + row_bits + time_bits + _bits(f_bound) > 62:
+        raise ValueError(
+            f"a {height}x{width} map with a horizon of {horizon} steps is too large for the "
+            "space-time search's keys; use a shorter max_steps or a smaller map"
+        )
+    scratch = reservations._scratch
+    states = (horizon + 1) * height * width
+    scratch.ensure(states, max_expansions)
+    goal_state, count, length = _search(
+        obstacles,
+        int(start[0]),
+        int(start[1]),
+        int(goal[0]),
+        int(goal[1]),
+        reservations.vertex,
+        reservations.edge,
+        reservations.forever,
+        reservations.last_use,
+        bool(stays_at_goal),
+        horizon,
+        int(max_expansions),
+        table,
+        use_table,
+        -1 if window is None else int(window),
+        col_bits,
+        row_bits,
+        time_bits,
+        scratch.slot_stamp,
+        scratch.slot_key,
+        scratch.slot_parent,
+        np.int32(scratch.stamp),
+        scratch.heap,
+        scratch.expanded,
+    )
+    flat = scratch.expanded[:count]
+    expanded = np.stack([flat // width, flat % width], axis=1)
+    if goal_state < 0:
+        return RobotPlan(nothing, count, expanded)
+    path = _trace(
+        goal_state,
+        length,
+        height * width,
+        width,
+        scratch.slot_stamp,
+        scratch.slot_key,
+        scratch.slot_parent,
+        np.int32(scratch.stamp),
+    )
+    return RobotPlan(path, count, expanded)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _slot(state: int, mask: int) -> int:
+    mixed = state * -7046029254386353131  # Fibonacci hashing (the int64 of 0x9E3779B97F4A7C15)
+    return (mixed ^ (mixed >> 29)) & mask
+
+
+@numba.njit(cache=True, nogil=True)
+def _find(state, stamps, keys, stamp):
+    """The hash slot holding ``state``, or the free slot where it would go (as ``-1 - slot``)."""
+    mask = len(keys) - 1
+    i = _slot(state, mask)
+    while stamps[i] == stamp:
+        if keys[i] == state:
+            return i
+        i = (i + 1) & mask
+    return -1 - i
+
+
+@numba.njit(cache=True, nogil=True)
+def _search(
+    obstacles,
+    sr,
+    sc,
+    gr,
+    gc,
+    vertex,
+    edge,
+    forever,
+    last_use,
+    stays,
+    horizon,
+    max_expansions,
+    table,
+    use_table,
+    window,
+    col_bits,
+    row_bits,
+    time_bits,
+    stamps,
+    keys,
+    parents,
+    stamp,
+    heap,
+    expanded,
+):
+    """Space-time A*; returns ``(goal state or -1, expansions, path length)``. A state is
+    ``t * H * W + r * W + c``; its parent is kept in an open-addressing hash."""
+    height, width = obstacles.shape
+    cells = height * width
+    steps = vertex.shape[0]
+    row_shift = col_bits
+    time_shift = col_bits + row_bits
+    f_shift = time_shift + time_bits
+    latest = (1 << time_bits) - 1
+    col_mask = (1 << col_bits) - 1
+    row_mask = (1 << row_bits) - 1
+
+    start = sr * width + sc
+    slot = -1 - _find(start, stamps, keys, stamp)
+    stamps[slot], keys[slot], parents[slot] = stamp, start, -1
+    h0 = table[sr, sc] if use_table else abs(sr - gr) + abs(sc - gc)
+    heap[0] = (h0 << f_shift) | (latest << time_shift) | (sr << row_shift) | sc
+    size = 1
+    count = 0
+    while size > 0 and count < max_expansions:
+        top = heap[0]
+        size -= 1
+        last = heap[size]
+        i = 0
+        while True:
+            child = 2 * i + 1
+            if child >= size:
+                break
+            if child + 1 < size and heap[child + 1] < heap[child]:
+                child += 1
+            if heap[child] >= last:
+                break
+            heap[i] = heap[child]
+            i = child
+        if size > 0:
+            heap[i] = last
+        t = latest - ((top >> time_shift) & latest)
+        r = (top >> row_shift) & row_mask
+        c = top & col_mask
+        expanded[count] = r * width + c
+        count += 1
+        state = t * cells + r * width + c
+        at_goal = r == gr and c == gc and (not stays or last_use[gr, gc] < t)
+        if at_goal or (window >= 0 and t >= window):
+            return state, count, t + 1
         if t >= horizon:
             continue
-        for dr, dc in _MOVES:
-            nr, nc = r + dr, c + dc
-            if not (0 <= nr < height and 0 <= nc < width) or obstacles[nr, nc]:
+        nt = t + 1
+        for k in range(5):
+            nr, nc = r + _MOVE_DR[k], c + _MOVE_DC[k]
+            if nr < 0 or nr >= height or nc < 0 or nc >= width or obstacles[nr, nc]:
                 continue
-            nxt = (t + 1, nr, nc)
-            if nxt in closed or nxt in parent or reservations.blocked(t + 1, (nr, nc)):
+            if nt < steps and vertex[nt, nr, nc]:
                 continue
-            if (nr, nc) == goal and not _may_finish(reservations, goal, t + 1, stays_at_goal):
+            if nt >= forever[nr, nc]:
+                continue
+            nxt = nt * cells + nr * width + nc
+            where = _find(nxt, stamps, keys, stamp)
+            if where >= 0:
+                continue  # already in OPEN or expanded
+            if nr == gr and nc == gc and stays and last_use[gr, gc] >= nt:
                 continue  # arriving ends the robot's episode, so it cannot pass its goal
-            if (t, nr, nc, r, c) in reservations.edge:
+            if k > 0 and t < steps and edge[t, nr, nc] & (1 << _OPPOSITE[k]):
                 continue  # the other robot moves (nr, nc) -> (r, c): a swap
-            parent[nxt] = state
-            heapq.heappush(open_list, (t + 1 + int(distance[nr, nc]), -(t + 1), nr, nc, t + 1))
-    return RobotPlan(np.zeros((0, 2), dtype=np.int64), len(expanded), np.array(expanded))
+            slot = -1 - where
+            stamps[slot], keys[slot], parents[slot] = stamp, nxt, state
+            h = table[nr, nc] if use_table else abs(nr - gr) + abs(nc - gc)
+            key = ((nt + h) << f_shift) | ((latest - nt) << time_shift) | (nr << row_shift) | nc
+            j = size
+            size += 1
+            while j > 0:
+                p = (j - 1) >> 1
+                if heap[p] <= key:
+                    break
+                heap[j] = heap[p]
+                j = p
+            heap[j] = key
+    return -1, count, 0
 
 
-def _may_finish(reservations: Reservations, goal: tuple[int, int], t: int, stays: bool) -> bool:
-    # A robot that stays must not sit where an earlier robot passes later.
-    return not stays or reservations.last_use.get(goal, -1) < t
+@numba.njit(cache=True, nogil=True)
+def _trace(goal_state, length, cells, width, stamps, keys, parents, stamp):
+    """The path ``(length, 2)`` from the start to ``goal_state`` through the parents."""
+    path = np.empty((length, 2), dtype=np.int64)
+    state = goal_state
+    for i in range(length - 1, -1, -1):
+        cell = state % cells
+        path[i, 0], path[i, 1] = cell // width, cell % width
+        state = parents[_find(state, stamps, keys, stamp)]
+    return path
 
 
 def prioritized_plan(
@@ -241,14 +488,14 @@ def _plan_round(
 ) -> list[RobotPlan]:
     """One round of prioritized planning; the robots in ``waiting`` stay on their starts."""
     obstacles = np.asarray(obstacles, dtype=bool)
-    reservations = Reservations()
+    reservations = Reservations(obstacles.shape)
     reservations.add_transient(transient or {})
     # Robots planned later are still on their start cell at time 0.
     for r, c in np.asarray(starts).tolist():
-        reservations.vertex.add((0, r, c))
+        reservations.hold(0, (r, c))
     for k in waiting:
         r, c = np.asarray(starts)[k].tolist()
-        reservations.forever[(r, c)] = 0
+        reservations.forever[r, c] = 0
     distances: dict[tuple[int, int], np.ndarray] = {}
     plans = []
     nothing = np.zeros((0, 2), dtype=np.int64)
@@ -259,7 +506,7 @@ def _plan_round(
             plans.append(RobotPlan(nothing, 0, nothing))
             continue
         start_cell, goal_cell = (start[0], start[1]), (goal[0], goal[1])
-        reservations.vertex.discard((0, *start_cell))
+        reservations.release(0, start_cell)
         table_cells = None
         if heuristic == "distance" and goal_cell not in distances:
             distances[goal_cell] = bfs_distances(obstacles, goal_cell)

@@ -31,7 +31,6 @@ class RobotTrace:
     collisions: dict[str, int] = field(default_factory=lambda: dict.fromkeys(KINDS, 0))
     steps: int = 0
     reached: bool = False
-    searched: set[Cell] = field(default_factory=set)
     searched_per_step: list[np.ndarray] = field(default_factory=list)
     decision_s: float = 0.0
     rewards: list[float] = field(default_factory=list)
@@ -46,6 +45,19 @@ class RobotTrace:
     goal_lb: int = 0
     #: Lifelong: the robot's goal at every step (step 0 first), for recordings.
     goal_cells: list[Cell] = field(default_factory=list)
+
+    @property
+    def searched(self) -> set[Cell]:
+        """Every cell searched for this robot: the union of ``searched_per_step``."""
+        if not self.searched_per_step:
+            return set()
+        cells = np.concatenate(self.searched_per_step)
+        if len(cells) == 0:
+            return set()
+        # A mask over the cells' bounding box: much faster than np.unique(axis=0)'s sort.
+        mask = np.zeros(cells.max(axis=0) + 1, dtype=np.bool_)
+        mask[cells[:, 0], cells[:, 1]] = True
+        return set(map(tuple, np.argwhere(mask).tolist()))
 
 
 @dataclass(frozen=True)
@@ -111,7 +123,6 @@ class EpisodeTrace:
             robot = self.robots[agent]
             arr = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
             robot.searched_per_step.append(arr)
-            robot.searched.update(map(tuple, arr.tolist()))
         for agent, seconds in (decision_s or {}).items():
             self.robots[agent].decision_s += seconds
 

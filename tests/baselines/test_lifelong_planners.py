@@ -68,9 +68,13 @@ def test_a_window_ends_the_search_at_its_length_with_the_cost_to_go_counted():
     import numpy as np
 
     obstacles = np.zeros((1, 12), dtype=bool)
-    plan = space_time_astar(obstacles, (0, 0), (0, 10), Reservations(), False, 64, 1000, window=4)
+    plan = space_time_astar(
+        obstacles, (0, 0), (0, 10), Reservations(obstacles.shape), False, 64, 1000, window=4
+    )
     assert [tuple(c) for c in plan.path.tolist()] == [(0, k) for k in range(5)]
-    full = space_time_astar(obstacles, (0, 0), (0, 10), Reservations(), False, 64, 1000)
+    full = space_time_astar(
+        obstacles, (0, 0), (0, 10), Reservations(obstacles.shape), False, 64, 1000
+    )
     assert len(full.path) == 11
 
 

@@ -1,12 +1,15 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mrpp_bench.baselines import prioritized_plan
+from mrpp_bench.baselines.prioritized import Reservations, space_time_astar
 from mrpp_bench.core import load_ascii_map
 from mrpp_bench.core.search import bfs_distances
+from tests.baselines import prioritized_python
 
 
 def conflicts(paths, remove_on_goal=True):
@@ -130,3 +133,89 @@ def test_stay_mode_reserves_the_goal_after_arrival():
     assert not conflicts(paths, remove_on_goal=False)
     arrival = len(paths[0]) - 1
     assert all(cell != (0, 2) for cell in paths[1][arrival:])
+
+
+def _same_plan(ours, theirs):
+    np.testing.assert_array_equal(ours.path.reshape(-1, 2), theirs.path.reshape(-1, 2))
+    assert ours.expansions == theirs.expansions
+    np.testing.assert_array_equal(ours.expanded.reshape(-1, 2), theirs.expanded.reshape(-1, 2))
+
+
+def _random_walk(rng, obstacles, cell, steps):
+    path = [cell]
+    for _ in range(steps):
+        r, c = path[-1]
+        dr, dc = [(0, 0), (-1, 0), (1, 0), (0, -1), (0, 1)][rng.integers(5)]
+        nxt = (r + dr, c + dc)
+        inside = 0 <= nxt[0] < obstacles.shape[0] and 0 <= nxt[1] < obstacles.shape[1]
+        path.append(nxt if inside and not obstacles[nxt] else (r, c))
+    return path
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    others=st.integers(0, 8),
+    height=st.integers(2, 14),
+    width=st.integers(2, 14),
+    density=st.sampled_from([0.0, 0.15, 0.3]),
+    stays=st.booleans(),
+    heuristic=st.sampled_from(["manhattan", "distance"]),
+    horizon=st.sampled_from([3, 20, 130]),
+    max_expansions=st.sampled_from([1, 50, 5000]),
+    window=st.sampled_from([None, 0, 3, 8]),
+    planned=st.booleans(),
+)
+def test_compiled_search_matches_the_python_one(
+    seed, others, height, width, density, stays, heuristic, horizon, max_expansions, window, planned
+):
+    """The compiled space-time A* gives exactly the path, expansion count and expanded cells
+    (in order) of the pure-Python search it replaced (``prioritized_python``), under the same
+    reservations: other robots' paths (planned ones, or random walks that cross and swap, some
+    over 64 steps so the table's time axis grows), goals held for good, cells held forever from
+    a time, held-clear cells, with windows, robots that stay and budgets that run out."""
+    rng = np.random.default_rng(seed)
+    obstacles = rng.random((height, width)) < density
+    free = [tuple(cell) for cell in np.argwhere(~obstacles).tolist()]
+    if len(free) < 2 * others + 2:
+        return
+    picks = rng.choice(len(free), size=2 * others + 2, replace=False)
+    cells = [free[k] for k in picks]
+    start, goal = cells[0], cells[1]
+    ours, theirs = Reservations(obstacles.shape), prioritized_python.Reservations()
+    if planned and others:
+        starts, goals = np.array(cells[2::2]), np.array(cells[3::2])
+        result = prioritized_plan(obstacles, starts, goals, remove_on_goal=not stays)
+        paths = [[tuple(c) for c in plan.path.tolist()] for plan in result.plans if plan.found]
+    else:
+        paths = [
+            _random_walk(rng, obstacles, cell, int(rng.integers(0, 90))) for cell in cells[2::2]
+        ]
+    for path in paths:
+        held = stays and bool(rng.integers(2))
+        ours.add_path(path, held)
+        theirs.add_path(path, held)
+    for cell in cells[3::2][: int(rng.integers(0, 3))]:
+        since = int(rng.integers(0, 10))
+        ours.forever[cell] = since
+        theirs.forever[cell] = since
+    transient = {cell: int(rng.integers(1, 4)) for cell in free[:2] if cell != start}
+    ours.add_transient(transient)
+    theirs.add_transient(transient)
+    kwargs = dict(
+        stays_at_goal=stays,
+        horizon=horizon,
+        max_expansions=max_expansions,
+        heuristic=heuristic,
+        window=window,
+    )
+    _same_plan(
+        space_time_astar(obstacles, start, goal, ours, **kwargs),
+        prioritized_python.space_time_astar(obstacles, start, goal, theirs, **kwargs),
+    )
+
+
+def test_a_map_too_large_for_the_search_keys_is_refused():
+    obstacles = np.zeros((2, 2), dtype=bool)
+    with pytest.raises(ValueError, match=r"too large.*max_steps"):
+        space_time_astar(obstacles, (0, 0), (1, 1), Reservations((2, 2)), False, 2**60, 10)

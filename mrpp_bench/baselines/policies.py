@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numba
 import numpy as np
 
 from mrpp_bench.baselines.base import NO_CELLS, Policy, move_to_action
@@ -102,6 +103,41 @@ def _occupied_or_threatened(cell: tuple[int, int], state: np.ndarray) -> bool:
     )
 
 
+@numba.njit(cache=True, nogil=True)
+def _avoid_kernel(state, row, col, goal_row, goal_col, radius):
+    """``_SingleRobotPlanner._avoid_cells``: in the box of ``radius`` around the cell, the
+    cells within Manhattan ``radius`` that hold a robot or a moving obstacle, and the box cells
+    next to those moving obstacles; never a wall, the robot's cell or its goal."""
+    height, width = state.shape[1], state.shape[2]
+    r0, r1 = max(row - radius, 0), min(row + radius + 1, height)
+    c0, c1 = max(col - radius, 0), min(col + radius + 1, width)
+    avoid = np.zeros((r1 - r0, c1 - c0), dtype=np.bool_)
+    for r in range(r0, r1):
+        for c in range(c0, c1):
+            if abs(r - row) + abs(c - col) > radius:
+                continue
+            if state[2, r, c] > 0:
+                avoid[r - r0, c - c0] = True
+            if state[1, r, c] > 0:
+                avoid[r - r0, c - c0] = True
+                # Where the moving obstacle may step next (inside the box).
+                for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+                    rr, cc = r + dr, c + dc
+                    if r0 <= rr < r1 and c0 <= cc < c1:
+                        avoid[rr - r0, cc - c0] = True
+    out = np.empty((avoid.size, 2), dtype=np.int64)
+    count = 0
+    for r in range(r0, r1):
+        for c in range(c0, c1):
+            if not avoid[r - r0, c - c0] or state[0, r, c] > 0:
+                continue
+            if (r == row and c == col) or (r == goal_row and c == goal_col):
+                continue
+            out[count, 0], out[count, 1] = r, c
+            count += 1
+    return out[:count].copy()
+
+
 class _SingleRobotPlanner(_PlannerBase):
     """Robots plan alone and take turns through ``coordinate``; a robot that has made no
     progress for ``PATIENCE`` steps replans around what blocks it (deadlock and livelock
@@ -182,26 +218,9 @@ class _SingleRobotPlanner(_PlannerBase):
         self._visited[agent] = {cell}
 
     def _avoid_cells(self, cell: tuple[int, int], goal: tuple[int, int], state: np.ndarray):
-        """Cells a recovery plan treats as blocked (see the class docstring)."""
-        height, width = state.shape[1:]
-        radius = self.AVOID_RADIUS
-        r0, r1 = max(cell[0] - radius, 0), min(cell[0] + radius + 1, height)
-        c0, c1 = max(cell[1] - radius, 0), min(cell[1] + radius + 1, width)
-        rows, cols = np.mgrid[r0:r1, c0:c1]
-        near = np.abs(rows - cell[0]) + np.abs(cols - cell[1]) <= radius
-        robots = (state[2, r0:r1, c0:c1] > 0) & near
-        moving = (state[1, r0:r1, c0:c1] > 0) & near
-        avoid = robots | moving
-        # Where the moving obstacles may step next.
-        for r, c in np.argwhere(moving).tolist():
-            for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
-                rr, cc = r + dr, c + dc
-                if 0 <= rr < r1 - r0 and 0 <= cc < c1 - c0:
-                    avoid[rr, cc] = True
-        avoid &= ~(state[0, r0:r1, c0:c1] > 0)
-        out = np.argwhere(avoid) + np.array([r0, c0])
-        keep = [(r, c) for r, c in out.tolist() if (r, c) != tuple(cell) and (r, c) != tuple(goal)]
-        return np.array(keep, dtype=np.int64).reshape(-1, 2)
+        """Cells a recovery plan treats as blocked (see the class docstring), in row-major
+        order."""
+        return _avoid_kernel(state, cell[0], cell[1], goal[0], goal[1], self.AVOID_RADIUS)
 
     def _give_way(self, cell: tuple[int, int], state: np.ndarray) -> tuple[int, int]:
         """A free neighbour no robot or moving obstacle holds or threatens, farthest from the

@@ -2,10 +2,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import mrpp_bench
 from mrpp_bench.baselines import make_policy
-from mrpp_bench.baselines.policies import AStarPolicy, DStarLitePolicy, move_to_action
+from mrpp_bench.baselines.policies import (
+    AStarPolicy,
+    DStarLitePolicy,
+    _avoid_kernel,
+    move_to_action,
+)
 from mrpp_bench.experiments.runner import run_episode
 
 
@@ -229,3 +236,40 @@ def test_give_way_takes_the_free_neighbour_farthest_from_moving_obstacles_ties_i
     # Every neighbour held or threatened: stay.
     state[2, 2, 1] = state[2, 2, 3] = 1.0
     assert policy._give_way((2, 2), state) == (2, 2)
+
+
+def _avoid_cells_numpy(cell, goal, state, radius):
+    """The recovery's avoided cells as written before they were compiled (the oracle)."""
+    height, width = state.shape[1:]
+    r0, r1 = max(cell[0] - radius, 0), min(cell[0] + radius + 1, height)
+    c0, c1 = max(cell[1] - radius, 0), min(cell[1] + radius + 1, width)
+    rows, cols = np.mgrid[r0:r1, c0:c1]
+    near = np.abs(rows - cell[0]) + np.abs(cols - cell[1]) <= radius
+    moving = (state[1, r0:r1, c0:c1] > 0) & near
+    avoid = ((state[2, r0:r1, c0:c1] > 0) & near) | moving
+    for r, c in np.argwhere(moving).tolist():
+        for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+            if 0 <= r + dr < r1 - r0 and 0 <= c + dc < c1 - c0:
+                avoid[r + dr, c + dc] = True
+    avoid &= ~(state[0, r0:r1, c0:c1] > 0)
+    out = np.argwhere(avoid) + np.array([r0, c0])
+    keep = [(r, c) for r, c in out.tolist() if (r, c) != tuple(cell) and (r, c) != tuple(goal)]
+    return np.array(keep, dtype=np.int64).reshape(-1, 2)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    height=st.integers(1, 12),
+    width=st.integers(1, 12),
+    radius=st.integers(0, 4),
+)
+def test_recovery_avoids_exactly_the_cells_it_did_before_compiling(seed, height, width, radius):
+    """Robots and moving obstacles within the radius, the box cells next to those obstacles,
+    never a wall, the robot's cell or its goal, in row-major order: as the numpy version."""
+    rng = np.random.default_rng(seed)
+    state = (rng.random((3, height, width)) < [[[0.2]], [[0.15]], [[0.3]]]).astype(np.float32)
+    cell = (int(rng.integers(height)), int(rng.integers(width)))
+    goal = (int(rng.integers(height)), int(rng.integers(width)))
+    ours = _avoid_kernel(state, cell[0], cell[1], goal[0], goal[1], radius)
+    np.testing.assert_array_equal(ours, _avoid_cells_numpy(cell, goal, state, radius))

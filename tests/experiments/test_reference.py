@@ -11,7 +11,7 @@ import pyarrow.parquet as pq
 import pytest
 
 import mrpp_bench
-from mrpp_bench.experiments.report import scaling_groups, write_report
+from mrpp_bench.experiments.report import OBSERVATION_ONLY, scaling_groups, write_report
 from mrpp_bench.experiments.spec import ExperimentError, load_experiment
 from mrpp_bench.experiments.sweep import check_experiment, env_methods, plan_chunks, sweep
 
@@ -127,13 +127,21 @@ def test_the_reference_experiment_covers_every_generated_id_with_what_applies():
     ids = {entry.id for entry in experiment.envs}
     lifelong = {i for i in mrpp_bench.registered_ids() if i.startswith("mrpp/Lifelong")}
     assert ids == set(mrpp_bench.registered_ids()) - {"mrpp/MovingAI-v0"} - lifelong
+    playing: dict[str, set[str]] = {}
     for k, entry in enumerate(experiment.envs):
-        playing = [label for label, _, why in env_methods(experiment, k) if why is None]
-        assert {"astar", "prioritized", "pibt"} <= set(playing), entry.id
-        if "Moving" in entry.id or "Dynamic" in entry.id:
-            assert "dstar_lite" in playing and "lacam" not in playing
-        elif not entry.id.startswith("mrpp/Paper"):
-            assert "lacam" in playing
+        # An id may have a second entry (the DQNs that read guidance): only observation options
+        # may differ, so its rows stand for the plain id's.
+        assert set(dict(entry.overrides)) <= OBSERVATION_ONLY, entry.id
+        labels = {label for label, _, why in env_methods(experiment, k) if why is None}
+        playing.setdefault(entry.id, set()).update(labels)
+    for env_id, labels in playing.items():
+        assert {"astar", "prioritized", "pibt", "pibt_state", "cost_to_go"} <= labels, env_id
+        if "Moving" in env_id or "Dynamic" in env_id:
+            assert "dstar_lite" in labels and "lacam" not in labels
+        elif not env_id.startswith("mrpp/Paper"):
+            assert "lacam" in labels
+    assert {"dqn_random16"} <= playing["mrpp/Random-32x32-16r-v0"]
+    assert {"dqn_moving16"} <= playing["mrpp/Moving-32x32-16r-v0"]
     assert experiment.size("paper").maps >= 64
 
 

@@ -312,15 +312,19 @@ def write_report(out: str | Path) -> Path:
                 else:
                     lines += _static_section(situation_tables(pairs), planner, learned)
                 figures += _figures(out, k, env_id, pairs, planner, learned, moving)
-        tables = {}
-        # One row per id: the plain id, or one whose overrides change what the methods see
-        # but not the episodes (the guidance channels a checkpoint reads).
+        tables: dict[str, dict[str, dict[str, Any]]] = {}
+        # One row per id and method: from the plain id's entry, or from entries whose
+        # overrides change what the methods see but not the episodes (the guidance channels a
+        # checkpoint reads); where several entries play a method, the plain one counts.
         for env in sorted(manifest["envs"], key=lambda e: bool(e["overrides"])):
-            if set(env["overrides"]) - OBSERVATION_ONLY or env["id"] in tables:
+            if set(env["overrides"]) - OBSERVATION_ONLY:
                 continue
-            tables[env["id"]] = method_table(
+            table = method_table(
                 rows, episodes, env["id"], env["config_hash"], _method_order(manifest)
             )
+            merged = tables.setdefault(env["id"], {})
+            for method, entry in table.items():
+                merged.setdefault(method, entry)
         summary = write_summary(out, tables)
         families = scaling_groups(list(tables))
         if families:

@@ -171,8 +171,18 @@ overrides = { guidance = "cost_to_go" }
 id = "mrpp/Moving-16x16-4r-v0"
 overrides = { max_steps = 20 }
 
+[[envs]]
+id = "mrpp/Moving-16x16-4r-v0"
+methods = ["astar"]
+
+[[envs]]
+id = "mrpp/Moving-16x16-4r-v0"
+overrides = { guidance = "cost_to_go" }
+methods = ["pibt", "astar"]
+
 [methods]
 pibt = "pibt"
+astar = "astar"
 
 [sizes.quick]
 maps = 2
@@ -183,6 +193,12 @@ runs = 1
     out = tmp_path / "out"
     sweep(load_experiment(path), out=out, workers=1, progress=False, record=False)
     write_report(out)
-    ids = {r["env_id"] for r in pq.read_table(out / "summary.parquet").to_pylist()}
+    summary = pq.read_table(out / "summary.parquet").to_pylist()
     # The guidance channels change what a method sees, not the episode; a step limit does.
-    assert ids == {"mrpp/Random-16x16-4r-v0"}
+    assert {(r["env_id"], r["method"]) for r in summary} == {
+        ("mrpp/Random-16x16-4r-v0", "pibt"),
+        ("mrpp/Random-16x16-4r-v0", "astar"),
+        # Entries of one id with observation-only overrides are merged.
+        ("mrpp/Moving-16x16-4r-v0", "astar"),
+        ("mrpp/Moving-16x16-4r-v0", "pibt"),
+    }

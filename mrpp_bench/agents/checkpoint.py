@@ -19,6 +19,7 @@ import torch
 
 from mrpp_bench import __version__
 from mrpp_bench.agents.config import TrainConfig, UnknownFieldsError
+from mrpp_bench.core.config import OBSERVATION_ONLY
 from mrpp_bench.core.files import atomic_output
 
 FORMAT = "mrpp-bench-dqn/1"
@@ -68,11 +69,17 @@ class EnvSignature:
         return [name for name in fields if getattr(self, name) != getattr(other, name)]
 
     def check_matches(
-        self, other: EnvSignature, path: str | Path, fix: str = "", any_robot_count: bool = False
+        self,
+        other: EnvSignature,
+        path: str | Path,
+        fix: str = "",
+        any_robot_count: bool = False,
+        fix_here: str = "",
     ) -> None:
         """Raise ``CheckpointError`` naming both if the network cannot act in ``other``
         (``fix``: the flags that would make the env the checkpoint's, added to the message;
-        ``any_robot_count`` as in ``mismatch``)."""
+        ``fix_here``: observation options that would let it act in ``other``'s episodes, put
+        first; ``any_robot_count`` as in ``mismatch``)."""
         mismatch = self.mismatch(other, any_robot_count)
         if mismatch:
             how = (
@@ -81,6 +88,8 @@ class EnvSignature:
                 if fix
                 else "make the env with the checkpoint's settings"
             )
+            if fix_here:
+                how = f"add {fix_here} to play it on this env's episodes, or {how}"
             raise CheckpointError(
                 f"checkpoint {path} was trained on {self.describe()} but the env is "
                 f"{other.describe()}: {', '.join(mismatch)} differ; use a checkpoint trained on "
@@ -126,6 +135,29 @@ def fix_flags(env_id: str, overrides: dict[str, Any], env: Any) -> str:
         for f in dataclasses.fields(current)
         if getattr(trained, f.name) != getattr(current, f.name)
     )
+
+
+def observation_flags(
+    signature: EnvSignature, overrides: dict[str, Any], env: Any, any_robot_count: bool
+) -> str:
+    """The ``--set`` flags for the checkpoint's observation options (``OBSERVATION_ONLY``,
+    e.g. its guidance channels) that ``env`` lacks, if with them its network can act in
+    ``env`` (a shared network with a local view plays other maps and robot counts); else ""."""
+    from mrpp_bench.envs.mrpp_env import MultiRobotGridEnv
+
+    current = env.unwrapped.config
+    seeing = {
+        k: v for k, v in overrides.items() if k in OBSERVATION_ONLY and getattr(current, k) != v
+    }
+    if not seeing:
+        return ""
+    try:
+        seen = MultiRobotGridEnv(current.replace(**seeing))
+    except ValueError:
+        return ""
+    if signature.mismatch(EnvSignature.of(seen), any_robot_count):
+        return ""
+    return " ".join(set_flag(k, v) for k, v in seeing.items())
 
 
 #: Seeds from ``eval_seed`` on that are kept for validation and selection (``select``).

@@ -15,6 +15,7 @@ from mrpp_bench.agents.checkpoint import (
     SeedSplit,
     fix_flags,
     load_checkpoint,
+    observation_flags,
 )
 from mrpp_bench.agents.qnet import MultiRobotQNet
 from mrpp_bench.baselines.base import Policy
@@ -109,7 +110,8 @@ class DQNPolicy(Policy):
         shared = self.any_robot_count
         if self.signature.mismatch(here, shared):  # the fixing flags only when there is a fix
             fix = fix_flags(self.signature.env_id, self.env_overrides, env)
-            self.signature.check_matches(here, self.source, fix, shared)
+            fix_here = observation_flags(self.signature, self.env_overrides, env, shared)
+            self.signature.check_matches(here, self.source, fix, shared, fix_here)
         self._agents = list(env.unwrapped.possible_agents)
         self._index = {agent: k for k, agent in enumerate(self._agents)}
         self._rng = np.random.default_rng(seed)

@@ -115,6 +115,12 @@ _LATER_FIELDS = (
 )
 
 
+#: Config fields that change the observations but not the episodes (same maps, starts, goals and
+#: rules): reports let an env with only these overridden stand for its id, and a checkpoint
+#: trained with them plays on another id once they are set there.
+OBSERVATION_ONLY = frozenset({"guidance", "observation_dtype"})
+
+
 @dataclass(frozen=True)
 class EnvConfig:
     """Everything that defines an episode distribution and the rules.

@@ -23,6 +23,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
+from mrpp_bench.core.config import OBSERVATION_ONLY
 from mrpp_bench.core.files import atomic_output
 from mrpp_bench.core.metrics import situation_classes
 from mrpp_bench.experiments.stats import Estimate
@@ -348,10 +349,6 @@ def write_report(out: str | Path) -> Path:
         tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
 
-
-#: Config fields that change the observations but not the episodes: an env with only these
-#: overridden stands for its id in ``summary.parquet`` and the scaling tables.
-OBSERVATION_ONLY = frozenset({"guidance", "observation_dtype"})
 
 #: Columns of ``summary.parquet``: one row per (env, method).
 SUMMARY_FIELDS = (

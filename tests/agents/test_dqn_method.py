@@ -253,3 +253,18 @@ def test_a_shared_network_plays_any_robot_count_and_a_per_robot_one_does_not(tra
     assert not policy.any_robot_count
     with pytest.raises(CheckpointError, match="num_robots differ"):
         run_episode(env, policy, 2_000_000)
+
+
+def test_a_checkpoint_with_guidance_on_another_id_is_told_to_add_just_the_guidance(capsys):
+    """The general-family checkpoint (local view, shared network, guidance channels) on a
+    bigger map: the observation option alone makes it fit, and the message says so first."""
+    method = "dqn:checkpoints/random_32x32_16r_demo.pt"
+    args = ["eval", "--env", "mrpp/Random-64x64-16r-v0", "--method", method, "--episodes", "1"]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "add --set guidance=cost_to_go to play it on this env's episodes" in err
+    assert "--env mrpp/Random-32x32-16r-v0" in err  # its own env stays the other way out
+    assert main([*args, "--set", "guidance=cost_to_go"]) == 0
+    # On the study's global image the guidance is not enough: no such hint.
+    assert main([*args[:2], "mrpp/PaperStatic-v0", *args[3:]]) == 2
+    assert "to play it on this env's episodes" not in capsys.readouterr().err

@@ -6,10 +6,13 @@ counts and expanded cells in the same order, under the same reservations.
 from __future__ import annotations
 
 import heapq
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from mrpp_bench.baselines import prioritized
+from mrpp_bench.baselines.prioritized import RobotPlan
 from mrpp_bench.core.search import bfs_distances
 
 _MOVES = ((0, 0), (-1, 0), (1, 0), (0, -1), (0, 1))  # wait first: ties prefer waiting late
@@ -42,30 +45,6 @@ class Reservations:
                 self.edge.add((t, *cell, *path[t + 1]))
         if stays_at_goal:
             self.forever[path[-1]] = len(path) - 1
-
-
-@dataclass(frozen=True)
-class RobotPlan:
-    """One robot's plan: ``path[t]`` is its cell at time ``t``; empty if it found none."""
-
-    path: np.ndarray
-    expansions: int
-    expanded: np.ndarray  # the cells its planning touched (heuristic table cells included)
-
-    @property
-    def found(self) -> bool:
-        return len(self.path) > 0
-
-
-@dataclass(frozen=True)
-class PrioritizedResult:
-    """Plans of all robots, in priority (index) order."""
-
-    plans: list[RobotPlan]
-
-    @property
-    def success(self) -> bool:
-        return all(plan.found for plan in self.plans)
 
 
 def space_time_astar(
@@ -153,3 +132,28 @@ def space_time_astar(
 def _may_finish(reservations: Reservations, goal: tuple[int, int], t: int, stays: bool) -> bool:
     # A robot that stays must not sit where an earlier robot passes later.
     return not stays or reservations.last_use.get(goal, -1) < t
+
+
+class PlanningReservations(Reservations):
+    """This module's reservations with the methods ``prioritized_plan`` calls."""
+
+    def __init__(self, shape: tuple[int, int] | None = None) -> None:
+        super().__init__()
+
+    def hold(self, t: int, cell: tuple[int, int]) -> None:
+        self.vertex.add((t, *cell))
+
+    def release(self, t: int, cell: tuple[int, int]) -> None:
+        self.vertex.discard((t, *cell))
+
+
+@contextmanager
+def python_search():
+    """Within the block, ``mrpp_bench.baselines.prioritized.prioritized_plan`` plans with this
+    module's search and reservations (as before the search was compiled)."""
+    saved = prioritized.Reservations, prioritized.space_time_astar
+    prioritized.Reservations, prioritized.space_time_astar = PlanningReservations, space_time_astar
+    try:
+        yield
+    finally:
+        prioritized.Reservations, prioritized.space_time_astar = saved

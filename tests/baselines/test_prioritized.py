@@ -215,6 +215,44 @@ def test_compiled_search_matches_the_python_one(
     )
 
 
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    robots=st.integers(1, 10),
+    height=st.integers(2, 12),
+    width=st.integers(2, 12),
+    density=st.sampled_from([0.0, 0.2]),
+    remove_on_goal=st.booleans(),
+    heuristic=st.sampled_from(["manhattan", "distance"]),
+    window=st.sampled_from([None, 4]),
+)
+def test_prioritized_plans_match_the_python_search(
+    seed, robots, height, width, density, remove_on_goal, heuristic, window
+):
+    """Whole prioritized plans (rounds, robots that wait, held-clear cells) with the compiled
+    search equal those made with the Python one."""
+    rng = np.random.default_rng(seed)
+    obstacles = rng.random((height, width)) < density
+    free = np.argwhere(~obstacles)
+    if len(free) < 2 * robots + 1:
+        return
+    picks = rng.choice(len(free), size=2 * robots + 1, replace=False)
+    starts, goals = free[picks[:robots]], free[picks[robots : 2 * robots]]
+    kwargs = dict(
+        remove_on_goal=remove_on_goal,
+        horizon=40,
+        max_expansions=3000,
+        transient={tuple(free[picks[-1]]): 2},
+        heuristic=heuristic,
+        window=window,
+    )
+    ours = prioritized_plan(obstacles, starts, goals, **kwargs)
+    with prioritized_python.python_search():
+        theirs = prioritized_plan(obstacles, starts, goals, **kwargs)
+    for mine, old in zip(ours.plans, theirs.plans, strict=True):
+        _same_plan(mine, old)
+
+
 def test_a_map_too_large_for_the_search_keys_is_refused():
     obstacles = np.zeros((2, 2), dtype=bool)
     with pytest.raises(ValueError, match=r"too large.*max_steps"):

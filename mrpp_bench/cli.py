@@ -179,7 +179,8 @@ def cold_cache(policies: Sequence[Any] = ()) -> bool:
     used = set()
     if names & {"dstar_lite", "DStarLitePolicy"}:
         used.add("dstar_lite")
-    if names & {"pibt", "lacam", "pibt_state", "PIBTPolicy", "LaCAMPolicy", "PIBTStatePolicy"}:
+    pibt_users = {"pibt", "lacam", "lacam_star", "pibt_state"}
+    if names & (pibt_users | {"PIBTPolicy", "LaCAMPolicy", "LaCAMStarPolicy", "PIBTStatePolicy"}):
         used.add("pibt")  # LaCAM's configuration generator is the compiled PIBT step
     if names & {"cost_to_go", "pibt_state", "CostToGoPolicy", "PIBTStatePolicy"}:
         used.add("teacher")

@@ -14,7 +14,12 @@ leaves (its cell frees), with ``stay`` it stays there as an obstacle for good; e
 moves again. Plans are therefore executable as they are under the env's rules, where a classical
 MAPF plan may pass a robot over its own goal before it settles there (the env ends a robot's
 episode on its first arrival). This is LaCAM, not LaCAM*: the first solution is returned, it is
-not refined towards the optimum.
+not refined towards the optimum. With ``refine=True`` it is LaCAM* (Okumura, IJCAI 2023): the
+search goes on after the first plan, every configuration met again adds an edge and improves the
+costs through it (a Dijkstra pass from the node that met it), nodes that cannot beat the best
+plan (cost so far plus the sum of the unfinished robots' distances) are dropped, and the best
+plan is returned when the budget ends; when the search runs out of nodes first, that plan is
+optimal under the env's rules (sum of first-arrival times) and ``MAPFPlan.optimal`` says so.
 
 The search is bounded by ``max_iterations`` search steps (deterministic) and ``time_limit`` (wall
 clock, a safety net): results are reproducible whenever the step budget ends the search first.
@@ -22,6 +27,7 @@ clock, a safety net): results are reproducible whenever the step budget ends the
 
 from __future__ import annotations
 
+import heapq
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -48,6 +54,7 @@ class MAPFPlan:
         nodes: Configurations generated.
         runtime_s: Wall time of the search.
         reason: Why no plan was found ("" when solved).
+        optimal: The plan is proven optimal (LaCAM* that exhausted its search).
     """
 
     paths: np.ndarray
@@ -55,10 +62,21 @@ class MAPFPlan:
     nodes: int
     runtime_s: float
     reason: str = ""
+    optimal: bool = False
 
 
 class _Node:
-    __slots__ = ("config", "depth", "order", "parent", "priorities", "tree")
+    __slots__ = (
+        "config",
+        "cost",
+        "depth",
+        "h",
+        "neighbours",
+        "order",
+        "parent",
+        "priorities",
+        "tree",
+    )
 
     def __init__(self, config, parent, priorities, order, depth):
         self.config = config
@@ -67,6 +85,10 @@ class _Node:
         self.order = order  # moving robots, highest priority first
         self.tree: deque = deque([((), ())])
         self.depth = depth
+        # LaCAM* only: cost from the start, lower bound to the goal, known successors.
+        self.cost = 0
+        self.h = 0
+        self.neighbours: list[_Node] = []
 
 
 def lacam(
@@ -77,8 +99,9 @@ def lacam(
     max_iterations: int = 200_000,
     time_limit: float = 30.0,
     seed: int = 0,
+    refine: bool = False,
 ) -> MAPFPlan:
-    """Solve one instance with LaCAM under the env's rules.
+    """Solve one instance with LaCAM (or LaCAM*, ``refine``) under the env's rules.
 
     Args:
         obstacles: ``bool (H, W)`` static obstacles.
@@ -89,10 +112,12 @@ def lacam(
             new. Deterministic, unlike ``time_limit``.
         time_limit: Seconds before giving up.
         seed: Tie-breaking between cells at equal distance and the order of constraints.
+        refine: LaCAM*: go on after the first plan until the budget ends or no node can beat
+            the best plan (then ``optimal``); the first plan is the one LaCAM returns.
 
     Returns:
         The plan; ``solved`` False (and empty paths) if the budget ran out or the search space
-        was exhausted.
+        was exhausted before any plan was found.
     """
     begin = time.perf_counter()
     height, width = obstacles.shape
@@ -114,6 +139,25 @@ def lacam(
 
     root_prio = initial_priorities(dist[np.arange(n), start])
     root = make_node(start, None, root_prio, 0)
+    if refine:
+        return _refined(
+            root,
+            n,
+            width,
+            goal,
+            dist,
+            nbr,
+            obstacles,
+            remove_on_goal,
+            tie,
+            occ_now,
+            occ_nxt,
+            make_node,
+            rng,
+            max_iterations,
+            time_limit,
+            begin,
+        )
     explored = {start.tobytes(): root}
     stack = [root]
     generated = 1
@@ -130,14 +174,7 @@ def lacam(
         if not node.tree:
             stack.pop()
             continue
-        who, where = node.tree.popleft()
-        depth = len(who)
-        if depth < len(node.order):
-            i = int(node.order[depth])
-            here = int(node.config[i])
-            options = [here] + [int(u) for u in nbr[here] if u >= 0]
-            for k in rng.permutation(len(options)).tolist():
-                node.tree.append(((*who, i), (*where, options[k])))
+        who, where = _next_constraint(node, nbr, rng)
         successor = _successor(
             node, who, where, goal, dist, nbr, obstacles, remove_on_goal, tie, occ_now, occ_nxt
         )
@@ -158,6 +195,118 @@ def lacam(
         stack.append(child)
         generated += 1
     return _failed(n, generated, begin, "the search space is exhausted: no plan exists")
+
+
+def _next_constraint(node: _Node, nbr: np.ndarray, rng: np.random.Generator) -> tuple:
+    """Pop the node's next constraint and queue its children (one more robot constrained,
+    to each of its cells in a random order)."""
+    who, where = node.tree.popleft()
+    depth = len(who)
+    if depth < len(node.order):
+        i = int(node.order[depth])
+        here = int(node.config[i])
+        options = [here] + [int(u) for u in nbr[here] if u >= 0]
+        for k in rng.permutation(len(options)).tolist():
+            node.tree.append(((*who, i), (*where, options[k])))
+    return who, where
+
+
+def _refined(
+    root,
+    n,
+    width,
+    goal,
+    dist,
+    nbr,
+    obstacles,
+    remove_on_goal,
+    tie,
+    occ_now,
+    occ_nxt,
+    make_node,
+    rng,
+    max_iterations,
+    time_limit,
+    begin,
+) -> MAPFPlan:
+    """LaCAM*'s search from ``root`` (see the module docstring); the first plan found is
+    LaCAM's, as the search runs the same steps until then."""
+    robots = np.arange(n)
+
+    def bound(config) -> int:
+        # Every unfinished robot needs at least its distance in moves, one cost each.
+        return int(dist[robots, config].sum())
+
+    root.h = bound(root.config)
+    explored = {root.config.tobytes(): root}
+    stack = [root]
+    best: _Node | None = None
+    generated = 1
+    steps = 0
+    while stack:
+        steps += 1
+        if steps > max_iterations or time.perf_counter() - begin > time_limit:
+            if best is not None:
+                return _plan(best, width, generated, begin)
+            what = (
+                f"max_iterations={max_iterations}"
+                if steps > max_iterations
+                else f"time_limit={time_limit:g} s"
+            )
+            return _failed(n, generated, begin, f"no plan within {what}")
+        node = stack[-1]
+        if len(node.order) == 0 and best is None:
+            best = node  # LaCAM's plan; from here on, only better ones
+        if best is not None and node.cost + node.h >= best.cost:
+            stack.pop()  # cannot lead to a cheaper plan (the goal node itself included)
+            continue
+        if not node.tree:
+            stack.pop()
+            continue
+        who, where = _next_constraint(node, nbr, rng)
+        successor = _successor(
+            node, who, where, goal, dist, nbr, obstacles, remove_on_goal, tie, occ_now, occ_nxt
+        )
+        if successor is None:
+            continue
+        key = successor.tobytes()
+        known = explored.get(key)
+        if known is not None:
+            if known not in node.neighbours:
+                node.neighbours.append(known)
+            _rewire(node)
+            stack.append(known)
+            continue
+        at_goal = successor == goal
+        child = make_node(
+            successor, node, update_priorities(node.priorities, at_goal), node.depth + 1
+        )
+        child.cost = node.cost + len(node.order)
+        child.h = bound(successor)
+        node.neighbours.append(child)
+        explored[key] = child
+        stack.append(child)
+        generated += 1
+    if best is None:
+        return _failed(n, generated, begin, "the search space is exhausted: no plan exists")
+    plan = _plan(best, width, generated, begin)
+    return MAPFPlan(plan.paths, True, plan.nodes, plan.runtime_s, optimal=True)
+
+
+def _rewire(source: _Node) -> None:
+    """Lower the costs reachable through ``source``'s edges (Dijkstra from it); a step from a
+    node costs one per unfinished robot there."""
+    heap = [(source.cost, id(source), source)]
+    while heap:
+        cost, _, node = heapq.heappop(heap)
+        if cost > node.cost:
+            continue
+        step = len(node.order)
+        for nxt in node.neighbours:
+            if node.cost + step < nxt.cost:
+                nxt.cost = node.cost + step
+                nxt.parent = node
+                heapq.heappush(heap, (nxt.cost, id(nxt), nxt))
 
 
 def _successor(

@@ -5,6 +5,8 @@ Methods (``make_policy(name)`` or ``--method NAME``):
 
 - ``lacam``: LaCAM with the compiled PIBT as its configuration generator
   (``mrpp_bench.baselines.lacam``); plans under the env's own ``on_goal`` rule.
+- ``lacam_star``: LaCAM*, the same search refined after its first plan for the rest of its step
+  budget; optimal under the env's rules when the search runs out first.
 - ``pibt``: PIBT online, one joint step a decision (``mrpp_bench.baselines.pibt``); on maps with
   moving obstacles the cells they occupy or may enter next are blocked for that step. It applies
   to every id.
@@ -239,6 +241,31 @@ class LaCAMPolicy(_OneShotPolicy):
         return plan.paths, plan.nodes, _first_arrival_soc(plan.paths, goals)
 
 
+class LaCAMStarPolicy(LaCAMPolicy):
+    """LaCAM* under the env's rules: LaCAM's search goes on after its first plan, refining it,
+    until ``max_iterations`` search steps (or ``time_limit``) are spent or the search proves
+    its plan optimal (``mrpp_bench.baselines.lacam``, ``refine=True``). Same options as
+    ``lacam``; it uses its whole step budget unless the search runs out first.
+    """
+
+    name = "lacam_star"
+
+    def _search(self, obstacles, starts, goals):
+        plan: MAPFPlan = lacam(
+            obstacles,
+            starts,
+            goals,
+            remove_on_goal=self._remove,
+            max_iterations=self.max_iterations,
+            time_limit=self.time_limit,
+            seed=self._seed,
+            refine=True,
+        )
+        if not plan.solved:
+            return None, plan.nodes, math.nan
+        return plan.paths, plan.nodes, _first_arrival_soc(plan.paths, goals)
+
+
 class PymapfPolicy(_OneShotPolicy):
     """A pymapf solver (``pymapf.solve(problem, algorithm, **options)``) as a method.
 
@@ -425,6 +452,7 @@ PymapfPIBTPolicy = _pymapf("pibt", "pymapf_pibt", time_limit=30.0)
 
 MAPF_POLICIES: dict[str, type] = {
     "lacam": LaCAMPolicy,
+    "lacam_star": LaCAMStarPolicy,
     "pibt": PIBTPolicy,
     "cbs": CBSPolicy,
     "lns": LNSPolicy,

@@ -3,7 +3,9 @@ refusals on moving maps, and the compiled PIBT step's invariants."""
 
 from __future__ import annotations
 
+import heapq
 import itertools
+import math
 import re
 
 import numpy as np
@@ -336,3 +338,109 @@ def test_solver_options_reach_the_solver():
     policy = load_method("lacam@max_iterations=1000,time_limit=2")
     assert (policy.max_iterations, policy.time_limit) == (1000, 2.0)
     assert load_method("cbs@time_limit=5").options["time_limit"] == 5.0
+
+
+def _optimal_soc(obstacles, starts, goals, remove_on_goal):
+    """The least sum of first-arrival times by Dijkstra over joint configurations, under the
+    env's rules: distinct cells, no swaps (chains go through), a robot on its goal is done and
+    leaves (``remove``) or walls its cell (``stay``). None if no plan exists."""
+    height, width = obstacles.shape
+    goals_t = tuple(map(tuple, goals.tolist()))
+    start = tuple(map(tuple, starts.tolist()))
+    best = {start: 0}
+    heap = [(0, start)]
+    while heap:
+        cost, config = heapq.heappop(heap)
+        if cost > best[config]:
+            continue
+        live = [k for k, cell in enumerate(config) if cell != goals_t[k]]
+        if not live:
+            return cost
+        walls = (
+            set() if remove_on_goal else {config[k] for k in range(len(config)) if k not in live}
+        )
+        choices = []
+        for k in live:
+            r, c = config[k]
+            options = [
+                (r + dr, c + dc)
+                for dr, dc in ((0, 0), (-1, 0), (1, 0), (0, -1), (0, 1))
+                if 0 <= r + dr < height
+                and 0 <= c + dc < width
+                and not obstacles[r + dr, c + dc]
+                and (r + dr, c + dc) not in walls
+            ]
+            choices.append(options)
+        for move in itertools.product(*choices):
+            if len(set(move)) < len(move):
+                continue
+            here = [config[k] for k in live]
+            if any(
+                move[a] == here[b] and move[b] == here[a]
+                for a in range(len(live))
+                for b in range(a)
+            ):
+                continue
+            nxt = list(config)
+            for k, cell in zip(live, move, strict=True):
+                nxt[k] = cell
+            nxt = tuple(nxt)
+            if cost + len(live) < best.get(nxt, math.inf):
+                best[nxt] = cost + len(live)
+                heapq.heappush(heap, (cost + len(live), nxt))
+    return None
+
+
+def _soc(paths, goals):
+    at = (paths == goals[None]).all(axis=2)
+    return int(sum(at[:, k].argmax() for k in range(len(goals))))
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    robots=st.integers(1, 3),
+    height=st.integers(2, 4),
+    width=st.integers(2, 5),
+    density=st.sampled_from([0.0, 0.2]),
+    remove_on_goal=st.booleans(),
+)
+def test_lacam_star_finds_the_optimum_when_its_search_runs_out(
+    seed, robots, height, width, density, remove_on_goal
+):
+    """LaCAM* on instances small enough to exhaust: its plan costs the optimum found by
+    Dijkstra over joint configurations, it says the plan is optimal, and LaCAM's first plan
+    never costs less."""
+    rng = np.random.default_rng(seed)
+    obstacles = rng.random((height, width)) < density
+    free = np.argwhere(~obstacles)
+    if len(free) < 2 * robots:
+        return
+    picks = rng.choice(len(free), size=2 * robots, replace=False)
+    starts, goals = free[picks[:robots]], free[picks[robots:]]
+    optimum = _optimal_soc(obstacles, starts, goals, remove_on_goal)
+    star = lacam(obstacles, starts, goals, remove_on_goal, max_iterations=10**6, refine=True)
+    first = lacam(obstacles, starts, goals, remove_on_goal, max_iterations=10**6)
+    if optimum is None:
+        assert not star.solved and not first.solved
+        return
+    assert star.solved and star.optimal
+    if not remove_on_goal:
+        assert_valid_paths(star.paths, obstacles)
+    assert (star.paths[0] == starts).all() and (star.paths[-1] == goals).all()
+    assert _soc(star.paths, goals) == optimum
+    if first.solved:
+        assert _soc(first.paths, goals) >= optimum and not first.optimal
+
+
+def test_lacam_star_out_of_budget_returns_its_best_plan_not_proven():
+    """Cut short after its first plan, LaCAM* returns a plan no worse than LaCAM's."""
+    env = mrpp_bench.make("mrpp/Random-16x16-16r-v0")
+    _, infos = env.reset(seed=3)
+    obstacles = env.state()[0] > 0
+    starts = np.array([i["cell"] for i in infos.values()])
+    goals = np.array([i["goal"] for i in infos.values()])
+    first = lacam(obstacles, starts, goals, True)
+    star = lacam(obstacles, starts, goals, True, max_iterations=3000, refine=True)
+    assert first.solved and star.solved and not star.optimal
+    assert _soc(star.paths, goals) <= _soc(first.paths, goals)

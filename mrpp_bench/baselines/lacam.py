@@ -139,124 +139,27 @@ def lacam(
 
     root_prio = initial_priorities(dist[np.arange(n), start])
     root = make_node(start, None, root_prio, 0)
-    if refine:
-        return _refined(
-            root,
-            n,
-            width,
-            goal,
-            dist,
-            nbr,
-            obstacles,
-            remove_on_goal,
-            tie,
-            occ_now,
-            occ_nxt,
-            make_node,
-            rng,
-            max_iterations,
-            time_limit,
-            begin,
-        )
+    robots = np.arange(n)
+    root.h = int(dist[robots, start].sum())
     explored = {start.tobytes(): root}
     stack = [root]
+    best: _Node | None = None  # LaCAM*'s best goal node so far
     generated = 1
     steps = 0
     while stack:
         steps += 1
+        over = steps > max_iterations or time.perf_counter() - begin > time_limit
+        if over and best is not None:
+            return _plan(best, width, generated, begin)
         if steps > max_iterations:
             return _failed(n, generated, begin, f"no plan within max_iterations={max_iterations}")
-        if time.perf_counter() - begin > time_limit:
+        if over:
             return _failed(n, generated, begin, f"no plan within time_limit={time_limit:g} s")
         node = stack[-1]
         if len(node.order) == 0:
-            return _plan(node, width, generated, begin)
-        if not node.tree:
-            stack.pop()
-            continue
-        who, where = _next_constraint(node, nbr, rng)
-        successor = _successor(
-            node, who, where, goal, dist, nbr, obstacles, remove_on_goal, tie, occ_now, occ_nxt
-        )
-        if successor is None:
-            continue
-        key = successor.tobytes()
-        known = explored.get(key)
-        if known is not None:
-            if known.depth > node.depth + 1:  # reached sooner this way: a shorter prefix
-                known.parent, known.depth = node, node.depth + 1
-            stack.append(known)  # revisit: its remaining constraints lead elsewhere
-            continue
-        at_goal = successor == goal
-        child = make_node(
-            successor, node, update_priorities(node.priorities, at_goal), node.depth + 1
-        )
-        explored[key] = child
-        stack.append(child)
-        generated += 1
-    return _failed(n, generated, begin, "the search space is exhausted: no plan exists")
-
-
-def _next_constraint(node: _Node, nbr: np.ndarray, rng: np.random.Generator) -> tuple:
-    """Pop the node's next constraint and queue its children (one more robot constrained,
-    to each of its cells in a random order)."""
-    who, where = node.tree.popleft()
-    depth = len(who)
-    if depth < len(node.order):
-        i = int(node.order[depth])
-        here = int(node.config[i])
-        options = [here] + [int(u) for u in nbr[here] if u >= 0]
-        for k in rng.permutation(len(options)).tolist():
-            node.tree.append(((*who, i), (*where, options[k])))
-    return who, where
-
-
-def _refined(
-    root,
-    n,
-    width,
-    goal,
-    dist,
-    nbr,
-    obstacles,
-    remove_on_goal,
-    tie,
-    occ_now,
-    occ_nxt,
-    make_node,
-    rng,
-    max_iterations,
-    time_limit,
-    begin,
-) -> MAPFPlan:
-    """LaCAM*'s search from ``root`` (see the module docstring); the first plan found is
-    LaCAM's, as the search runs the same steps until then."""
-    robots = np.arange(n)
-
-    def bound(config) -> int:
-        # Every unfinished robot needs at least its distance in moves, one cost each.
-        return int(dist[robots, config].sum())
-
-    root.h = bound(root.config)
-    explored = {root.config.tobytes(): root}
-    stack = [root]
-    best: _Node | None = None
-    generated = 1
-    steps = 0
-    while stack:
-        steps += 1
-        if steps > max_iterations or time.perf_counter() - begin > time_limit:
-            if best is not None:
-                return _plan(best, width, generated, begin)
-            what = (
-                f"max_iterations={max_iterations}"
-                if steps > max_iterations
-                else f"time_limit={time_limit:g} s"
-            )
-            return _failed(n, generated, begin, f"no plan within {what}")
-        node = stack[-1]
-        if len(node.order) == 0 and best is None:
-            best = node  # LaCAM's plan; from here on, only better ones
+            if not refine:
+                return _plan(node, width, generated, begin)
+            best = best or node  # LaCAM's plan; from here on, only cheaper ones
         if best is not None and node.cost + node.h >= best.cost:
             stack.pop()  # cannot lead to a cheaper plan (the goal node itself included)
             continue
@@ -272,17 +175,22 @@ def _refined(
         key = successor.tobytes()
         known = explored.get(key)
         if known is not None:
-            if known not in node.neighbours:
-                node.neighbours.append(known)
-            _rewire(node)
-            stack.append(known)
+            if refine:
+                if known not in node.neighbours:
+                    node.neighbours.append(known)
+                _rewire(node)
+            elif known.depth > node.depth + 1:  # reached sooner this way: a shorter prefix
+                known.parent, known.depth = node, node.depth + 1
+            stack.append(known)  # revisit: its remaining constraints lead elsewhere
             continue
         at_goal = successor == goal
         child = make_node(
             successor, node, update_priorities(node.priorities, at_goal), node.depth + 1
         )
+        # A step costs one per robot not yet finished (the sum of first-arrival times); the
+        # bound: each unfinished robot needs at least its distance in moves.
         child.cost = node.cost + len(node.order)
-        child.h = bound(successor)
+        child.h = int(dist[robots, successor].sum())
         node.neighbours.append(child)
         explored[key] = child
         stack.append(child)
@@ -291,6 +199,20 @@ def _refined(
         return _failed(n, generated, begin, "the search space is exhausted: no plan exists")
     plan = _plan(best, width, generated, begin)
     return MAPFPlan(plan.paths, True, plan.nodes, plan.runtime_s, optimal=True)
+
+
+def _next_constraint(node: _Node, nbr: np.ndarray, rng: np.random.Generator) -> tuple:
+    """Pop the node's next constraint and queue its children (one more robot constrained,
+    to each of its cells in a random order)."""
+    who, where = node.tree.popleft()
+    depth = len(who)
+    if depth < len(node.order):
+        i = int(node.order[depth])
+        here = int(node.config[i])
+        options = [here] + [int(u) for u in nbr[here] if u >= 0]
+        for k in rng.permutation(len(options)).tolist():
+            node.tree.append(((*who, i), (*where, options[k])))
+    return who, where
 
 
 def _rewire(source: _Node) -> None:

@@ -220,6 +220,8 @@ class LaCAMPolicy(_OneShotPolicy):
     """
 
     name = "lacam"
+    #: LaCAM* (``LaCAMStarPolicy``): refine the first plan with the rest of the budget.
+    refine = False
 
     def __init__(self, max_iterations: int = 20_000, time_limit: float = 30.0) -> None:
         super().__init__()
@@ -235,6 +237,7 @@ class LaCAMPolicy(_OneShotPolicy):
             max_iterations=self.max_iterations,
             time_limit=self.time_limit,
             seed=self._seed,
+            refine=self.refine,
         )
         if not plan.solved:
             return None, plan.nodes, math.nan
@@ -249,21 +252,7 @@ class LaCAMStarPolicy(LaCAMPolicy):
     """
 
     name = "lacam_star"
-
-    def _search(self, obstacles, starts, goals):
-        plan: MAPFPlan = lacam(
-            obstacles,
-            starts,
-            goals,
-            remove_on_goal=self._remove,
-            max_iterations=self.max_iterations,
-            time_limit=self.time_limit,
-            seed=self._seed,
-            refine=True,
-        )
-        if not plan.solved:
-            return None, plan.nodes, math.nan
-        return plan.paths, plan.nodes, _first_arrival_soc(plan.paths, goals)
+    refine = True
 
 
 class PymapfPolicy(_OneShotPolicy):

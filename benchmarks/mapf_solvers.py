@@ -1,4 +1,5 @@
-"""The compiled LaCAM and PIBT against pymapf's pure-Python ones, and LaCAM against CBS's optimum.
+"""The compiled LaCAM (and LaCAM*) against pymapf's pure-Python LaCAM and PIBT, and against CBS's
+optimum. LaCAM* (``refine=True``) spends its default 20 000 search steps refining its plan.
 
 For each id and seed the instance is the env's reset (starts, goals, static map, its
 ``on_goal``). Every plan is checked (no vertex or swap conflict among the robots still on the
@@ -64,10 +65,15 @@ def check(paths: np.ndarray, goals: np.ndarray, remove: bool) -> bool:
     return True
 
 
-def ours(obstacles, starts, goals, remove, limit):
-    begin = time.perf_counter()
-    plan = lacam(obstacles, starts, goals, remove_on_goal=remove, time_limit=limit)
-    return (plan.paths if plan.solved else None), time.perf_counter() - begin
+def ours(refine: bool):
+    def solve(obstacles, starts, goals, remove, limit):
+        begin = time.perf_counter()
+        plan = lacam(
+            obstacles, starts, goals, remove_on_goal=remove, time_limit=limit, refine=refine
+        )
+        return (plan.paths if plan.solved else None), time.perf_counter() - begin
+
+    return solve
 
 
 def theirs(algorithm: str):
@@ -98,11 +104,16 @@ def main() -> None:
     parser.add_argument("--time-limit", type=float, default=10.0)
     args = parser.parse_args()
     lacam(np.zeros((3, 3), bool), np.array([[0, 0]]), np.array([[2, 2]]), True)  # compile
-    solvers = {"lacam (ours)": ours, "pymapf lacam": theirs("lacam"), "pymapf pibt": theirs("pibt")}
+    solvers = {
+        "lacam (ours)": ours(refine=False),
+        "lacam_star (ours)": ours(refine=True),
+        "pymapf lacam": theirs("lacam"),
+        "pymapf pibt": theirs("pibt"),
+    }
     print("| id | solver | solved | SoC / LB (solved) | seconds (median, max) |")
     print("|---|---|---|---|---|")
     for env_id, names in [(i, list(solvers)) for i in HARD] + [
-        (i, ["lacam (ours)", "cbs"]) for i in SMALL
+        (i, ["lacam (ours)", "lacam_star (ours)", "cbs"]) for i in SMALL
     ]:
         for name in names:
             solve = solvers.get(name) or theirs("cbs")

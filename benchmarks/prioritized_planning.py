@@ -27,7 +27,7 @@ from mrpp_bench.baselines.prioritized import prioritized_plan
 from mrpp_bench.envs.registration import make_env
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from tests.baselines import prioritized_python  # noqa: E402  (the oracle, beside the package)
+from tests.baselines import prioritized_python  # the oracle, beside the package
 
 IDS = ["mrpp/Maze-31x31-128r-v0", "mrpp/DenseMAPF-32x32-160r-v0", "mrpp/Warehouse-48x64-256r-v0"]
 BASE_SEED = 3_000_000
@@ -47,7 +47,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--maps", type=int, default=4)
     args = parser.parse_args()
-    print("| id | instances | Python (s / plan) | compiled (s / plan) | speed-up | expansions / s |")
+    print(
+        "| id | instances | Python (s / plan) | compiled (s / plan) | speed-up | expansions / s |"
+    )
     print("|---|---|---|---|---|---|")
     for env_id in IDS:
         python_s, compiled_s, rates = [], [], []

@@ -222,11 +222,16 @@ class _SingleRobotPlanner(_PlannerBase):
         order."""
         return _avoid_kernel(state, cell[0], cell[1], goal[0], goal[1], self.AVOID_RADIUS)
 
-    def _give_way(self, cell: tuple[int, int], state: np.ndarray) -> tuple[int, int]:
+    def _give_way(
+        self, cell: tuple[int, int], state: np.ndarray, obstacles: np.ndarray | None = None
+    ) -> tuple[int, int]:
         """A free neighbour no robot or moving obstacle holds or threatens, farthest from the
-        nearest moving obstacle (first in up, down, left, right order on ties); else ``cell``."""
+        nearest moving obstacle (first in up, down, left, right order on ties); else ``cell``.
+        ``obstacles``: the moving obstacles' cells, ``np.argwhere(state[1] > 0)`` if not given
+        (an ``act`` finds them once for all its robots)."""
         height, width = state.shape[1:]
-        obstacles = np.argwhere(state[1] > 0)
+        if obstacles is None:
+            obstacles = np.argwhere(state[1] > 0)
         best, best_gap = cell, -1
         for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
             r, c = cell[0] + dr, cell[1] + dc
@@ -305,6 +310,7 @@ class AStarPolicy(_SingleRobotPlanner):
     def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
         agents = list(self._env.agents)
         state = self._env.state()
+        moving_cells = np.argwhere(state[1] > 0)
         self._update_still(agents, infos)
         wanted = {}
         for agent in agents:
@@ -327,7 +333,7 @@ class AStarPolicy(_SingleRobotPlanner):
                 self._recovered(agent, cell)
             self._report(agent)
             if self._failed[agent]:
-                wanted[agent] = self._give_way(cell, state)
+                wanted[agent] = self._give_way(cell, state, moving_cells)
             else:
                 wanted[agent] = self._next_cell(agent, cell)
         return self._coordinate(agents, infos, wanted, state)
@@ -414,6 +420,7 @@ class DStarLitePolicy(_SingleRobotPlanner):
     def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
         agents = list(self._env.agents)
         state = self._env.state()
+        moving_cells = np.argwhere(state[1] > 0)
         sensed = self._sensed(state)
         self._update_still(agents, infos)
         self._t += 1
@@ -464,7 +471,7 @@ class DStarLitePolicy(_SingleRobotPlanner):
                 self._set_path(agent, cell, path)
             self._report(agent, searched_now)
             if self._failed[agent]:
-                wanted[agent] = self._give_way(cell, state)
+                wanted[agent] = self._give_way(cell, state, moving_cells)
             else:
                 wanted[agent] = self._next_cell(agent, cell)
         return self._coordinate(agents, infos, wanted, state)

@@ -404,11 +404,14 @@ def scaling_groups(env_ids: list[str]) -> dict[str, list[tuple[int, str]]]:
 
 def family_tables(summary: pa.Table, families: dict[str, list[tuple[int, str]]]) -> list[str]:
     """A markdown table per family: success (CSR) and SoC / LB per method and robot count
-    (lifelong families: throughput and service time over its lower bound)."""
+    (lifelong families: throughput and service time over its lower bound); "-" where a method
+    was not played."""
     data = summary.to_pylist()
     lines: list[str] = []
     for family, ids in families.items():
-        methods = list(dict.fromkeys(r["method"] for r in data if r["env_id"] == ids[0][1]))
+        # Every method played on any of the family's ids (a checkpoint only on its own one).
+        family_ids = [env_id for _, env_id in ids]
+        methods = list(dict.fromkeys(r["method"] for r in data if r["env_id"] in family_ids))
         lifelong = any(
             r.get("throughput") == r.get("throughput") and r.get("throughput") is not None
             for r in data

@@ -202,3 +202,22 @@ runs = 1
         ("mrpp/Moving-16x16-4r-v0", "astar"),
         ("mrpp/Moving-16x16-4r-v0", "pibt"),
     }
+
+
+def test_a_family_table_lists_a_method_played_on_one_of_its_ids_only():
+    import pyarrow as pa
+
+    from mrpp_bench.experiments.report import family_tables
+
+    row = dict(success=1.0, soc_over_lb=1.25, throughput=None, service_over_lb=None)
+    summary = pa.Table.from_pylist(
+        [
+            {"env_id": "mrpp/Random-32x32-4r-v0", "method": "astar", **row},
+            {"env_id": "mrpp/Random-32x32-16r-v0", "method": "astar", **row},
+            {"env_id": "mrpp/Random-32x32-16r-v0", "method": "dqn", **row, "success": 0.5},
+        ]
+    )
+    ids = scaling_groups(["mrpp/Random-32x32-4r-v0", "mrpp/Random-32x32-16r-v0"])
+    lines = family_tables(summary, ids)
+    assert "| `astar` | 100% / 1.25 | 100% / 1.25 |" in lines
+    assert "| `dqn` | - | 50% / 1.25 |" in lines

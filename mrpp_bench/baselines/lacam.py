@@ -178,7 +178,7 @@ def lacam(
             if refine:
                 if known not in node.neighbours:
                     node.neighbours.append(known)
-                _rewire(node)
+                _rewire(node, stack, best)
             elif known.depth > node.depth + 1:  # reached sooner this way: a shorter prefix
                 known.parent, known.depth = node, node.depth + 1
             stack.append(known)  # revisit: its remaining constraints lead elsewhere
@@ -187,11 +187,12 @@ def lacam(
         child = make_node(
             successor, node, update_priorities(node.priorities, at_goal), node.depth + 1
         )
-        # A step costs one per robot not yet finished (the sum of first-arrival times); the
-        # bound: each unfinished robot needs at least its distance in moves.
-        child.cost = node.cost + len(node.order)
-        child.h = int(dist[robots, successor].sum())
-        node.neighbours.append(child)
+        if refine:
+            # A step costs one per robot not yet finished (the sum of first-arrival times);
+            # the bound: each unfinished robot needs at least its distance in moves.
+            child.cost = node.cost + len(node.order)
+            child.h = int(dist[robots, successor].sum())
+            node.neighbours.append(child)
         explored[key] = child
         stack.append(child)
         generated += 1
@@ -215,9 +216,11 @@ def _next_constraint(node: _Node, nbr: np.ndarray, rng: np.random.Generator) -> 
     return who, where
 
 
-def _rewire(source: _Node) -> None:
-    """Lower the costs reachable through ``source``'s edges (Dijkstra from it); a step from a
-    node costs one per unfinished robot there."""
+def _rewire(source: _Node, stack: list[_Node], best: _Node | None) -> None:
+    """Lower the costs reachable through ``source``'s edges (Dijkstra from it; a step from a
+    node costs one per unfinished robot there). A node made cheaper goes back on the stack
+    when it may now lead to a plan cheaper than ``best`` (it may have been dropped as one that
+    could not, with constraints left to try)."""
     heap = [(source.cost, id(source), source)]
     while heap:
         cost, _, node = heapq.heappop(heap)
@@ -229,6 +232,8 @@ def _rewire(source: _Node) -> None:
                 nxt.cost = node.cost + step
                 nxt.parent = node
                 heapq.heappush(heap, (nxt.cost, id(nxt), nxt))
+                if best is not None and nxt.cost + nxt.h < best.cost:
+                    stack.append(nxt)
 
 
 def _successor(

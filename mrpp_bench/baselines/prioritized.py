@@ -134,8 +134,8 @@ class _Scratch:
             self.stamp = 0
         if len(self.heap) < pushes + 1:
             self.heap = np.empty(pushes + 1, dtype=np.int64)
-        if len(self.expanded) < max_expansions:
-            self.expanded = np.empty(max_expansions, dtype=np.int64)
+        if len(self.expanded) < min(max_expansions, states):
+            self.expanded = np.empty(min(max_expansions, states), dtype=np.int64)
         self.stamp += 1
         if self.stamp == np.iinfo(np.int32).max:
             self.slot_stamp[:] = 0

@@ -167,7 +167,9 @@ def cold_cache(policies: Sequence[Any] = ()) -> bool:
     Every module under ``core/`` that uses ``numba.njit`` (the env's kernels) and, for the
     D* Lite policy (an instance, or the method name ``"dstar_lite"``),
     ``baselines/dstar_lite.py`` (for ``pibt``, ``lacam`` and ``pibt_state``,
-    ``baselines/pibt.py``; for ``cost_to_go`` and ``pibt_state``, ``baselines/teacher.py``) need a
+    ``baselines/pibt.py``; for ``cost_to_go`` and ``pibt_state``, ``baselines/teacher.py``; for
+    ``astar`` and ``dstar_lite``, ``baselines/policies.py``; for ``prioritized`` and
+    ``windowed``, ``baselines/prioritized.py``) need a
     ``{module}.*.nbi`` index in their cache
     folder (``__pycache__``, or under ``NUMBA_CACHE_DIR``); a module without one compiles on
     its first use. (Kernels compile lazily: a module no method calls is never compiled.)
@@ -179,6 +181,10 @@ def cold_cache(policies: Sequence[Any] = ()) -> bool:
     used = set()
     if names & {"dstar_lite", "DStarLitePolicy"}:
         used.add("dstar_lite")
+    if names & {"astar", "dstar_lite", "AStarPolicy", "DStarLitePolicy"}:
+        used.add("policies")  # their recovery's avoided cells
+    if names & {"prioritized", "windowed", "PrioritizedPolicy", "WindowedPolicy"}:
+        used.add("prioritized")  # the space-time A*
     pibt_users = {"pibt", "lacam", "lacam_star", "pibt_state"}
     if names & (pibt_users | {"PIBTPolicy", "LaCAMPolicy", "LaCAMStarPolicy", "PIBTStatePolicy"}):
         used.add("pibt")  # LaCAM's configuration generator is the compiled PIBT step

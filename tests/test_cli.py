@@ -339,14 +339,20 @@ def test_a_cold_numba_cache_is_announced_once(tmp_path, monkeypatch, capsys):
     assert cli.cold_cache()
     for module in ("observation", "rewards", "world"):
         index("core", module)
-    # The env's kernels are cached: methods other than D* Lite compile nothing more...
+    # The env's kernels are cached: a method without kernels of its own compiles nothing more...
+    assert not cli.cold_cache([make_policy("random")])
+    # ... while A*'s and D* Lite's compile on their first use.
+    assert cli.cold_cache([make_policy("astar")])
+    index("baselines", "policies")  # the single-robot planners' recovery kernel
     assert not cli.cold_cache([make_policy("astar")])
-    # ... while D* Lite's kernels compile on their first use.
     assert cli.cold_cache([make_policy("dstar_lite")])
     assert cli.cold_cache(["astar", "dstar_lite"])  # a sweep's method names
     assert not cli.cold_cache(["astar", "dqn:x.pt"])
     index("baselines", "dstar_lite")
     assert not cli.cold_cache([make_policy("dstar_lite")])
+    assert cli.cold_cache(["prioritized"]) and cli.cold_cache(["windowed@window=4"])
+    index("baselines", "prioritized")
+    assert not cli.cold_cache(["prioritized", "windowed"])
     # PIBT's kernel serves pibt and lacam (with or without options).
     assert cli.cold_cache(["lacam@max_iterations=10"]) and cli.cold_cache([make_policy("pibt")])
     index("baselines", "pibt")
@@ -362,6 +368,8 @@ def test_a_cold_numba_cache_is_announced_once(tmp_path, monkeypatch, capsys):
         "world",
         "dstar_lite",
         "pibt",
+        "policies",
+        "prioritized",
     }
 
 

@@ -447,6 +447,20 @@ LIFELONG_PANELS = (
 )
 
 
+def method_styles(methods: list[str]) -> dict[str, dict[str, str]]:
+    """A line style per method, none shared: matplotlib's ten colours, then the same colours
+    dashed with square markers, then dotted with triangles, and so on."""
+    dashes, markers = ("-", "--", ":", "-."), ("o", "s", "^", "D")
+    return {
+        m: {
+            "color": f"C{k % 10}",
+            "linestyle": dashes[(k // 10) % len(dashes)],
+            "marker": markers[(k // 10) % len(markers)],
+        }
+        for k, m in enumerate(methods)
+    }
+
+
 def _scaling_figure(
     out: Path,
     summary: pa.Table,
@@ -465,7 +479,7 @@ def _scaling_figure(
 
     data = summary.to_pylist()
     methods = list(dict.fromkeys(r["method"] for r in data))
-    colours = {m: f"C{k % 10}" for k, m in enumerate(methods)}
+    styles = method_styles(methods)
     cols = min(4, len(families))
     blocks = math.ceil(len(families) / cols)
     fig, axes = plt.subplots(2 * blocks, cols, figsize=(3.3 * cols, 4.4 * blocks), squeeze=False)
@@ -486,11 +500,10 @@ def _scaling_figure(
                     counts,
                     [scale * r[key] for _, r in points],
                     yerr=[scale * (r[f"{key}_half"] or 0.0) for _, r in points],
-                    marker="o",
                     markersize=3,
                     capsize=2,
-                    color=colours[method],
                     label=method,
+                    **styles[method],
                 )
         top.set_title(family, fontsize=9)
         if panels[0][0] == "success":

@@ -221,3 +221,10 @@ def test_a_family_table_lists_a_method_played_on_one_of_its_ids_only():
     lines = family_tables(summary, ids)
     assert "| `astar` | 100% / 1.25 | 100% / 1.25 |" in lines
     assert "| `dqn` | - | 50% / 1.25 |" in lines
+
+
+def test_no_two_methods_of_a_figure_share_a_line_style():
+    from mrpp_bench.experiments.report import method_styles
+
+    styles = method_styles([f"m{k}" for k in range(40)])
+    assert len({tuple(sorted(s.items())) for s in styles.values()}) == 40

@@ -137,12 +137,12 @@ def fix_flags(env_id: str, overrides: dict[str, Any], env: Any) -> str:
     )
 
 
-def observation_flags(
+def observation_overrides(
     signature: EnvSignature, overrides: dict[str, Any], env: Any, any_robot_count: bool
-) -> str:
-    """The ``--set`` flags for the checkpoint's observation options (``OBSERVATION_ONLY``,
-    e.g. its guidance channels) that ``env`` lacks, if with them its network can act in
-    ``env`` (a shared network with a local view plays other maps and robot counts); else ""."""
+) -> dict[str, Any]:
+    """The checkpoint's observation options (``OBSERVATION_ONLY``, e.g. its guidance
+    channels) that ``env`` lacks, if with them its network can act in ``env`` (a shared
+    network with a local view plays other maps and robot counts); else ``{}``."""
     from mrpp_bench.envs.mrpp_env import MultiRobotGridEnv
 
     current = env.unwrapped.config
@@ -150,13 +150,21 @@ def observation_flags(
         k: v for k, v in overrides.items() if k in OBSERVATION_ONLY and getattr(current, k) != v
     }
     if not seeing:
-        return ""
+        return {}
     try:
         seen = MultiRobotGridEnv(current.replace(**seeing))
     except ValueError:
-        return ""
+        return {}
     if signature.mismatch(EnvSignature.of(seen), any_robot_count):
-        return ""
+        return {}
+    return seeing
+
+
+def observation_flags(
+    signature: EnvSignature, overrides: dict[str, Any], env: Any, any_robot_count: bool
+) -> str:
+    """``observation_overrides`` as ``--set`` flags ("" if none)."""
+    seeing = observation_overrides(signature, overrides, env, any_robot_count)
     return " ".join(set_flag(k, v) for k, v in seeing.items())
 
 

@@ -234,15 +234,24 @@ def check_experiment(experiment: Experiment) -> dict[str, Any]:
             for env, entry in zip(envs, experiment.envs, strict=True):
                 if entry.methods is not None and label not in entry.methods:
                     continue
+                shared = bool(getattr(policy, "any_robot_count", False))
                 try:
-                    signature.check_matches(
-                        type(signature).of(env),
-                        spec,
-                        any_robot_count=bool(getattr(policy, "any_robot_count", False)),
-                    )
+                    signature.check_matches(type(signature).of(env), spec, any_robot_count=shared)
                 except ValueError as err:
+                    from mrpp_bench.agents.checkpoint import observation_overrides
+
+                    seeing = observation_overrides(
+                        signature, dict(getattr(policy, "env_overrides", {})), env, shared
+                    )
+                    message = f"{err} ({entry.id})"
+                    if seeing:  # the checkpoint fits these episodes once it sees its options
+                        table = ", ".join(f"{k} = {json.dumps(v)}" for k, v in seeing.items())
+                        message += (
+                            f"; in this file, give {entry.id}'s entry overrides = {{ {table} }} "
+                            "(observation options: the same episodes)"
+                        )
                     raise _file_error(
-                        experiment, f"methods.{label}", "methods", label, 0, f"{err} ({entry.id})"
+                        experiment, f"methods.{label}", "methods", label, 0, message
                     ) from err
             info["checkpoint_sha256"] = _sha256(Path(str(policy.source)))
         methods_info[label] = info

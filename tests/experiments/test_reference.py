@@ -228,3 +228,28 @@ def test_no_two_methods_of_a_figure_share_a_line_style():
 
     styles = method_styles([f"m{k}" for k in range(40)])
     assert len({tuple(sorted(s.items())) for s in styles.values()}) == 40
+
+
+def test_a_checkpoint_without_its_guidance_in_a_sweep_is_told_the_overrides_to_add(tmp_path):
+    path = tmp_path / "gen.toml"
+    body = """
+name = "gen"
+base_seed = 7
+
+[[envs]]
+id = "mrpp/Random-64x64-16r-v0"
+{overrides}
+[methods]
+dqn = "dqn:{root}/checkpoints/random_32x32_16r_demo.pt"
+
+[sizes.quick]
+maps = 1
+runs = 1
+"""
+    path.write_text(body.format(overrides="", root=ROOT), encoding="utf-8")
+    with pytest.raises(ExperimentError) as caught:
+        check_experiment(load_experiment(path))
+    assert 'overrides = { guidance = "cost_to_go" }' in str(caught.value)
+    fixed = body.format(overrides='overrides = { guidance = "cost_to_go" }', root=ROOT)
+    path.write_text(fixed, encoding="utf-8")
+    check_experiment(load_experiment(path))  # the hint is the fix

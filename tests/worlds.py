@@ -72,3 +72,19 @@ def picture_of(world: World) -> str:
 
 def dedent(picture: str) -> str:
     return "\n".join(line.strip() for line in picture.strip().splitlines())
+
+
+def random_instance(
+    seed: int, robots: int, height: int, width: int, density: float, spare: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """A random map (each cell a wall with probability ``density``) with distinct start and
+    goal cells for ``robots`` robots and ``spare`` more distinct free cells: ``(obstacles,
+    starts, goals, spare_cells)``, or None where the map has too few free cells."""
+    rng = np.random.default_rng(seed)
+    obstacles = rng.random((height, width)) < density
+    free = np.argwhere(~obstacles)
+    if len(free) < 2 * robots + spare:
+        return None
+    picks = rng.choice(len(free), size=2 * robots + spare, replace=False)
+    cells = free[picks]
+    return obstacles, cells[:robots], cells[robots : 2 * robots], cells[2 * robots :]

@@ -113,7 +113,7 @@ def lacam(
         time_limit: Seconds before giving up.
         seed: Tie-breaking between cells at equal distance and the order of constraints.
         refine: LaCAM*: go on after the first plan until the budget ends or no node can beat
-            the best plan (then ``optimal``); the first plan is the one LaCAM returns.
+            the best plan (then ``optimal``); it meets LaCAM's plan first, at no higher cost.
 
     Returns:
         The plan; ``solved`` False (and empty paths) if the budget ran out or the search space
@@ -137,9 +137,8 @@ def lacam(
         order = moving[step_order(priorities[moving])]
         return _Node(config, parent, priorities, order, depth)
 
-    root_prio = initial_priorities(dist[np.arange(n), start])
-    root = make_node(start, None, root_prio, 0)
     robots = np.arange(n)
+    root = make_node(start, None, initial_priorities(dist[robots, start]), 0)
     root.h = int(dist[robots, start].sum())
     explored = {start.tobytes(): root}
     stack = [root]
@@ -148,13 +147,15 @@ def lacam(
     steps = 0
     while stack:
         steps += 1
-        over = steps > max_iterations or time.perf_counter() - begin > time_limit
-        if over and best is not None:
-            return _plan(best, width, generated, begin)
-        if steps > max_iterations:
-            return _failed(n, generated, begin, f"no plan within max_iterations={max_iterations}")
-        if over:
-            return _failed(n, generated, begin, f"no plan within time_limit={time_limit:g} s")
+        if steps > max_iterations or time.perf_counter() - begin > time_limit:
+            if best is not None:
+                return _plan(best, width, generated, begin)
+            limit = (
+                f"max_iterations={max_iterations}"
+                if steps > max_iterations
+                else f"time_limit={time_limit:g} s"
+            )
+            return _failed(n, generated, begin, f"no plan within {limit}")
         node = stack[-1]
         if len(node.order) == 0:
             if not refine:
@@ -177,8 +178,9 @@ def lacam(
         if known is not None:
             if refine:
                 if known not in node.neighbours:
+                    # A new edge (through the known ones costs are as low as they go already).
                     node.neighbours.append(known)
-                _rewire(node, stack, best)
+                    _rewire(node, stack, best)
             elif known.depth > node.depth + 1:  # reached sooner this way: a shorter prefix
                 known.parent, known.depth = node, node.depth + 1
             stack.append(known)  # revisit: its remaining constraints lead elsewhere

@@ -74,11 +74,6 @@ class Reservations:
         if t < self.vertex.shape[0]:
             self.vertex[t, cell[0], cell[1]] = False
 
-    def blocked(self, t: int, cell: tuple[int, int]) -> bool:
-        """Whether a robot holds ``cell`` at time ``t``."""
-        held = t < self.vertex.shape[0] and bool(self.vertex[t, cell[0], cell[1]])
-        return held or t >= self.forever[cell[0], cell[1]]
-
     def add_transient(self, transient: dict[tuple[int, int], int]) -> None:
         """Keep each cell clear from time 1 to its time (``cell -> last blocked t``)."""
         for (r, c), until in transient.items():
@@ -130,7 +125,6 @@ class _Scratch:
             self.slot_stamp = np.zeros(capacity, dtype=np.int32)
             self.slot_key = np.empty(capacity, dtype=np.int64)
             self.slot_parent = np.empty(capacity, dtype=np.int64)
-            self.heap = np.empty(pushes + 1, dtype=np.int64)
             self.stamp = 0
         if len(self.heap) < pushes + 1:
             self.heap = np.empty(pushes + 1, dtype=np.int64)

@@ -210,13 +210,14 @@ class PIBTStateTeacher(_GoalMaps):
         self._tie: np.ndarray | None = None
 
     def _allocate(self, obstacles: np.ndarray, n: int) -> None:
-        # Per slot, PIBT's tables: int64 [n, H*W] distances (unreachable H*W + 1, sorted
-        # last) and the neighbour table of the slot's map.
-        self._dist = [np.full((n, obstacles[0].size), obstacles[0].size + 1)] * len(obstacles)
-        self._nbr = [np.empty((0, 4), dtype=np.int64)] * len(obstacles)
+        # Per slot, PIBT's tables, made when the slot gets its world (``_new_world``): int64
+        # [n, H*W] distances (unreachable H*W + 1, sorted last) and the map's neighbour table.
+        self._robots = n
+        self._dist: list[np.ndarray] = [np.empty((0, 0), dtype=np.int64)] * len(obstacles)
+        self._nbr: list[np.ndarray] = [np.empty((0, 4), dtype=np.int64)] * len(obstacles)
 
     def _new_world(self, w: int, obstacles: np.ndarray) -> None:
-        self._dist[w] = np.full(self._dist[w].shape, obstacles.size + 1, dtype=np.int64)
+        self._dist[w] = np.full((self._robots, obstacles.size), obstacles.size + 1, dtype=np.int64)
         self._nbr[w] = neighbour_table(obstacles)
 
     def _store(self, w: int, k: int, distances: np.ndarray) -> None:

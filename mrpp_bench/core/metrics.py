@@ -49,15 +49,18 @@ class RobotTrace:
     @property
     def searched(self) -> set[Cell]:
         """Every cell searched for this robot: the union of ``searched_per_step``."""
-        if not self.searched_per_step:
-            return set()
-        cells = np.concatenate(self.searched_per_step)
-        if len(cells) == 0:
-            return set()
-        # A mask over the cells' bounding box: much faster than np.unique(axis=0)'s sort.
-        mask = np.zeros(cells.max(axis=0) + 1, dtype=np.bool_)
-        mask[cells[:, 0], cells[:, 1]] = True
-        return set(map(tuple, np.argwhere(mask).tolist()))
+        return _cell_set(self.searched_per_step)
+
+
+def _cell_set(arrays: list[np.ndarray]) -> set[Cell]:
+    """The distinct cells of some ``(k, 2)`` arrays."""
+    cells = np.concatenate(arrays) if arrays else np.zeros((0, 2), dtype=np.int64)
+    if len(cells) == 0:
+        return set()
+    # A mask over the cells' bounding box: much faster than np.unique(axis=0)'s sort.
+    mask = np.zeros(cells.max(axis=0) + 1, dtype=np.bool_)
+    mask[cells[:, 0], cells[:, 1]] = True
+    return set(map(tuple, np.argwhere(mask).tolist()))
 
 
 @dataclass(frozen=True)
@@ -298,7 +301,8 @@ def episode_metrics(trace: EpisodeTrace) -> EpisodeMetrics:
     """
     robots = list(trace.robots.values())
     rows = robot_metrics(trace)
-    planner: set[Cell] = set().union(*(r.searched for r in robots))
+    # One pass over every robot's searched cells (robot_metrics counted each robot's own).
+    planner = _cell_set([cells for r in robots for cells in r.searched_per_step])
     visited: set[Cell] = set().union(*(set(r.cells) for r in robots))
     lower_bound = sum(r.optimal_length for r in robots)
     sum_of_costs = sum(m.arrival for m in rows)

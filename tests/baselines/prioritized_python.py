@@ -59,25 +59,8 @@ def space_time_astar(
     heuristic: str = "manhattan",
     window: int | None = None,
 ) -> RobotPlan:
-    """Earliest conflict-free path of one robot, or an empty plan within the bounds.
-
-    With a ``window`` ``w`` (windowed planning, as in RHCR), conflicts are resolved for the
-    first ``w`` steps only: the path ends at the goal or at time ``w``, whichever the search
-    reaches first in order of ``t + h`` (the cost to go from time ``w`` on counted by the
-    heuristic), and the robot is to be replanned before it runs out.
-
-    Args:
-        obstacles: Static map.
-        start: Cell at time 0.
-        goal: Goal cell.
-        reservations: What earlier robots hold.
-        stays_at_goal: The robot remains on its goal after arriving (``on_goal="stay"``).
-        horizon: Latest arrival time considered.
-        max_expansions: Expansion budget.
-        distance: BFS distances to ``goal`` for ``heuristic="distance"``, computed if not given.
-        heuristic: ``"manhattan"`` or ``"distance"`` (see the module docstring).
-        window: Steps whose conflicts are resolved (None: all, up to ``horizon``).
-    """
+    """``mrpp_bench.baselines.prioritized.space_time_astar`` as it was in Python (same
+    arguments), over this module's ``Reservations``."""
     height, width = obstacles.shape
     if heuristic == "distance":
         if distance is None:

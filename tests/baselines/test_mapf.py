@@ -20,6 +20,7 @@ from mrpp_bench.baselines.pibt import distance_tables, neighbour_table, pibt_ste
 from mrpp_bench.baselines.policies import make_policy
 from mrpp_bench.core.maps import load_ascii_map
 from mrpp_bench.experiments.runner import run_episode
+from tests.worlds import random_instance
 
 BAY = """
 ##.##
@@ -411,13 +412,10 @@ def test_lacam_star_finds_the_optimum_when_its_search_runs_out(
     """LaCAM* on instances small enough to exhaust: its plan costs the optimum found by
     Dijkstra over joint configurations, it says the plan is optimal, and LaCAM's first plan
     never costs less."""
-    rng = np.random.default_rng(seed)
-    obstacles = rng.random((height, width)) < density
-    free = np.argwhere(~obstacles)
-    if len(free) < 2 * robots:
+    instance = random_instance(seed, robots, height, width, density)
+    if instance is None:
         return
-    picks = rng.choice(len(free), size=2 * robots, replace=False)
-    starts, goals = free[picks[:robots]], free[picks[robots:]]
+    obstacles, starts, goals, _ = instance
     optimum = _optimal_soc(obstacles, starts, goals, remove_on_goal)
     star = lacam(obstacles, starts, goals, remove_on_goal, max_iterations=10**6, refine=True)
     first = lacam(obstacles, starts, goals, remove_on_goal, max_iterations=10**6)

@@ -10,6 +10,7 @@ from mrpp_bench.baselines.prioritized import Reservations, space_time_astar
 from mrpp_bench.core import load_ascii_map
 from mrpp_bench.core.search import bfs_distances
 from tests.baselines import prioritized_python
+from tests.worlds import random_instance
 
 
 def conflicts(paths, remove_on_goal=True):
@@ -51,13 +52,10 @@ def test_plans_are_conflict_free_and_valid(
 ):
     """Removal or robots that stay on their goals (which then block it for good), with either
     heuristic: no vertex or swap conflicts, valid moves."""
-    rng = np.random.default_rng(seed)
-    obstacles = rng.random((height, width)) < density
-    free = np.argwhere(~obstacles)
-    if len(free) < 2 * robots:
+    instance = random_instance(seed, robots, height, width, density)
+    if instance is None:
         return
-    picks = rng.choice(len(free), size=2 * robots, replace=False)
-    starts, goals = free[picks[:robots]], free[picks[robots:]]
+    obstacles, starts, goals, _ = instance
     result = prioritized_plan(
         obstacles, starts, goals, remove_on_goal=remove_on_goal, horizon=100, heuristic=heuristic
     )
@@ -231,18 +229,15 @@ def test_prioritized_plans_match_the_python_search(
 ):
     """Whole prioritized plans (rounds, robots that wait, held-clear cells) with the compiled
     search equal those made with the Python one."""
-    rng = np.random.default_rng(seed)
-    obstacles = rng.random((height, width)) < density
-    free = np.argwhere(~obstacles)
-    if len(free) < 2 * robots + 1:
+    instance = random_instance(seed, robots, height, width, density, spare=1)
+    if instance is None:
         return
-    picks = rng.choice(len(free), size=2 * robots + 1, replace=False)
-    starts, goals = free[picks[:robots]], free[picks[robots : 2 * robots]]
+    obstacles, starts, goals, spare = instance
     kwargs = dict(
         remove_on_goal=remove_on_goal,
         horizon=40,
         max_expansions=3000,
-        transient={tuple(free[picks[-1]]): 2},
+        transient={tuple(spare[0]): 2},
         heuristic=heuristic,
         window=window,
     )

@@ -37,25 +37,43 @@ def world_from_picture(
     n = len(robots)
     starts = np.array([robots[i] for i in range(n)], dtype=np.int64).reshape(-1, 2)
     goal_arr = np.array([goals[i] for i in range(n)], dtype=np.int64).reshape(-1, 2)
+    return world_from_arrays(obstacles, starts, goal_arr, moving, moving_dirs, seed, **config)
+
+
+def world_from_arrays(
+    obstacles: np.ndarray,
+    starts: np.ndarray,
+    goals: np.ndarray,
+    moving_cells=(),
+    moving_dirs: tuple[int, ...] = (),
+    seed: int = 0,
+    **config: object,
+) -> World:
+    """A world of ``obstacles`` with robots at ``starts`` bound for ``goals`` (and moving
+    obstacles at ``moving_cells``) under the rules ``config`` sets."""
+    obstacles = np.asarray(obstacles, dtype=bool)
+    starts = np.asarray(starts, dtype=np.int64).reshape(-1, 2)
+    goals = np.asarray(goals, dtype=np.int64).reshape(-1, 2)
+    moving = np.asarray(moving_cells, dtype=np.int64).reshape(-1, 2)
     optimal = np.array(
-        [
-            bfs_distances(obstacles, tuple(g))[tuple(s)]
-            for s, g in zip(starts, goal_arr, strict=True)
-        ],
+        [bfs_distances(obstacles, tuple(g))[tuple(s)] for s, g in zip(starts, goals, strict=True)],
         dtype=np.int64,
     )
     scenario = Scenario(
         grid=GridMap(obstacles),
         starts=starts,
-        goals=goal_arr,
+        goals=goals,
         optimal_lengths=optimal,
-        moving_cells=np.array(moving, dtype=np.int64).reshape(-1, 2),
+        moving_cells=moving,
         moving_dirs=np.array(moving_dirs or (0,) * len(moving), dtype=np.int64),
     )
     settings = {"goal_mode": "random", **config}
     # The config only carries the rules here; the scenario above fixes the layout.
     cfg = EnvConfig(
-        height=obstacles.shape[0], width=obstacles.shape[1], num_robots=max(n, 1), **settings
+        height=obstacles.shape[0],
+        width=obstacles.shape[1],
+        num_robots=max(len(starts), 1),
+        **settings,
     )
     return World(cfg, scenario, np.random.default_rng(seed))
 

@@ -19,6 +19,7 @@ from mrpp_bench.agents.checkpoint import (
 )
 from mrpp_bench.agents.qnet import MultiRobotQNet
 from mrpp_bench.baselines.base import Policy
+from mrpp_bench.baselines.shield import PIBTShield
 from mrpp_bench.core.observation import as_unit_float
 
 
@@ -50,6 +51,10 @@ class DQNPolicy(Policy):
             evaluation protocol), drawn from a generator seeded by ``reset``'s seed.
         name: The method's name in results.
         source: Where the network came from, for messages.
+        shield: ``"none"`` (the default: the robots' own choices, collisions included) or
+            ``"pibt"``: the robots' Q values rank their actions and one PIBT step picks
+            collision-free actions in that order (``mrpp_bench.baselines.shield``, CS-PIBT);
+            an exploring robot's drawn action ranks first.
 
     After each ``act``, ``q_values[agent]`` holds the robot's Q values (for recordings).
     """
@@ -61,10 +66,20 @@ class DQNPolicy(Policy):
         epsilon: float = 0.0,
         name: str = "dqn",
         source: str | Path = "the network",
+        shield: str = "none",
     ) -> None:
         super().__init__()
         if not 0.0 <= float(epsilon) <= 1.0:
             raise ValueError(f"epsilon must be in [0, 1], got {epsilon!r}")
+        if shield not in SHIELDS:
+            raise ValueError(f"shield={shield!r}: give one of {', '.join(SHIELDS)}")
+        if shield != "none" and signature.num_actions != 5:
+            raise ValueError(
+                f"shield={shield!r} needs the env's 5 actions; {source} has "
+                f"{signature.num_actions}: play it without a shield"
+            )
+        self.shield = shield
+        self._shield: PIBTShield | None = None
         self.qnet = qnet
         self.signature = signature
         self.epsilon = float(epsilon)
@@ -77,11 +92,12 @@ class DQNPolicy(Policy):
         self._frozen_nets: list[torch.nn.Module] | None = None
 
     @classmethod
-    def load(cls, path: str | Path, epsilon: float = 0.0) -> DQNPolicy:
+    def load(cls, path: str | Path, epsilon: float = 0.0, shield: str = "none") -> DQNPolicy:
         """The policy of a checkpoint written by ``mrpp-bench train``.
 
         Raises:
             CheckpointError: for a missing, damaged or foreign file.
+            ValueError: for a bad ``epsilon`` or ``shield``.
         """
         checkpoint = load_checkpoint(path)
         qnet = build_qnet(checkpoint.config, checkpoint.signature)
@@ -90,8 +106,11 @@ class DQNPolicy(Policy):
         except RuntimeError as err:
             raise CheckpointError(f"checkpoint {path} does not fit its network: {err}") from err
         qnet.eval()
-        name = f"dqn:{Path(path).name}" + (f"@eps={epsilon:g}" if epsilon else "")
-        policy = cls(qnet, checkpoint.signature, epsilon, name, path)
+        options = ([f"eps={epsilon:g}"] if epsilon else []) + (
+            [f"shield={shield}"] if shield != "none" else []
+        )
+        name = f"dqn:{Path(path).name}" + ("@" + ",".join(options) if options else "")
+        policy = cls(qnet, checkpoint.signature, epsilon, name, path, shield)
         policy._frozen_nets = qnet.robot_networks()
         policy.env_overrides = dict(checkpoint.env_overrides)
         #: The seeds its training and selection used (``eval`` refuses them by default).
@@ -116,6 +135,10 @@ class DQNPolicy(Policy):
         self._index = {agent: k for k, agent in enumerate(self._agents)}
         self._rng = np.random.default_rng(seed)
         self.q_values = {}
+        if self.shield == "pibt":
+            unwrapped = env.unwrapped
+            relative = unwrapped.config.action_set == "relative"
+            self._shield = PIBTShield(unwrapped.world, relative)
 
     @property
     def any_robot_count(self) -> bool:
@@ -126,7 +149,9 @@ class DQNPolicy(Policy):
     def fork(self) -> DQNPolicy:
         """A policy that shares this one's network (and settings) with its own episode state;
         ``act_together`` serves many of them with one forward pass."""
-        twin = DQNPolicy(self.qnet, self.signature, self.epsilon, self.name, self.source)
+        twin = DQNPolicy(
+            self.qnet, self.signature, self.epsilon, self.name, self.source, self.shield
+        )
         twin._frozen_nets = self._frozen_nets
         twin.env_overrides = self.env_overrides
         return twin
@@ -141,13 +166,26 @@ class DQNPolicy(Policy):
     def _choose(self, q: np.ndarray, live: Sequence[str]) -> dict[str, int]:
         self.q_values = {agent: q[self._index[agent]] for agent in live}
         actions = {agent: int(np.argmax(self.q_values[agent])) for agent in live}
+        explored: list[tuple[int, int]] = []
         if self.epsilon > 0.0:
             explore = self._rng.random(len(live)) < self.epsilon
             draws = self._rng.integers(0, self.signature.num_actions, len(live))
             for k, agent in enumerate(live):
                 if explore[k]:
                     actions[agent] = int(draws[k])
+                    explored.append((self._index[agent], int(draws[k])))
+        if self._shield is not None:
+            shielded = self._shielded(q, explored)
+            actions = {agent: int(shielded[self._index[agent]]) for agent in live}
         return actions
+
+    def _shielded(self, q: np.ndarray, explored: Sequence[tuple[int, int]]) -> np.ndarray:
+        """The shield's actions for every robot from ``(n, 5)`` Q values; ``explored``
+        ``(robot, action)`` pairs rank first."""
+        scores = q.astype(np.float64)
+        for robot, action in explored:
+            scores[robot, action] = np.inf
+        return self._shield.actions(scores)
 
     @torch.no_grad()
     def q_of(self, observations: dict[str, Any]) -> dict[str, np.ndarray]:
@@ -244,35 +282,56 @@ class DQNPolicy(Policy):
                         q[rows, robot] = net(torch.from_numpy(observations[rows, robot])).numpy()
         actions = q.argmax(axis=-1)
         for k, policy in enumerate(policies):
+            explored: list[tuple[int, int]] = []
             if policy.epsilon > 0.0 and live[k].any():
                 robots = np.flatnonzero(live[k])
                 explore = policy._rng.random(len(robots)) < policy.epsilon
                 draws = policy._rng.integers(0, num_actions, len(robots))
                 actions[k, robots[explore]] = draws[explore]
+                explored = list(zip(robots[explore].tolist(), draws[explore].tolist(), strict=True))
+            if policy._shield is not None and live[k].any():
+                actions[k] = policy._shielded(q[k], explored)
         return np.where(live, actions, 0).astype(np.int64)
 
 
+#: The ``shield`` options of ``DQNPolicy`` (``dqn:PATH@shield=pibt``).
+SHIELDS = ("none", "pibt")
+
+
 def parse_dqn_method(spec: str) -> DQNPolicy:
-    """``dqn:PATH`` or ``dqn:PATH@eps=0.05`` as a policy.
+    """``dqn:PATH``, with options after ``@`` separated by commas: ``eps=E`` (seeded
+    exploration, e.g. ``dqn:PATH@eps=0.05``) and ``shield=pibt`` (collision-free actions
+    from the Q values' ranking, e.g. ``dqn:PATH@shield=pibt`` or ``dqn:PATH@eps=0.05,shield=pibt``).
 
     Raises:
-        ValueError: for a spec without a path or with a bad epsilon.
+        ValueError: for a spec without a path, an unknown option or a bad value.
     """
     body = spec.removeprefix("dqn:")
     if not body or body == spec:
         raise ValueError(
             f"method {spec!r}: give the checkpoint as dqn:PATH (e.g. dqn:checkpoints/x.pt)"
         )
-    path, _, option = body.partition("@")
-    epsilon = 0.0
-    if option:
-        key, _, value = option.partition("=")
-        if key != "eps":
+    path, _, given = body.partition("@")
+    options = {"eps": "0", "shield": "none"}
+    seen: set[str] = set()
+    for option in given.split(",") if given else []:
+        key, equals, value = option.strip().partition("=")
+        if key not in options or not equals:
             raise ValueError(
-                f"method {spec!r}: the only option is @eps=E (e.g. dqn:{path}@eps=0.05)"
+                f"method {spec!r}: options are eps=E and shield=pibt, comma separated after @ "
+                f"(e.g. dqn:{path}@eps=0.05 or dqn:{path}@shield=pibt); got {option!r}"
             )
-        try:
-            epsilon = float(value)
-        except ValueError as err:
-            raise ValueError(f"method {spec!r}: eps must be a number, got {value!r}") from err
-    return DQNPolicy.load(path, epsilon=epsilon)
+        if key in seen:
+            raise ValueError(f"method {spec!r}: {key} is given twice; give it once")
+        seen.add(key)
+        options[key] = value.strip()
+    try:
+        epsilon = float(options["eps"])
+    except ValueError as err:
+        raise ValueError(f"method {spec!r}: eps must be a number, got {options['eps']!r}") from err
+    if options["shield"] not in SHIELDS:
+        raise ValueError(
+            f"method {spec!r}: shield must be one of {', '.join(SHIELDS)}, "
+            f"got {options['shield']!r}"
+        )
+    return DQNPolicy.load(path, epsilon=epsilon, shield=options["shield"])

@@ -37,8 +37,71 @@ def test_greedy_is_deterministic_and_epsilon_is_seeded(trained):
     noisy = parse_dqn_method(f"dqn:{path}@eps=0.5")
     assert noisy.epsilon == 0.5 and noisy.name.endswith("@eps=0.5")
     assert actions(noisy, 5) == actions(parse_dqn_method(f"dqn:{path}@eps=0.5"), 5)
-    with pytest.raises(ValueError, match="@eps"):
+    with pytest.raises(ValueError, match="options are eps=E and shield=pibt"):
         parse_dqn_method(f"dqn:{path}@epsilon=0.1")
+
+
+def test_method_options_name_the_method_and_bad_ones_are_refused(trained):
+    _, out, _ = trained
+    path = out / CHECKPOINT_FILE
+    both = parse_dqn_method(f"dqn:{path}@eps=0.05, shield=pibt")
+    assert (both.epsilon, both.shield) == (0.05, "pibt")
+    assert both.name == f"dqn:{CHECKPOINT_FILE}@eps=0.05,shield=pibt"
+    assert parse_dqn_method(f"dqn:{path}@shield=none").name == f"dqn:{CHECKPOINT_FILE}"
+    for spec, match in (
+        ("@shield=pbit", "shield must be one of none, pibt, got 'pbit'"),
+        ("@shields=pibt", "options are eps=E and shield=pibt"),
+        ("@shield", "options are eps=E and shield=pibt"),
+        ("@eps=0.1,eps=0.2", "eps is given twice"),
+        ("@eps=x", "eps must be a number"),
+    ):
+        with pytest.raises(ValueError, match=re.escape(match)):
+            parse_dqn_method(f"dqn:{path}{spec}")
+
+
+def _robot_collisions(env, policy, seeds) -> int:
+    return sum(run_episode(env, policy, seed).episode.collisions_robot for seed in seeds)
+
+
+def test_the_shield_removes_robot_collisions_and_keeps_an_explorers_draw(trained):
+    config, out, _ = trained
+    path = out / CHECKPOINT_FILE
+    crowded = make(config.env_id, **{**config.env, "num_robots": 10})
+    seeds = range(6)
+    assert _robot_collisions(crowded, parse_dqn_method(f"dqn:{path}"), seeds) > 0
+    assert _robot_collisions(crowded, parse_dqn_method(f"dqn:{path}@shield=pibt"), seeds) == 0
+    # One robot on an open map meets nobody: an exploring robot's draw ranks first, so the
+    # shielded episode is the unshielded one.
+    alone = make(config.env_id, **config.env)
+
+    def cells(method):
+        result = run_episode(alone, parse_dqn_method(method), 3)
+        return [c for robot in result.trace.robots.values() for c in robot.cells]
+
+    assert cells(f"dqn:{path}@eps=1") == cells(f"dqn:{path}@eps=1,shield=pibt")
+
+
+@pytest.mark.parametrize("option", ["shield=pibt", "eps=0.2,shield=pibt"])
+def test_shielded_episodes_in_stacked_worlds_match_those_through_pettingzoo(trained, option):
+    from mrpp_bench import rollout
+
+    config, out, _ = trained
+    path = out / CHECKPOINT_FILE
+    make_env = lambda: make(config.env_id, **{**config.env, "num_robots": 10})  # noqa: E731
+    episodes = [(seed, None, 100 + seed) for seed in range(5)]
+
+    def rows(method, stacked):
+        played = rollout.play_lockstep(
+            make_env, parse_dqn_method(method), episodes, "x", slots=3, stacked=stacked
+        )
+        timing = {"decision_ms", "episode_decision_ms"}
+        return [
+            {k: v for k, v in row.items() if k not in timing} for r in played for row in r.rows()
+        ]
+
+    shielded = rows(f"dqn:{path}@{option}", True)
+    assert shielded == rows(f"dqn:{path}@{option}", False)
+    assert shielded != rows(f"dqn:{path}@{option.replace('shield=pibt', 'shield=none')}", True)
 
 
 def test_all_live_robots_in_one_forward_pass(trained, monkeypatch):

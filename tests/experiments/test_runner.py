@@ -292,7 +292,7 @@ def test_results_of_a_fixed_map_record_its_own_size(movingai_files):
     assert (meta["config"]["height"], meta["config"]["width"]) == (6, 9)
 
 
-@pytest.mark.parametrize("option", ["", "@eps=0.05"])
+@pytest.mark.parametrize("option", ["", "@eps=0.05", "@shield=pibt", "@eps=0.2,shield=pibt"])
 def test_eval_plays_a_dqn_in_lockstep_as_one_episode_at_a_time(dqn_batches, option):
     checkpoint = f"dqn:{CHECKPOINTS / 'paper_static_shared.pt'}"
     table = run_episodes("mrpp/PaperStatic-v0", checkpoint + option, 5, seed=40)

@@ -1,0 +1,170 @@
+"""A collision shield for policies that score their actions: PIBT over the policy's own
+ranking (CS-PIBT, Veerapaneni et al., ICAPS 2024).
+
+A learned policy's robots decide alone, so two of them may step into one cell, swap, or walk
+into a robot that stays; under the env's rules each such robot collides and stays put
+(``docs/rules.md``, step 4), and two greedy robots that want one cell do so every step until
+the step limit. The shield turns each robot's scores of the five actions into a preference
+order over the cells they lead to and runs one PIBT step (``mrpp_bench.baselines.pibt``) with
+that order in place of PIBT's distances: robots decide in PIBT's priority order (a robot's
+priority grows by one every step it ends off its goal, so one kept away eventually goes first),
+a robot takes its most preferred cell that no robot with higher priority took, and pushes a
+robot standing there to that robot's next preference. What it returns is collision free among
+robots under the env's rules, and the robots' own choices whenever those already were:
+
+- the robot's best action among those that leave it in place (waiting, or a bump into a wall
+  or the map's edge, which turns a robot of the relative action set) stands for staying;
+- cells of robots that stay for good (finished under ``on_goal="stay"``, or stopped by
+  ``collision="terminate"``) are never entered;
+- the cells a moving obstacle holds or may enter next are never entered (as the online
+  ``pibt`` method does), so an obstacle cannot stop a robot another one follows.
+
+It reads the world's state (positions, headings, goals, obstacles): it is centralised, as any
+conflict resolution between robots is. Deterministic: ties between equal scores go to the
+lower action index.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from mrpp_bench.baselines.pibt import initial_priorities, neighbour_table, pibt_step
+from mrpp_bench.core.world import TURN_BACK, TURN_LEFT, TURN_RIGHT, World
+
+#: A rank no candidate cell has (cells a robot cannot reach this step).
+_UNRANKED = np.iinfo(np.int64).max // 2
+#: ``[heading, relative action 0..3]``: the direction (up, down, left, right) it moves in.
+_RELATIVE_MOVES = np.stack([np.arange(4), TURN_LEFT, TURN_RIGHT, TURN_BACK], axis=1).astype(
+    np.int64
+)
+
+
+@numba.njit(cache=True, nogil=True)
+def _shield_kernel(
+    scores,
+    live,
+    on_grid,
+    positions,
+    headings,
+    goals,
+    moving_grid,
+    relative,
+    turn,
+    nbr,
+    prio,
+    rank,
+    blocked,
+    tie,
+    occ_now,
+    occ_nxt,
+    actions,
+):  # pragma: no cover (compiled; tested through PIBTShield)
+    height, width = moving_grid.shape
+    n = live.shape[0]
+    for i in range(n):
+        if on_grid[i] and not live[i]:
+            blocked[positions[i, 0] * width + positions[i, 1]] = True
+    for r in range(height):
+        for c in range(width):
+            if moving_grid[r, c]:
+                blocked[r * width + c] = True
+                for d in range(4):
+                    v = nbr[r * width + c, d]
+                    if v >= 0:
+                        blocked[v] = True
+    robots = np.flatnonzero(live)
+    m = robots.shape[0]
+    now = np.empty(m, dtype=np.int64)
+    leads = np.empty((m, 5), dtype=np.int64)  # the cell each action leads to
+    for k in range(m):
+        i = robots[k]
+        here = positions[i, 0] * width + positions[i, 1]
+        now[k] = here
+        for a in range(5):
+            # Relative: 0-3 move (forward, left, right, back), 4 waits; absolute: 0 stays.
+            d = (turn[headings[i], a] if a < 4 else -1) if relative else a - 1
+            if d < 0:
+                leads[k, a] = here
+                continue
+            v = nbr[here, d]
+            # A wall or the edge: the robot stays (a bump). PIBT never offers blocked cells.
+            leads[k, a] = here if v < 0 else v
+        # Rank the actions by score (higher first, lower index on ties); a cell's rank is its
+        # best action's.
+        order = np.argsort(-scores[i], kind="mergesort")
+        for position in range(5):
+            v = leads[k, order[position]]
+            if rank[k, v] > position:
+                rank[k, v] = position
+    by_priority = np.argsort(-prio[robots], kind="mergesort")
+    rows = np.arange(m)
+    none = np.empty(0, dtype=np.int64)
+    nxt = pibt_step(now, by_priority, rows, rank, nbr, blocked, tie, none, none, occ_now, occ_nxt)
+    for k in range(m):
+        i = robots[k]
+        best = -1
+        for a in range(5):
+            if leads[k, a] == nxt[k] and (best < 0 or scores[i, a] > scores[i, best]):
+                best = a
+        actions[i] = best
+        goal = goals[i, 0] * width + goals[i, 1]
+        prio[i] = prio[i] - np.floor(prio[i]) if nxt[k] == goal else prio[i] + 1.0
+        for a in range(5):
+            rank[k, leads[k, a]] = _UNRANKED
+    blocked[:] = False
+
+
+class PIBTShield:
+    """The shield of one episode: ``reset`` on its world, then ``actions`` every step.
+
+    Args:
+        world: The episode's world (``env.unwrapped.world``), read at every step.
+        relative: The env's action set is ``relative``.
+    """
+
+    def __init__(self, world: World, relative: bool) -> None:
+        self.world = world
+        self.relative = bool(relative)
+        height, width = world.obstacles.shape
+        n = world.num_robots
+        self._nbr = neighbour_table(world.obstacles)
+        # PIBT's fractional starting priorities: robots farther from their goals first.
+        self._prio = initial_priorities(world.goal_lb.astype(np.float64))
+        self._rank = np.full((n, height * width), _UNRANKED, dtype=np.int64)
+        self._blocked = np.zeros(height * width, dtype=np.bool_)
+        self._tie = np.zeros(height * width, dtype=np.float64)
+        self._occ_now = np.full(height * width, -1, dtype=np.int64)
+        self._occ_nxt = np.full(height * width, -1, dtype=np.int64)
+
+    def actions(self, scores: np.ndarray) -> np.ndarray:
+        """``int64 (N,)`` actions, collision free among robots, from ``(N, 5)`` action scores
+        (higher preferred; rows of robots not live are ignored, their actions are 0)."""
+        world = self.world
+        scores = np.ascontiguousarray(scores, dtype=np.float64)
+        if scores.shape != (world.num_robots, 5):
+            raise ValueError(
+                f"scores of shape {scores.shape}: give one row of 5 per robot "
+                f"({world.num_robots}, 5)"
+            )
+        out = np.zeros(world.num_robots, dtype=np.int64)
+        _shield_kernel(
+            scores,
+            world.live,
+            world.on_grid,
+            world.positions,
+            world.headings,
+            world.goals,
+            world.moving_grid,
+            self.relative,
+            _RELATIVE_MOVES,
+            self._nbr,
+            self._prio,
+            self._rank,
+            self._blocked,
+            self._tie,
+            self._occ_now,
+            self._occ_nxt,
+            out,
+        )
+        return out

@@ -1,0 +1,184 @@
+"""The PIBT collision shield: collision free among robots, the robots' own choices where those
+already were, PIBT's priorities and pushes, and the cells it never enters."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mrpp_bench.baselines.shield import PIBTShield
+from mrpp_bench.core.world import STAY, relative_to_direction
+from tests.worlds import random_instance, world_from_arrays, world_from_picture
+
+ROBOT = 3  # COLLISION_KINDS index of a robot collision
+OBSTACLE = 2
+WAIT = {"absolute": 0, "relative": 4}
+
+
+def _directions(world, actions: np.ndarray, action_set: str) -> np.ndarray:
+    if action_set == "relative":
+        return relative_to_direction(actions, world.headings)
+    return np.where(actions == 0, STAY, actions - 1)
+
+
+def _random_world(seed, robots, height, width, density, action_set, on_goal, movers):
+    instance = random_instance(seed, robots, height, width, density, spare=movers)
+    if instance is None:
+        return None
+    obstacles, starts, goals, spare = instance
+    return world_from_arrays(
+        obstacles,
+        starts,
+        goals,
+        moving_cells=spare,
+        seed=seed,
+        action_set=action_set,
+        on_goal=on_goal,
+        moving_model="random_walk",
+    )
+
+
+worlds = st.tuples(
+    st.integers(0, 10_000),
+    st.integers(2, 12),
+    st.integers(3, 8),
+    st.integers(3, 9),
+    st.sampled_from([0.0, 0.15, 0.3]),
+    st.sampled_from(["absolute", "relative"]),
+    st.sampled_from(["remove", "stay"]),
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(worlds, st.integers(0, 3))
+def test_shielded_actions_never_collide_with_robots_or_moving_obstacles(args, movers):
+    world = _random_world(*args, movers)
+    if world is None:
+        return
+    action_set = args[5]
+    shield = PIBTShield(world, action_set == "relative")
+    rng = np.random.default_rng(args[0])
+    for _ in range(25):
+        if not world.live.any():
+            break
+        actions = shield.actions(rng.normal(size=(world.num_robots, 5)))
+        outcome = world.step(_directions(world, actions, action_set))
+        kinds = outcome.collision[outcome.active]
+        assert not (kinds == ROBOT).any() and not (kinds == OBSTACLE).any()
+
+
+@settings(max_examples=80, deadline=None)
+@given(worlds)
+def test_the_shield_keeps_choices_that_already_avoid_each_other(args):
+    """Without moving obstacles, greedy actions that collide with no robot come back as they
+    are (waits, bumps into walls, chains and rotations included)."""
+    world = _random_world(*args, 0)
+    if world is None:
+        return
+    action_set = args[5]
+    rng = np.random.default_rng(args[0] + 1)
+    for _ in range(20):
+        scores = rng.normal(size=(world.num_robots, 5))
+        greedy = scores.argmax(axis=1)
+        trial = copy.deepcopy(world)
+        outcome = trial.step(_directions(trial, greedy, action_set))
+        if (outcome.collision[outcome.active] == ROBOT).any():
+            continue
+        got = PIBTShield(world, action_set == "relative").actions(scores)
+        assert (got[world.live] == greedy[world.live]).all()
+
+
+def _scores(preferences: dict[int, list[int]], n: int) -> np.ndarray:
+    """Scores that rank each robot's actions in the given order (unlisted ones last)."""
+    scores = np.zeros((n, 5))
+    for robot, order in preferences.items():
+        for rank, action in enumerate(order):
+            scores[robot, action] = 10.0 - rank
+    return scores
+
+
+# Absolute actions: 0 stay, 1 up, 2 down, 3 left, 4 right.
+STAY_A, UP_A, DOWN_A, LEFT_A, RIGHT_A = 0, 1, 2, 3, 4
+
+
+def test_of_two_robots_wanting_one_cell_the_higher_priority_goes():
+    # Robot 0 is 4 steps from its goal, robot 1 two: robot 0 starts with the higher priority.
+    world = world_from_picture("0.1..", {0: (0, 4), 1: (0, 0)})
+    shield = PIBTShield(world, relative=False)
+    both_want_the_middle = _scores({0: [RIGHT_A, STAY_A], 1: [LEFT_A, STAY_A, RIGHT_A]}, 2)
+    assert shield.actions(both_want_the_middle).tolist() == [RIGHT_A, STAY_A]
+    world.step(_directions(world, np.array([RIGHT_A, STAY_A]), "absolute"))
+    # Now robot 0 wants robot 1's cell and robot 1 robot 0's (a swap): robot 0 goes first and
+    # pushes robot 1 to its next choice that is free, to the right.
+    swap = _scores({0: [RIGHT_A, STAY_A], 1: [LEFT_A, STAY_A, RIGHT_A]}, 2)
+    assert shield.actions(swap).tolist() == [RIGHT_A, RIGHT_A]
+
+
+def test_priorities_follow_pibts_rule_and_order_the_robots():
+    # Robot 0 lands on its goal (its priority drops to its fraction), robot 1 does not (+1).
+    world = world_from_picture("0.1..", {0: (0, 1), 1: (0, 4)})
+    shield = PIBTShield(world, relative=False)
+    start = shield._prio.copy()
+    shield.actions(_scores({0: [RIGHT_A], 1: [RIGHT_A]}, 2))
+    assert shield._prio[0] == start[0] and shield._prio[1] == start[1] + 1.0
+    # The higher priority takes the cell both want, whichever robot it is.
+    world = world_from_picture("0.1..", {0: (0, 4), 1: (0, 0)})
+    both_want_the_middle = _scores({0: [RIGHT_A, STAY_A], 1: [LEFT_A, STAY_A]}, 2)
+    for prio, want in (([0.1, 5.0], [STAY_A, LEFT_A]), ([5.0, 0.1], [RIGHT_A, STAY_A])):
+        shield = PIBTShield(world, relative=False)
+        shield._prio[:] = prio
+        assert shield.actions(both_want_the_middle).tolist() == want
+
+
+def test_the_cells_of_robots_that_stay_for_good_are_never_entered():
+    world = world_from_picture(
+        """
+        01.
+        ...
+        """,
+        {0: (1, 2), 1: (0, 1)},
+        on_goal="stay",
+    )
+    world.live[1] = False  # robot 1 finished on its goal and stays there as an obstacle
+    shield = PIBTShield(world, relative=False)
+    into_it = _scores({0: [RIGHT_A, DOWN_A, STAY_A]}, 2)
+    assert shield.actions(into_it)[0] == DOWN_A
+
+
+def test_cells_a_moving_obstacle_may_enter_next_are_never_entered():
+    world = world_from_picture("0..o.", {0: (0, 4)}, moving_dirs=(2,))
+    shield = PIBTShield(world, relative=False)
+    assert shield.actions(_scores({0: [RIGHT_A, STAY_A]}, 1))[0] == RIGHT_A  # (0, 1) is safe
+    world.positions[0] = (0, 1)  # next to the obstacle's reach: (0, 2) is not
+    world.robot_grid[0, 0], world.robot_grid[0, 1] = -1, 0
+    assert shield.actions(_scores({0: [RIGHT_A, LEFT_A, STAY_A]}, 1))[0] == LEFT_A
+
+
+def test_a_bump_stands_for_staying_and_is_kept_when_it_ranks_best():
+    # A bump into a wall leaves a robot in place (and turns it, with relative actions): when
+    # the shield must keep a robot in place, it keeps its best such action.
+    world = world_from_picture(
+        """
+        #..
+        0.o
+        """,
+        {0: (0, 2)},
+        moving_dirs=(0,),
+    )
+    shield = PIBTShield(world, relative=False)
+    # Right is next to the obstacle, up is a wall, then waiting.
+    assert shield.actions(_scores({0: [RIGHT_A, UP_A, STAY_A]}, 1))[0] == UP_A
+
+
+def test_scores_of_the_wrong_shape_are_refused():
+    world = world_from_picture("0.", {0: (0, 1)})
+    shield = PIBTShield(world, relative=False)
+    try:
+        shield.actions(np.zeros((2, 5)))
+    except ValueError as err:
+        assert "one row of 5 per robot" in str(err)
+    else:
+        raise AssertionError("a (2, 5) score table for one robot was accepted")

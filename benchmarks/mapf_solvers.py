@@ -20,7 +20,7 @@ import numpy as np
 import pymapf
 
 import mrpp_bench
-from mrpp_bench.baselines.lacam import lacam
+from mrpp_bench.baselines.lacam import first_arrival_cost, lacam
 
 HARD = (
     "mrpp/Dense-32x32-160r-v0",
@@ -39,11 +39,6 @@ def instance(env_id: str, seed: int):
     goals = np.array([i["goal"] for i in infos.values()], dtype=np.int64)
     lower = sum(i["optimal_length"] for i in infos.values())
     return env.state()[0] > 0, starts, goals, lower, env.config.on_goal == "remove"
-
-
-def first_arrival_cost(paths: np.ndarray, goals: np.ndarray) -> int:
-    at = (paths == goals[None]).all(axis=2)
-    return int(sum(int(np.argmax(at[:, k])) for k in range(goals.shape[0])))
 
 
 def check(paths: np.ndarray, goals: np.ndarray, remove: bool) -> bool:
@@ -65,11 +60,17 @@ def check(paths: np.ndarray, goals: np.ndarray, remove: bool) -> bool:
     return True
 
 
-def ours(refine: bool):
+def ours(refine: bool, restarts: int = 1):
     def solve(obstacles, starts, goals, remove, limit):
         begin = time.perf_counter()
         plan = lacam(
-            obstacles, starts, goals, remove_on_goal=remove, time_limit=limit, refine=refine
+            obstacles,
+            starts,
+            goals,
+            remove_on_goal=remove,
+            time_limit=limit,
+            refine=refine,
+            restarts=restarts,
         )
         return (plan.paths if plan.solved else None), time.perf_counter() - begin
 
@@ -102,18 +103,25 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=4)
     parser.add_argument("--time-limit", type=float, default=10.0)
+    parser.add_argument("--restarts", type=int, default=32, help="for the lacam@restarts rows")
+    parser.add_argument("--skip-star", action="store_true", help="leave LaCAM* out (10 s each)")
     args = parser.parse_args()
     lacam(np.zeros((3, 3), bool), np.array([[0, 0]]), np.array([[2, 2]]), True)  # compile
+    restarted = f"lacam@restarts={args.restarts} (ours)"
     solvers = {
         "lacam (ours)": ours(refine=False),
+        restarted: ours(refine=False, restarts=args.restarts),
         "lacam_star (ours)": ours(refine=True),
         "pymapf lacam": theirs("lacam"),
         "pymapf pibt": theirs("pibt"),
     }
+    if args.skip_star:
+        del solvers["lacam_star (ours)"]
+    costs: dict[tuple[str, str, int], int | None] = {}
     print("| id | solver | solved | SoC / LB (solved) | seconds (median, max) |")
     print("|---|---|---|---|---|")
     for env_id, names in [(i, list(solvers)) for i in HARD] + [
-        (i, ["lacam (ours)", "lacam_star (ours)", "cbs"]) for i in SMALL
+        (i, [k for k in solvers if k.startswith("lacam")] + ["cbs"]) for i in SMALL
     ]:
         for name in names:
             solve = solvers.get(name) or theirs("cbs")
@@ -122,18 +130,36 @@ def main() -> None:
                 obstacles, starts, goals, lower, remove = instance(env_id, seed)
                 paths, elapsed = solve(obstacles, starts, goals, remove, args.time_limit)
                 seconds.append(elapsed)
+                costs[env_id, name, seed] = None
                 if paths is None:
                     continue
                 if name != "cbs" and name.startswith("lacam") and not check(paths, goals, remove):
                     raise AssertionError(f"{name} returned an invalid plan on {env_id} {seed}")
                 solved += 1
-                ratios.append(first_arrival_cost(paths, goals) / lower)
+                costs[env_id, name, seed] = first_arrival_cost(paths, goals)
+                ratios.append(costs[env_id, name, seed] / lower)
             ratio = f"{statistics.mean(ratios):.3f}" if ratios else "-"
             print(
                 f"| `{env_id}` | {name} | {solved}/{args.seeds} | {ratio} | "
                 f"{statistics.median(seconds):.2f}, {max(seconds):.2f} |",
                 flush=True,
             )
+    # Issue 19's bar for a compiled LaCAM: every instance pymapf's LaCAM solves, solved at no
+    # higher sum of costs (first arrivals: the env's cost).
+    print("\n| id | ours | pymapf lacam solves | ours solves, SoC no higher |")
+    print("|---|---|---|---|")
+    for env_id in HARD:
+        for name in (k for k in solvers if k.startswith("lacam") and "lacam_star" not in k):
+            theirs_solved = [
+                s for s in range(args.seeds) if costs[env_id, "pymapf lacam", s] is not None
+            ]
+            ok = sum(
+                1
+                for s in theirs_solved
+                if costs[env_id, name, s] is not None
+                and costs[env_id, name, s] <= costs[env_id, "pymapf lacam", s]
+            )
+            print(f"| `{env_id}` | {name} | {len(theirs_solved)} | {ok} |", flush=True)
 
 
 if __name__ == "__main__":

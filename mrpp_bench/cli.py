@@ -169,7 +169,9 @@ def cold_cache(policies: Sequence[Any] = ()) -> bool:
     ``baselines/dstar_lite.py`` (for ``pibt``, ``lacam`` and ``pibt_state``,
     ``baselines/pibt.py``; for ``cost_to_go`` and ``pibt_state``, ``baselines/teacher.py``; for
     ``astar`` and ``dstar_lite``, ``baselines/policies.py``; for ``prioritized`` and
-    ``windowed``, ``baselines/prioritized.py``) need a
+    ``windowed``, ``baselines/prioritized.py``; for ``lacam`` and ``lacam_star``,
+    ``baselines/lacam.py``; for a ``dqn:`` method with ``shield=pibt``, ``baselines/shield.py``
+    and ``baselines/pibt.py``) need a
     ``{module}.*.nbi`` index in their cache
     folder (``__pycache__``, or under ``NUMBA_CACHE_DIR``); a module without one compiles on
     its first use. (Kernels compile lazily: a module no method calls is never compiled.)
@@ -190,6 +192,10 @@ def cold_cache(policies: Sequence[Any] = ()) -> bool:
         used.add("pibt")  # LaCAM's configuration generator is the compiled PIBT step
     if names & {"cost_to_go", "pibt_state", "CostToGoPolicy", "PIBTStatePolicy"}:
         used.add("teacher")
+    if names & {"lacam", "lacam_star", "LaCAMPolicy", "LaCAMStarPolicy"}:
+        used.add("lacam")  # its checks for robots that stay on their goals
+    if any(_shielded(policy) for policy in policies):
+        used |= {"shield", "pibt"}
     for module in _kernel_modules():
         if module.parent.name == "baselines" and module.stem not in used:
             continue
@@ -199,6 +205,14 @@ def cold_cache(policies: Sequence[Any] = ()) -> bool:
         if not cache.is_dir() or not any(cache.glob(f"{module.stem}.*.nbi")):
             return True
     return False
+
+
+def _shielded(policy: Any) -> bool:
+    """A ``dqn:`` method (its spec or its policy) played behind the PIBT collision shield."""
+    if isinstance(policy, str):
+        options = policy.partition("@")[2]
+        return policy.startswith("dqn:") and "shield=pibt" in options.replace(" ", "")
+    return getattr(policy, "shield", "none") != "none"
 
 
 def _announce_compilation(policies: Sequence[Any] = ()) -> None:

@@ -353,10 +353,17 @@ def test_a_cold_numba_cache_is_announced_once(tmp_path, monkeypatch, capsys):
     assert cli.cold_cache(["prioritized"]) and cli.cold_cache(["windowed@window=4"])
     index("baselines", "prioritized")
     assert not cli.cold_cache(["prioritized", "windowed"])
-    # PIBT's kernel serves pibt and lacam (with or without options).
+    # PIBT's kernel serves pibt and lacam (with or without options); lacam has its own too.
     assert cli.cold_cache(["lacam@max_iterations=10"]) and cli.cold_cache([make_policy("pibt")])
     index("baselines", "pibt")
-    assert not cli.cold_cache(["lacam@max_iterations=10", "pibt", "dstar_lite"])
+    assert not cli.cold_cache(["pibt", "dstar_lite"])
+    assert cli.cold_cache(["lacam@max_iterations=10"])
+    index("baselines", "lacam")
+    assert not cli.cold_cache(["lacam@max_iterations=10", "lacam_star", "pibt"])
+    # A DQN behind the collision shield runs the shield's kernel (and PIBT's).
+    assert cli.cold_cache(["dqn:x.pt@shield=pibt"]) and not cli.cold_cache(["dqn:x.pt@eps=0.1"])
+    index("baselines", "shield")
+    assert not cli.cold_cache(["dqn:x.pt@eps=0.1,shield=pibt"])
     assert cli.cold_cache(["cost_to_go"])  # the teacher's kernel
     index("baselines", "teacher")
     assert not cli.cold_cache(["cost_to_go", "astar"])
@@ -370,6 +377,8 @@ def test_a_cold_numba_cache_is_announced_once(tmp_path, monkeypatch, capsys):
         "pibt",
         "policies",
         "prioritized",
+        "lacam",
+        "shield",
     }
 
 

@@ -13,8 +13,18 @@ Finished robots follow the env's ``on_goal``: with ``remove`` a robot that reach
 leaves (its cell frees), with ``stay`` it stays there as an obstacle for good; either way it never
 moves again. Plans are therefore executable as they are under the env's rules, where a classical
 MAPF plan may pass a robot over its own goal before it settles there (the env ends a robot's
-episode on its first arrival). This is LaCAM, not LaCAM*: the first solution is returned, it is
-not refined towards the optimum. With ``refine=True`` it is LaCAM* (Okumura, IJCAI 2023): the
+episode on its first arrival). Under ``stay`` the order of arrivals matters, and three rules keep
+the search off configurations that lead nowhere (none removes a configuration a plan can go
+through): a robot does not step onto its goal while its arrival would cut another robot off its
+own goal (``_walling_goals``, passed to PIBT as the cell that robot avoids); a configuration in
+which the robots left on their goals cut a robot off is dropped (``_cut_off``); and PIBT steers by
+distances around the parked robots (``_ParkedDistances``, one table per set of them), not through
+them. On the reference's MAPF ids these take LaCAM's success at the smallest robot count from
+3-41% to 88-100% (``experiments/results/reference/``). ``restarts`` runs more searches with
+other tie-breaking in the same budget and keeps the cheapest plan (LaCAM3's restarts).
+
+This is LaCAM, not LaCAM*: the first solution is returned, it is not refined towards the
+optimum. With ``refine=True`` it is LaCAM* (Okumura, IJCAI 2023): the
 search goes on after the first plan, every configuration met again adds an edge and improves the
 costs through it (a Dijkstra pass from the node that met it), nodes that cannot beat the best
 plan (cost so far plus the sum of the unfinished robots' distances) are dropped, and the best
@@ -32,9 +42,12 @@ import time
 from collections import deque
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from mrpp_bench.baselines.pibt import (
+    NO_AVOID,
+    distance_rows,
     distance_tables,
     initial_priorities,
     neighbour_table,
@@ -98,8 +111,9 @@ def lacam(
     remove_on_goal: bool,
     max_iterations: int = 200_000,
     time_limit: float = 30.0,
-    seed: int = 0,
+    seed: int | list[int] = 0,
     refine: bool = False,
+    restarts: int = 1,
 ) -> MAPFPlan:
     """Solve one instance with LaCAM (or LaCAM*, ``refine``) under the env's rules.
 
@@ -111,14 +125,78 @@ def lacam(
             and asks PIBT for a successor (one PIBT call), whether or not that successor is
             new. Deterministic, unlike ``time_limit``.
         time_limit: Seconds before giving up.
-        seed: Tie-breaking between cells at equal distance and the order of constraints.
+        seed: Tie-breaking between cells at equal distance and the order of constraints (what
+            ``numpy.random.default_rng`` takes: an int or a list of them).
         refine: LaCAM*: go on after the first plan until the budget ends or no node can beat
             the best plan (then ``optimal``); it meets LaCAM's plan first, at no higher cost.
+        restarts: Searches to run, each with its own tie-breaking and constraint order (the
+            first with ``seed``, search ``k`` with ``[seed, k]``), in the one budget: a search
+            after the first runs only while ``max_iterations`` and ``time_limit`` have some
+            left, and the cheapest plan (sum of first-arrival times) is kept, the earliest on a
+            tie (LaCAM3's restarts). 1 (the default) is LaCAM itself.
 
     Returns:
         The plan; ``solved`` False (and empty paths) if the budget ran out or the search space
-        was exhausted before any plan was found.
+        was exhausted before any plan was found. ``nodes`` and ``runtime_s`` cover every search.
     """
+    if isinstance(restarts, bool) or not isinstance(restarts, int) or restarts < 1:
+        raise ValueError(f"restarts={restarts!r}: give a whole number of searches, 1 or more")
+    begin = time.perf_counter()
+    best: MAPFPlan | None = None
+    best_cost = 0
+    nodes, steps_left = 0, max_iterations
+    first: MAPFPlan | None = None
+    for k in range(restarts):
+        time_left = time_limit - (time.perf_counter() - begin)
+        if k > 0 and (steps_left <= 0 or time_left <= 0):
+            break
+        plan, steps = _search(
+            obstacles,
+            starts,
+            goals,
+            remove_on_goal,
+            steps_left,
+            time_left,
+            seed if k == 0 else [seed, k],
+            refine,
+        )
+        first = first or plan
+        nodes += plan.nodes
+        steps_left -= steps
+        if plan.solved:
+            cost = first_arrival_cost(plan.paths, goals)
+            if best is None or cost < best_cost:
+                best, best_cost = plan, cost
+        if plan.optimal or (not plan.solved and plan.reason.startswith("the search space")):
+            break  # nothing cheaper, or nothing at all, to find
+    chosen = best or first
+    return MAPFPlan(
+        chosen.paths,
+        chosen.solved,
+        nodes,
+        time.perf_counter() - begin,
+        chosen.reason,
+        chosen.optimal,
+    )
+
+
+def first_arrival_cost(paths: np.ndarray, goals: np.ndarray) -> int:
+    """Sum over robots of the first time each is on its goal in ``paths`` (``(T+1, N, 2)``)."""
+    at = (paths == np.asarray(goals)[None]).all(axis=2)
+    return int(np.argmax(at, axis=0).sum())
+
+
+def _search(
+    obstacles: np.ndarray,
+    starts: np.ndarray,
+    goals: np.ndarray,
+    remove_on_goal: bool,
+    max_iterations: int,
+    time_limit: float,
+    seed: int | list[int],
+    refine: bool,
+) -> tuple[MAPFPlan, int]:
+    """One LaCAM (or LaCAM*) search: its plan and the search steps it took."""
     begin = time.perf_counter()
     height, width = obstacles.shape
     cells = height * width
@@ -128,8 +206,8 @@ def lacam(
     n = len(starts)
     start = (starts[:, 0] * width + starts[:, 1]).astype(np.int64)
     goal = (goals[:, 0] * width + goals[:, 1]).astype(np.int64)
-    occ_now = np.full(cells, -1, dtype=np.int64)
-    occ_nxt = np.full(cells, -1, dtype=np.int64)
+    scratch = _Scratch(cells)
+    parked = None if remove_on_goal else _ParkedDistances(obstacles, goal, dist)
     tie = rng.random(cells)
 
     def make_node(config, parent, priorities, depth) -> _Node:
@@ -149,17 +227,17 @@ def lacam(
         steps += 1
         if steps > max_iterations or time.perf_counter() - begin > time_limit:
             if best is not None:
-                return _plan(best, width, generated, begin)
+                return _plan(best, width, generated, begin), steps - 1
             limit = (
                 f"max_iterations={max_iterations}"
                 if steps > max_iterations
                 else f"time_limit={time_limit:g} s"
             )
-            return _failed(n, generated, begin, f"no plan within {limit}")
+            return _failed(n, generated, begin, f"no plan within {limit}"), steps - 1
         node = stack[-1]
         if len(node.order) == 0:
             if not refine:
-                return _plan(node, width, generated, begin)
+                return _plan(node, width, generated, begin), steps
             best = best or node  # LaCAM's plan; from here on, only cheaper ones
         if best is not None and node.cost + node.h >= best.cost:
             stack.pop()  # cannot lead to a cheaper plan (the goal node itself included)
@@ -168,9 +246,7 @@ def lacam(
             stack.pop()
             continue
         who, where = _next_constraint(node, nbr, rng)
-        successor = _successor(
-            node, who, where, goal, dist, nbr, obstacles, remove_on_goal, tie, occ_now, occ_nxt
-        )
+        successor = _successor(node, who, where, goal, dist, nbr, obstacles, parked, tie, scratch)
         if successor is None:
             continue
         key = successor.tobytes()
@@ -199,9 +275,10 @@ def lacam(
         stack.append(child)
         generated += 1
     if best is None:
-        return _failed(n, generated, begin, "the search space is exhausted: no plan exists")
+        reason = "the search space is exhausted: no plan exists"
+        return _failed(n, generated, begin, reason), steps
     plan = _plan(best, width, generated, begin)
-    return MAPFPlan(plan.paths, True, plan.nodes, plan.runtime_s, optimal=True)
+    return MAPFPlan(plan.paths, True, plan.nodes, plan.runtime_s, optimal=True), steps
 
 
 def _next_constraint(node: _Node, nbr: np.ndarray, rng: np.random.Generator) -> tuple:
@@ -238,6 +315,106 @@ def _rewire(source: _Node, stack: list[_Node], best: _Node | None) -> None:
                     stack.append(nxt)
 
 
+class _ParkedDistances:
+    """Distance tables around the robots left on their goals (``on_goal="stay"``), one per set
+    of such robots, the most recent ``keep`` kept: PIBT then steers the others around the
+    robots that wall their way, not into them."""
+
+    def __init__(self, obstacles: np.ndarray, goal: np.ndarray, static: np.ndarray, keep=16):
+        self.obstacles = obstacles.ravel()
+        self.goal = goal
+        self.static = static
+        self.keep = keep
+        self.tables: dict[bytes, np.ndarray] = {}
+        self.width = obstacles.shape[1]
+        self.shape = obstacles.shape
+
+    def get(self, finished: np.ndarray, moving: np.ndarray) -> np.ndarray:
+        """The table for robots ``moving`` with robots ``finished`` parked on their goals."""
+        if finished.size == 0:
+            return self.static
+        key = finished.tobytes()
+        table = self.tables.pop(key, None)
+        if table is None:
+            walls = self.obstacles.copy()
+            walls[self.goal[finished]] = True
+            table = self.static.copy()
+            nbr = neighbour_table(walls.reshape(self.shape))
+            distance_rows(nbr, self.goal[moving], moving, table)
+            if len(self.tables) >= self.keep:
+                self.tables.pop(next(iter(self.tables)))
+        self.tables[key] = table  # most recent last
+        return table
+
+
+class _Scratch:
+    """Per-search work arrays (cells long), filled with -1 between uses where said."""
+
+    def __init__(self, cells: int) -> None:
+        self.occ_now = np.full(cells, -1, dtype=np.int64)  # -1 between uses
+        self.occ_nxt = np.full(cells, -1, dtype=np.int64)  # -1 between uses
+        self.label = np.empty(cells, dtype=np.int64)
+        self.queue = np.empty(cells, dtype=np.int64)
+
+
+@numba.njit(cache=True, nogil=True)
+def _components(nbr, blocked, label, queue):  # pragma: no cover (compiled)
+    """Label the 4-connected components of the cells not ``blocked`` (-1 on blocked ones)."""
+    label[:] = -1
+    count = 0
+    for first in range(nbr.shape[0]):
+        if blocked[first] or label[first] >= 0:
+            continue
+        label[first] = count
+        queue[0] = first
+        head, tail = 0, 1
+        while head < tail:
+            u = queue[head]
+            head += 1
+            for a in range(4):
+                v = nbr[u, a]
+                if v >= 0 and not blocked[v] and label[v] < 0:
+                    label[v] = count
+                    queue[tail] = v
+                    tail += 1
+        count += 1
+
+
+@numba.njit(cache=True, nogil=True)
+def _cut_off(nbr, blocked, cells, goals, label, queue):  # pragma: no cover (compiled)
+    """True if some robot at ``cells[k]`` cannot reach ``goals[k]`` around ``blocked``."""
+    _components(nbr, blocked, label, queue)
+    for k in range(cells.shape[0]):  # noqa: SIM110 (a loop: numba compiles no generators)
+        if label[cells[k]] != label[goals[k]]:
+            return True
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
+def _walling_goals(nbr, blocked, cells, goals, label, queue):  # pragma: no cover (compiled)
+    """``avoid`` for ``pibt_step``: the goal of each robot next to it whose arrival there
+    would cut another robot off its own goal for good (``on_goal="stay"``), else -1."""
+    m = cells.shape[0]
+    avoid = np.full(m, -1, dtype=np.int64)
+    for k in range(m):
+        g = goals[k]
+        near = False
+        for a in range(4):
+            if nbr[cells[k], a] == g:
+                near = True
+        if not near:
+            continue
+        blocked[g] = True
+        _components(nbr, blocked, label, queue)
+        blocked[g] = False
+        for j in range(m):
+            # A robot on the goal itself moves off it first: not counted.
+            if j != k and cells[j] != g and label[cells[j]] != label[goals[j]]:
+                avoid[k] = g
+                break
+    return avoid
+
+
 def _successor(
     node: _Node,
     who: tuple,
@@ -246,18 +423,25 @@ def _successor(
     dist: np.ndarray,
     nbr: np.ndarray,
     obstacles: np.ndarray,
-    remove_on_goal: bool,
+    parked: _ParkedDistances | None,
     tie: np.ndarray,
-    occ_now: np.ndarray,
-    occ_nxt: np.ndarray,
+    scratch: _Scratch,
 ) -> np.ndarray | None:
-    """PIBT's configuration after ``node`` meeting the constraints, or None."""
+    """PIBT's configuration after ``node`` meeting the constraints, or None (no such
+    configuration, or, with ``on_goal="stay"``, one where a robot left on its goal cuts another
+    off its own: such a configuration leads to no plan)."""
     moving = node.order  # robots not yet on their goals, by priority
     config = node.config
     blocked = obstacles.ravel().copy()
+    avoid = NO_AVOID
+    remove_on_goal = parked is None
     if not remove_on_goal:
         finished = np.flatnonzero(config == goal)
         blocked[config[finished]] = True
+        dist = parked.get(finished, moving)
+        avoid = _walling_goals(
+            nbr, blocked, config[moving], goal[moving], scratch.label, scratch.queue
+        )
     # PIBT works on the moving robots only: index k of the arrays below is robot moving[k].
     local = {int(robot): k for k, robot in enumerate(moving.tolist())}
     forced_who = np.array([local[i] for i in who], dtype=np.int64)
@@ -272,11 +456,21 @@ def _successor(
         tie,
         forced_who,
         forced_where,
-        occ_now,
-        occ_nxt,
+        scratch.occ_now,
+        scratch.occ_nxt,
+        avoid,
     )
     if nxt.size == 0:
         return None
+    if not remove_on_goal:
+        parked = nxt == goal[moving]
+        if parked.any():  # robots that arrive now may, together, wall others in
+            still = ~parked
+            blocked[nxt[parked]] = True
+            if _cut_off(
+                nbr, blocked, nxt[still], goal[moving][still], scratch.label, scratch.queue
+            ):
+                return None
     successor = config.copy()
     successor[moving] = nxt
     return successor

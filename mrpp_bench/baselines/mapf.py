@@ -40,6 +40,7 @@ import numpy as np
 from mrpp_bench.baselines.base import Policy, move_to_action, moves_to_actions
 from mrpp_bench.baselines.lacam import MAPFPlan, lacam
 from mrpp_bench.baselines.pibt import (
+    NO_AVOID,
     distance_rows,
     distance_tables,
     initial_priorities,
@@ -217,16 +218,23 @@ class LaCAMPolicy(_OneShotPolicy):
     Args:
         max_iterations: Search steps (PIBT calls) before the search gives up (deterministic).
         time_limit: Seconds before it gives up (a safety net; wall clock).
+        restarts: Searches with different tie-breaking in that one budget, the cheapest plan
+            kept (``lacam@restarts=32``; LaCAM3's restarts); 1, the default, is LaCAM.
     """
 
     name = "lacam"
     #: LaCAM* (``LaCAMStarPolicy``): refine the first plan with the rest of the budget.
     refine = False
 
-    def __init__(self, max_iterations: int = 20_000, time_limit: float = 30.0) -> None:
+    def __init__(
+        self, max_iterations: int = 20_000, time_limit: float = 30.0, restarts: int = 1
+    ) -> None:
         super().__init__()
         self.max_iterations = _count("max_iterations", max_iterations)
         self.time_limit = _seconds("time_limit", time_limit)
+        self.restarts = _count("restarts", restarts)
+        if self.restarts < 1:
+            raise ValueError(f"restarts must be a whole number >= 1 (1: LaCAM), got {restarts!r}")
 
     def _search(self, obstacles, starts, goals):
         plan: MAPFPlan = lacam(
@@ -238,6 +246,7 @@ class LaCAMPolicy(_OneShotPolicy):
             time_limit=self.time_limit,
             seed=self._seed,
             refine=self.refine,
+            restarts=self.restarts,
         )
         if not plan.solved:
             return None, plan.nodes, math.nan
@@ -401,6 +410,7 @@ class PIBTPolicy(_MAPFPolicy):
             none,
             self._occ_now,
             self._occ_nxt,
+            NO_AVOID,
         )
         at_goal = np.zeros(len(self._agents), dtype=bool)
         at_goal[rows] = nxt == self._goal_flat[rows]

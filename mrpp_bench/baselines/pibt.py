@@ -23,6 +23,8 @@ import numba
 import numpy as np
 
 NONE = -1
+#: ``pibt_step``'s ``avoid`` when no robot has a cell to avoid.
+NO_AVOID = np.empty(0, dtype=np.int64)
 
 
 def neighbour_table(obstacles: np.ndarray) -> np.ndarray:
@@ -79,7 +81,7 @@ def distance_rows(nbr: np.ndarray, goals: np.ndarray, rows: np.ndarray, dist: np
 
 
 @numba.njit(cache=True, nogil=True)
-def _decide(i, now, nxt, occ_now, occ_nxt, rows, dist, nbr, blocked, tie):
+def _decide(i, now, nxt, occ_now, occ_nxt, rows, dist, nbr, blocked, tie, avoid):
     """PIBT's recursive step for robot ``i``; True if it got a cell other robots allow."""
     here = now[i]
     cand = np.empty(5, dtype=np.int64)
@@ -87,7 +89,7 @@ def _decide(i, now, nxt, occ_now, occ_nxt, rows, dist, nbr, blocked, tie):
     n = 1
     for k in range(4):
         u = nbr[here, k]
-        if u >= 0 and not blocked[u]:
+        if u >= 0 and not blocked[u] and (avoid.shape[0] == 0 or u != avoid[i]):
             cand[n] = u
             n += 1
     d = dist[rows[i]]
@@ -112,7 +114,7 @@ def _decide(i, now, nxt, occ_now, occ_nxt, rows, dist, nbr, blocked, tie):
             j != NONE
             and j != i
             and nxt[j] == NONE
-            and not _decide(j, now, nxt, occ_now, occ_nxt, rows, dist, nbr, blocked, tie)
+            and not _decide(j, now, nxt, occ_now, occ_nxt, rows, dist, nbr, blocked, tie, avoid)
         ):
             continue  # j could not move and stays on v: try the next cell
         return True
@@ -123,7 +125,7 @@ def _decide(i, now, nxt, occ_now, occ_nxt, rows, dist, nbr, blocked, tie):
 
 @numba.njit(cache=True, nogil=True)
 def pibt_step(
-    now, order, rows, dist, nbr, blocked, tie, forced_who, forced_where, occ_now, occ_nxt
+    now, order, rows, dist, nbr, blocked, tie, forced_who, forced_where, occ_now, occ_nxt, avoid
 ):
     """One PIBT step for the robots ``0..n-1`` (all of them moving robots).
 
@@ -138,6 +140,8 @@ def pibt_step(
         forced_who, forced_where: LaCAM's constraints: robot ``forced_who[k]`` must go to
             ``forced_where[k]``, decided before everyone else.
         occ_now, occ_nxt: ``(H*W,)`` scratch arrays filled with -1 (left filled with -1).
+        avoid: ``(n,)`` a cell robot ``k`` must not enter this step (-1: none; LaCAM keeps a
+            robot off a goal where it would wall others in for good), or ``NO_AVOID``.
 
     Returns:
         ``(n,)`` next cells, or an empty array if the constraints cannot be met.
@@ -153,6 +157,7 @@ def pibt_step(
         if (
             occ_nxt[v] != NONE
             or (blocked[v] and v != now[i])
+            or (avoid.shape[0] > 0 and v == avoid[i])
             or (j != NONE and j != i and nxt[j] == now[i])
         ):
             ok = False
@@ -163,7 +168,7 @@ def pibt_step(
         for k in range(n):
             i = order[k]
             if nxt[i] == NONE:
-                _decide(i, now, nxt, occ_now, occ_nxt, rows, dist, nbr, blocked, tie)
+                _decide(i, now, nxt, occ_now, occ_nxt, rows, dist, nbr, blocked, tie, avoid)
         # A robot made to stay by a failed push may land on a cell a constraint took.
         for i in range(n):
             occ_nxt[nxt[i]] = NONE

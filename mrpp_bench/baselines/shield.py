@@ -16,8 +16,10 @@ robots under the env's rules, and the robots' own choices whenever those already
   or the map's edge, which turns a robot of the relative action set) stands for staying;
 - cells of robots that stay for good (finished under ``on_goal="stay"``, or stopped by
   ``collision="terminate"``) are never entered;
-- the cells a moving obstacle holds or may enter next are never entered (as the online
-  ``pibt`` method does), so an obstacle cannot stop a robot another one follows.
+- the cells a moving obstacle holds or enters next are never entered, so an obstacle cannot stop
+  a robot another one follows: under ``moving_model="bounce"`` its next cell is known (the
+  rules' step 1, from its heading), under ``"random_walk"`` every neighbour may be (as the online
+  ``pibt`` method blocks them).
 
 It reads the world's state (positions, headings, goals, obstacles): it is centralised, as any
 conflict resolution between robots is. Deterministic: ties between equal scores go to the
@@ -30,7 +32,14 @@ import numba
 import numpy as np
 
 from mrpp_bench.baselines.pibt import initial_priorities, neighbour_table, pibt_step
-from mrpp_bench.core.world import TURN_BACK, TURN_LEFT, TURN_RIGHT, World
+from mrpp_bench.core.world import (
+    DIRECTIONS,
+    TURN_BACK,
+    TURN_LEFT,
+    TURN_RIGHT,
+    World,
+    _obstacle_may_enter,
+)
 
 #: A rank no candidate cell has (cells a robot cannot reach this step).
 _UNRANKED = np.iinfo(np.int64).max // 2
@@ -49,6 +58,10 @@ def _shield_kernel(
     headings,
     goals,
     moving_grid,
+    obstacles,
+    moving_positions,
+    moving_dirs,
+    random_walk,
     relative,
     turn,
     nbr,
@@ -60,19 +73,31 @@ def _shield_kernel(
     occ_nxt,
     actions,
 ):  # pragma: no cover (compiled; tested through PIBTShield)
-    height, width = moving_grid.shape
+    width = moving_grid.shape[1]
     n = live.shape[0]
     for i in range(n):
         if on_grid[i] and not live[i]:
             blocked[positions[i, 0] * width + positions[i, 1]] = True
-    for r in range(height):
-        for c in range(width):
-            if moving_grid[r, c]:
-                blocked[r * width + c] = True
-                for d in range(4):
-                    v = nbr[r * width + c, d]
-                    if v >= 0:
-                        blocked[v] = True
+    next_cells = moving_positions.copy()
+    for k in range(moving_positions.shape[0]):
+        r, c = moving_positions[k, 0], moving_positions[k, 1]
+        blocked[r * width + c] = True
+        if random_walk:
+            for d in range(4):
+                v = nbr[r * width + c, d]
+                if v >= 0:
+                    blocked[v] = True
+            continue
+        # Bounce: ahead, else back, else stay (step 1 of the rules, in index order).
+        d = moving_dirs[k]
+        nr, nc = r + DIRECTIONS[d, 0], c + DIRECTIONS[d, 1]
+        if not _obstacle_may_enter(obstacles, moving_grid, next_cells, k, nr, nc):
+            d = TURN_BACK[d]
+            nr, nc = r + DIRECTIONS[d, 0], c + DIRECTIONS[d, 1]
+            if not _obstacle_may_enter(obstacles, moving_grid, next_cells, k, nr, nc):
+                nr, nc = r, c
+        next_cells[k, 0], next_cells[k, 1] = nr, nc
+        blocked[nr * width + nc] = True
     robots = np.flatnonzero(live)
     m = robots.shape[0]
     now = np.empty(m, dtype=np.int64)
@@ -100,7 +125,9 @@ def _shield_kernel(
     by_priority = np.argsort(-prio[robots], kind="mergesort")
     rows = np.arange(m)
     none = np.empty(0, dtype=np.int64)
-    nxt = pibt_step(now, by_priority, rows, rank, nbr, blocked, tie, none, none, occ_now, occ_nxt)
+    nxt = pibt_step(
+        now, by_priority, rows, rank, nbr, blocked, tie, none, none, occ_now, occ_nxt, none
+    )
     for k in range(m):
         i = robots[k]
         best = -1
@@ -156,6 +183,10 @@ class PIBTShield:
             world.headings,
             world.goals,
             world.moving_grid,
+            world.obstacles,
+            world.moving_positions,
+            world.moving_dirs,
+            world.random_walk,
             self.relative,
             _RELATIVE_MOVES,
             self._nbr,

@@ -32,7 +32,7 @@ import numba
 import numpy as np
 
 from mrpp_bench.baselines.base import Policy
-from mrpp_bench.baselines.pibt import neighbour_table, pibt_step
+from mrpp_bench.baselines.pibt import NO_AVOID, neighbour_table, pibt_step
 from mrpp_bench.core.world import STAY, direction_to_relative
 
 _UNDECIDED = -2
@@ -279,6 +279,7 @@ class PIBTStateTeacher(_GoalMaps):
                 none,
                 scratch_now,
                 scratch_next,
+                NO_AVOID,
             )
             if not len(nxt):  # PIBT found no valid joint step (not expected): all wait
                 continue

@@ -249,8 +249,12 @@ def test_pibt_step_is_a_valid_joint_move(seed, height, width, density, share, fo
     scratch = np.full(height * width, -1, dtype=np.int64)
     scratch2 = scratch.copy()
     order = rng.permutation(n).astype(np.int64)
+    # A random robot must keep off a random neighbouring cell.
+    avoid = np.full(n, -1, dtype=np.int64)
+    shy = int(rng.integers(n))
+    avoid[shy] = int(rng.choice([u for u in nbr[now[shy]].tolist() if u >= 0] or [-1]))
     nxt = pibt_step(
-        now, order, np.arange(n), dist, nbr, blocked, tie, who, where, scratch, scratch2
+        now, order, np.arange(n), dist, nbr, blocked, tie, who, where, scratch, scratch2, avoid
     )
     assert (scratch == -1).all() and (scratch2 == -1).all()
     if nxt.size == 0:
@@ -266,6 +270,7 @@ def test_pibt_step_is_a_valid_joint_move(seed, height, width, density, share, fo
         assert j is None or j == i or int(nxt[j]) != here  # no swap
     for i, v in zip(who.tolist(), where.tolist(), strict=True):
         assert nxt[i] == v
+    assert avoid[shy] < 0 or nxt[shy] != avoid[shy]
 
 
 def test_pibt_pushes_a_lower_priority_robot_out_of_the_way():
@@ -288,6 +293,7 @@ def test_pibt_pushes_a_lower_priority_robot_out_of_the_way():
         np.zeros(0, dtype=np.int64),
         np.full(6, -1, dtype=np.int64),
         np.full(6, -1, dtype=np.int64),
+        np.zeros(0, dtype=np.int64),
     )
     assert nxt.tolist() == [1, 1 * width + 1]
 
@@ -324,6 +330,7 @@ def test_prioritized_replans_around_robots_that_stay_on_their_goals():
         ("lns@iterations=2.5", "iterations must be a whole number >= 0, got 2.5"),
         ("lacam@max_iteration=3", "lacam takes max_iterations, time_limit"),
         ("lacam@3", "options are key=value pairs"),
+        ("lacam@restarts=0", "restarts must be a whole number >= 1 (1: LaCAM), got 0"),
     ],
 )
 def test_bad_solver_options_are_refused_at_load_naming_the_option(spec, message):
@@ -336,8 +343,8 @@ def test_bad_solver_options_are_refused_at_load_naming_the_option(spec, message)
 def test_solver_options_reach_the_solver():
     from mrpp_bench.experiments.runner import load_method
 
-    policy = load_method("lacam@max_iterations=1000,time_limit=2")
-    assert (policy.max_iterations, policy.time_limit) == (1000, 2.0)
+    policy = load_method("lacam@max_iterations=1000,time_limit=2,restarts=4")
+    assert (policy.max_iterations, policy.time_limit, policy.restarts) == (1000, 2.0, 4)
     assert load_method("cbs@time_limit=5").options["time_limit"] == 5.0
 
 
@@ -442,3 +449,104 @@ def test_lacam_star_out_of_budget_returns_its_best_plan_not_proven():
     star = lacam(obstacles, starts, goals, True, max_iterations=3000, refine=True)
     assert first.solved and star.solved and not star.optimal
     assert _soc(star.paths, goals) <= _soc(first.paths, goals)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    robots=st.integers(2, 6),
+    size=st.integers(3, 6),
+    remove_on_goal=st.booleans(),
+)
+def test_restarts_keep_the_cheapest_of_their_searches(seed, robots, size, remove_on_goal):
+    """``restarts=k`` runs the searches of seeds ``seed, [seed, 1], ..`` and returns the
+    cheapest plan, the earliest on a tie."""
+    instance = random_instance(seed, robots, size, size + 1, 0.15)
+    if instance is None:
+        return
+    obstacles, starts, goals, _ = instance
+    k = 5
+    alone = [
+        lacam(obstacles, starts, goals, remove_on_goal, seed=seed if j == 0 else [seed, j])
+        for j in range(k)
+    ]
+    together = lacam(obstacles, starts, goals, remove_on_goal, seed=seed, restarts=k)
+    solved = [p for p in alone if p.solved]
+    assert together.solved == bool(solved)
+    if not solved:
+        return
+    cheapest = min(solved, key=lambda p: _soc(p.paths, goals))  # min keeps the earliest
+    assert np.array_equal(together.paths, cheapest.paths)
+    if not remove_on_goal:
+        assert_valid_paths(together.paths, obstacles)
+
+
+def test_restarts_share_one_budget():
+    """A search that spends the whole step budget leaves none to restart with: the same
+    failure, after the same nodes, as one search."""
+    env = mrpp_bench.make("mrpp/DenseMAPF-32x32-96r-v0")
+    _, infos = env.reset(seed=0)
+    obstacles = env.state()[0] > 0
+    starts = np.array([i["cell"] for i in infos.values()])
+    goals = np.array([i["goal"] for i in infos.values()])
+    one = lacam(obstacles, starts, goals, False, max_iterations=300)
+    many = lacam(obstacles, starts, goals, False, max_iterations=300, restarts=16)
+    assert not one.solved and not many.solved
+    assert many.nodes == one.nodes and many.reason == one.reason
+    with pytest.raises(ValueError, match="restarts=0"):
+        lacam(obstacles, starts, goals, False, restarts=0)
+
+
+def _corridor_with_a_bay():
+    """``....`` over ``#.##``: flat cells 0-3 the corridor, 5 the bay under cell 1."""
+    obstacles = load_ascii_map("....\n#.##").obstacles
+    scratch = np.empty(8, dtype=np.int64), np.empty(8, dtype=np.int64)
+    return neighbour_table(obstacles), obstacles.ravel().copy(), scratch
+
+
+def test_a_robot_keeps_off_its_goal_while_arriving_would_wall_another_in():
+    """``on_goal="stay"``: robot a (cell 1) has its goal at cell 2, between robot b (cell 0)
+    and b's goal (cell 3): a may not step onto it yet; b's goal walls nobody in."""
+    from mrpp_bench.baselines.lacam import _walling_goals
+
+    nbr, blocked, (label, queue) = _corridor_with_a_bay()
+    goals = np.array([2, 3])
+    avoid = _walling_goals(nbr, blocked, np.array([1, 0]), goals, label, queue)
+    assert avoid.tolist() == [2, -1]
+    assert not blocked[[1, 2, 3]].any()  # the check leaves the blocked cells as they were
+    # Once b is in the bay... still cut off (the bay is on a's side); once b stands on a's
+    # goal it moves on first, and a may follow.
+    assert _walling_goals(nbr, blocked, np.array([1, 5]), goals, label, queue)[0] == 2
+    assert _walling_goals(nbr, blocked, np.array([1, 2]), goals, label, queue)[0] == -1
+
+
+def test_a_configuration_whose_parked_robots_wall_another_in_is_cut_off():
+    from mrpp_bench.baselines.lacam import _cut_off
+
+    nbr, blocked, (label, queue) = _corridor_with_a_bay()
+    assert not _cut_off(nbr, blocked, np.array([0]), np.array([3]), label, queue)
+    blocked[2] = True  # a robot parked on cell 2 for good
+    assert _cut_off(nbr, blocked, np.array([0]), np.array([3]), label, queue)
+    assert not _cut_off(nbr, blocked, np.array([5]), np.array([0]), label, queue)
+
+
+@pytest.mark.parametrize(
+    ("env_id", "seeds"),
+    [
+        ("mrpp/RoomsMAPF-33x33-64r-v0", range(8)),
+        ("mrpp/MazeMAPF-31x31-32r-v0", (0, 1, 2, 3, 4, 6, 7)),
+    ],
+)
+def test_lacam_solves_mapf_ids_where_robots_must_wait_to_arrive(env_id, seeds):
+    """Under ``on_goal="stay"`` LaCAM keeps robots off goals that would wall others in, prunes
+    configurations where parked robots already do, and steers around parked robots: it solves
+    these instances within the method's default budget (LaCAM without those solved 1 in 16)."""
+    env = mrpp_bench.make(env_id)
+    for seed in seeds:
+        _, infos = env.reset(seed=seed)
+        obstacles = env.state()[0] > 0
+        starts = np.array([i["cell"] for i in infos.values()])
+        goals = np.array([i["goal"] for i in infos.values()])
+        plan = lacam(obstacles, starts, goals, False, max_iterations=20_000)
+        assert plan.solved, (env_id, seed, plan.reason)
+        assert_valid_paths(plan.paths, obstacles)

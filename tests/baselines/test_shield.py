@@ -24,7 +24,9 @@ def _directions(world, actions: np.ndarray, action_set: str) -> np.ndarray:
     return np.where(actions == 0, STAY, actions - 1)
 
 
-def _random_world(seed, robots, height, width, density, action_set, on_goal, movers):
+def _random_world(
+    seed, robots, height, width, density, action_set, on_goal, movers, model="random_walk"
+):
     instance = random_instance(seed, robots, height, width, density, spare=movers)
     if instance is None:
         return None
@@ -37,7 +39,8 @@ def _random_world(seed, robots, height, width, density, action_set, on_goal, mov
         seed=seed,
         action_set=action_set,
         on_goal=on_goal,
-        moving_model="random_walk",
+        moving_model=model,
+        moving_dirs=tuple(np.random.default_rng(seed).integers(0, 4, movers).tolist()),
     )
 
 
@@ -52,10 +55,10 @@ worlds = st.tuples(
 )
 
 
-@settings(max_examples=60, deadline=None)
-@given(worlds, st.integers(0, 3))
-def test_shielded_actions_never_collide_with_robots_or_moving_obstacles(args, movers):
-    world = _random_world(*args, movers)
+@settings(max_examples=80, deadline=None)
+@given(worlds, st.integers(0, 3), st.sampled_from(["random_walk", "bounce"]))
+def test_shielded_actions_never_collide_with_robots_or_moving_obstacles(args, movers, model):
+    world = _random_world(*args, movers, model)
     if world is None:
         return
     action_set = args[5]
@@ -157,6 +160,19 @@ def test_cells_a_moving_obstacle_may_enter_next_are_never_entered():
     assert shield.actions(_scores({0: [RIGHT_A, LEFT_A, STAY_A]}, 1))[0] == LEFT_A
 
 
+def test_a_bouncing_obstacle_blocks_only_the_cell_it_enters_next():
+    # The obstacle at (0, 3) heads left, into (0, 2): (0, 4) behind it stays open to a robot
+    # under "bounce"; under "random_walk" it may go there, so the robot waits.
+    picture = """
+        ...o.
+        ....0
+        """
+    for model, want in (("bounce", UP_A), ("random_walk", STAY_A)):
+        world = world_from_picture(picture, {0: (0, 4)}, moving_dirs=(2,), moving_model=model)
+        shield = PIBTShield(world, relative=False)
+        assert shield.actions(_scores({0: [UP_A, LEFT_A, STAY_A]}, 1))[0] == want, model
+
+
 def test_a_bump_stands_for_staying_and_is_kept_when_it_ranks_best():
     # A bump into a wall leaves a robot in place (and turns it, with relative actions): when
     # the shield must keep a robot in place, it keeps its best such action.
@@ -166,10 +182,10 @@ def test_a_bump_stands_for_staying_and_is_kept_when_it_ranks_best():
         0.o
         """,
         {0: (0, 2)},
-        moving_dirs=(0,),
+        moving_model="random_walk",
     )
     shield = PIBTShield(world, relative=False)
-    # Right is next to the obstacle, up is a wall, then waiting.
+    # Right is next to the randomly walking obstacle, up is a wall, then waiting.
     assert shield.actions(_scores({0: [RIGHT_A, UP_A, STAY_A]}, 1))[0] == UP_A
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -314,21 +315,28 @@ def parse_dqn_method(spec: str) -> DQNPolicy:
     path, _, given = body.partition("@")
     options = {"eps": "0", "shield": "none"}
     seen: set[str] = set()
+    usage = (
+        "options are eps=E and shield=pibt, comma separated after @ (e.g. "
+        f"dqn:{path}@eps=0.05 or dqn:{path}@eps=0.05,shield=pibt)"
+    )
     for option in given.split(",") if given else []:
-        key, equals, value = option.strip().partition("=")
+        key, equals, value = (part.strip() for part in option.partition("="))
         if key not in options or not equals:
-            raise ValueError(
-                f"method {spec!r}: options are eps=E and shield=pibt, comma separated after @ "
-                f"(e.g. dqn:{path}@eps=0.05 or dqn:{path}@shield=pibt); got {option!r}"
-            )
+            close = difflib.get_close_matches(key, list(options), n=1)
+            hint = f" (did you mean {close[0]}?)" if close and close[0] != key else ""
+            raise ValueError(f"method {spec!r}: {usage}; got {option.strip()!r}{hint}")
         if key in seen:
             raise ValueError(f"method {spec!r}: {key} is given twice; give it once")
+        if "@" in value:
+            raise ValueError(f"method {spec!r}: {usage}; separate options with commas, not @")
         seen.add(key)
-        options[key] = value.strip()
+        options[key] = value
     try:
         epsilon = float(options["eps"])
     except ValueError as err:
         raise ValueError(f"method {spec!r}: eps must be a number, got {options['eps']!r}") from err
+    if not 0.0 <= epsilon <= 1.0:
+        raise ValueError(f"method {spec!r}: eps must be within [0, 1], got {epsilon:g}")
     if options["shield"] not in SHIELDS:
         raise ValueError(
             f"method {spec!r}: shield must be one of {', '.join(SHIELDS)}, "

@@ -6,22 +6,23 @@ successors are generated lazily: each node keeps a queue of constraints ("robot 
 v", growing one robot at a time in the node's priority order), and each visit pops one
 constraint and asks PIBT for a configuration that meets it. The first visit uses no constraint,
 so in easy instances LaCAM follows PIBT; where PIBT loops, the constraints eventually enumerate
-every successor, which makes the search complete on instances where finished robots do not wall
-others in.
+every successor, which makes the search complete (a configuration is the whole state, under
+``remove`` and ``stay`` alike: a search that runs out of configurations proves there is no plan).
 
 Finished robots follow the env's ``on_goal``: with ``remove`` a robot that reaches its goal
 leaves (its cell frees), with ``stay`` it stays there as an obstacle for good; either way it never
 moves again. Plans are therefore executable as they are under the env's rules, where a classical
 MAPF plan may pass a robot over its own goal before it settles there (the env ends a robot's
-episode on its first arrival). Under ``stay`` the order of arrivals matters, and three rules keep
-the search off configurations that lead nowhere (none removes a configuration a plan can go
+episode on its first arrival). Under ``stay`` the order of arrivals matters. Two rules keep the
+search off configurations that lead nowhere (neither removes a configuration a plan can go
 through): a robot does not step onto its goal while its arrival would cut another robot off its
-own goal (``_walling_goals``, passed to PIBT as the cell that robot avoids); a configuration in
-which the robots left on their goals cut a robot off is dropped (``_cut_off``); and PIBT steers by
-distances around the parked robots (``_ParkedDistances``, one table per set of them), not through
-them. On the reference's MAPF ids these take LaCAM's success at the smallest robot count from
-3-41% to 88-100% (``experiments/results/reference/``). ``restarts`` runs more searches with
-other tie-breaking in the same budget and keeps the cheapest plan (LaCAM3's restarts).
+own goal (``_walling_goals``, passed to PIBT as the cell that robot avoids), and a configuration
+in which the robots left on their goals cut a robot off is dropped (``_cut_off``). And PIBT
+steers by distances around the parked robots (``_ParkedDistances``, one table per set of them),
+not through them. On the reference's MAPF ids these three take LaCAM's success at the smallest
+robot count from 3-41% to 88-100% (``experiments/results/reference/``). ``restarts`` runs more
+searches with other tie-breaking in the same budget and keeps the cheapest plan (LaCAM3's
+restarts).
 
 This is LaCAM, not LaCAM*: the first solution is returned, it is not refined towards the
 optimum. With ``refine=True`` it is LaCAM* (Okumura, IJCAI 2023): the
@@ -463,10 +464,10 @@ def _successor(
     if nxt.size == 0:
         return None
     if not remove_on_goal:
-        parked = nxt == goal[moving]
-        if parked.any():  # robots that arrive now may, together, wall others in
-            still = ~parked
-            blocked[nxt[parked]] = True
+        arriving = nxt == goal[moving]
+        if arriving.any():  # robots that arrive now may, together, wall others in
+            still = ~arriving
+            blocked[nxt[arriving]] = True
             if _cut_off(
                 nbr, blocked, nxt[still], goal[moving][still], scratch.label, scratch.queue
             ):

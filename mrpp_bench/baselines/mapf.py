@@ -232,9 +232,14 @@ class LaCAMPolicy(_OneShotPolicy):
         super().__init__()
         self.max_iterations = _count("max_iterations", max_iterations)
         self.time_limit = _seconds("time_limit", time_limit)
-        self.restarts = _count("restarts", restarts)
-        if self.restarts < 1:
+        if isinstance(restarts, bool) or not isinstance(restarts, int) or restarts < 1:
             raise ValueError(f"restarts must be a whole number >= 1 (1: LaCAM), got {restarts!r}")
+        if self.refine and restarts != 1:
+            raise ValueError(
+                f"{self.name} spends its whole step budget in one search, so restarts="
+                f"{restarts!r} would never run: drop it, or use lacam@restarts={restarts!r}"
+            )
+        self.restarts = restarts
 
     def _search(self, obstacles, starts, goals):
         plan: MAPFPlan = lacam(
@@ -257,7 +262,8 @@ class LaCAMStarPolicy(LaCAMPolicy):
     """LaCAM* under the env's rules: LaCAM's search goes on after its first plan, refining it,
     until ``max_iterations`` search steps (or ``time_limit``) are spent or the search proves
     its plan optimal (``mrpp_bench.baselines.lacam``, ``refine=True``). Same options as
-    ``lacam``; it uses its whole step budget unless the search runs out first.
+    ``lacam`` but ``restarts`` (refused: it uses its whole step budget unless the search runs
+    out first, which leaves none to restart with).
     """
 
     name = "lacam_star"

@@ -12,8 +12,10 @@ a robot takes its most preferred cell that no robot with higher priority took, a
 robot standing there to that robot's next preference. What it returns is collision free among
 robots under the env's rules, and the robots' own choices whenever those already were:
 
-- the robot's best action among those that leave it in place (waiting, or a bump into a wall
-  or the map's edge, which turns a robot of the relative action set) stands for staying;
+- staying is ranked by the robot's best action that leaves it in place (waiting, or a bump into
+  a wall or the map's edge, which turns a robot of the relative action set); a robot the shield
+  keeps in place waits, unless a bump was its own first choice (so the shield never makes a wall
+  collision the network did not choose);
 - cells of robots that stay for good (finished under ``on_goal="stay"``, or stopped by
   ``collision="terminate"``) are never entered;
 - the cells a moving obstacle holds or enters next are never entered, so an obstacle cannot stop
@@ -102,6 +104,7 @@ def _shield_kernel(
     m = robots.shape[0]
     now = np.empty(m, dtype=np.int64)
     leads = np.empty((m, 5), dtype=np.int64)  # the cell each action leads to
+    top = np.empty(m, dtype=np.int64)  # each robot's own choice
     for k in range(m):
         i = robots[k]
         here = positions[i, 0] * width + positions[i, 1]
@@ -118,6 +121,7 @@ def _shield_kernel(
         # Rank the actions by score (higher first, lower index on ties); a cell's rank is its
         # best action's.
         order = np.argsort(-scores[i], kind="mergesort")
+        top[k] = order[0]
         for position in range(5):
             v = leads[k, order[position]]
             if rank[k, v] > position:
@@ -128,13 +132,17 @@ def _shield_kernel(
     nxt = pibt_step(
         now, by_priority, rows, rank, nbr, blocked, tie, none, none, occ_now, occ_nxt, none
     )
+    wait = 4 if relative else 0
     for k in range(m):
         i = robots[k]
-        best = -1
-        for a in range(5):
-            if leads[k, a] == nxt[k] and (best < 0 or scores[i, a] > scores[i, best]):
-                best = a
-        actions[i] = best
+        if leads[k, top[k]] == nxt[k]:
+            actions[i] = top[k]  # its own choice (a bump into a wall included)
+        elif nxt[k] == now[k]:
+            actions[i] = wait  # kept in place: waiting, never a bump it did not choose
+        else:
+            for a in range(5):  # the one move into that cell
+                if leads[k, a] == nxt[k]:
+                    actions[i] = a
         goal = goals[i, 0] * width + goals[i, 1]
         prio[i] = prio[i] - np.floor(prio[i]) if nxt[k] == goal else prio[i] + 1.0
         for a in range(5):
@@ -143,7 +151,8 @@ def _shield_kernel(
 
 
 class PIBTShield:
-    """The shield of one episode: ``reset`` on its world, then ``actions`` every step.
+    """The shield of one episode: made on its world at the episode's start (``DQNPolicy``
+    makes one at every ``reset``), then asked for ``actions`` every step.
 
     Args:
         world: The episode's world (``env.unwrapped.world``), read at every step.

@@ -44,7 +44,7 @@ def test_greedy_is_deterministic_and_epsilon_is_seeded(trained):
 def test_method_options_name_the_method_and_bad_ones_are_refused(trained):
     _, out, _ = trained
     path = out / CHECKPOINT_FILE
-    both = parse_dqn_method(f"dqn:{path}@eps=0.05, shield=pibt")
+    both = parse_dqn_method(f"dqn:{path}@eps=0.05, shield = pibt")
     assert (both.epsilon, both.shield) == (0.05, "pibt")
     assert both.name == f"dqn:{CHECKPOINT_FILE}@eps=0.05,shield=pibt"
     assert parse_dqn_method(f"dqn:{path}@shield=none").name == f"dqn:{CHECKPOINT_FILE}"
@@ -54,6 +54,9 @@ def test_method_options_name_the_method_and_bad_ones_are_refused(trained):
         ("@shield", "options are eps=E and shield=pibt"),
         ("@eps=0.1,eps=0.2", "eps is given twice"),
         ("@eps=x", "eps must be a number"),
+        ("@eps=2", "eps must be within [0, 1], got 2"),
+        ("@eps=0.1@shield=pibt", "separate options with commas, not @"),
+        ("@sheild=pibt", "(did you mean shield?)"),
     ):
         with pytest.raises(ValueError, match=re.escape(match)):
             parse_dqn_method(f"dqn:{path}{spec}")
@@ -331,3 +334,29 @@ def test_a_checkpoint_with_guidance_on_another_id_is_told_to_add_just_the_guidan
     # On the study's global image the guidance is not enough: no such hint.
     assert main([*args[:2], "mrpp/PaperStatic-v0", *args[3:]]) == 2
     assert "to play it on this env's episodes" not in capsys.readouterr().err
+
+
+def test_the_shielded_dynamic_checkpoint_plays_alike_in_stacked_worlds_and_pettingzoo():
+    """Relative actions, bouncing obstacles, the shared goal: the shipped dynamic checkpoint
+    behind the shield gives the same rows both ways, and other rows than without it."""
+    from pathlib import Path
+
+    from mrpp_bench import rollout
+
+    checkpoint = Path(__file__).resolve().parents[2] / "checkpoints" / "paper_dynamic_demo.pt"
+    make_env = lambda: make("mrpp/PaperDynamic-v0", guidance="cost_to_go")  # noqa: E731
+    episodes = [(seed, None, seed) for seed in range(6)]
+    timing = {"decision_ms", "episode_decision_ms"}
+
+    def rows(method, stacked):
+        played = rollout.play_lockstep(
+            make_env, parse_dqn_method(method), episodes, "x", slots=4, stacked=stacked
+        )
+        return [
+            {k: v for k, v in row.items() if k not in timing} for r in played for row in r.rows()
+        ]
+
+    shielded = rows(f"dqn:{checkpoint}@shield=pibt", True)
+    assert shielded == rows(f"dqn:{checkpoint}@shield=pibt", False)
+    assert shielded != rows(f"dqn:{checkpoint}", True)
+    assert sum(row["collisions_robot"] for row in shielded) == 0

@@ -331,6 +331,8 @@ def test_prioritized_replans_around_robots_that_stay_on_their_goals():
         ("lacam@max_iteration=3", "lacam takes max_iterations, time_limit"),
         ("lacam@3", "options are key=value pairs"),
         ("lacam@restarts=0", "restarts must be a whole number >= 1 (1: LaCAM), got 0"),
+        ("lacam@restarts=2.5", "restarts must be a whole number >= 1 (1: LaCAM), got 2.5"),
+        ("lacam_star@restarts=4", "drop it, or use lacam@restarts=4"),
     ],
 )
 def test_bad_solver_options_are_refused_at_load_naming_the_option(spec, message):

@@ -9,6 +9,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from mrpp_bench.baselines.base import move_to_action
 from mrpp_bench.baselines.shield import PIBTShield
 from mrpp_bench.core.world import STAY, relative_to_direction
 from tests.worlds import random_instance, world_from_arrays, world_from_picture
@@ -173,20 +174,71 @@ def test_a_bouncing_obstacle_blocks_only_the_cell_it_enters_next():
         assert shield.actions(_scores({0: [UP_A, LEFT_A, STAY_A]}, 1))[0] == want, model
 
 
-def test_a_bump_stands_for_staying_and_is_kept_when_it_ranks_best():
-    # A bump into a wall leaves a robot in place (and turns it, with relative actions): when
-    # the shield must keep a robot in place, it keeps its best such action.
-    world = world_from_picture(
-        """
+def test_a_robot_kept_in_place_waits_unless_a_bump_was_its_own_choice():
+    # A bump into a wall leaves a robot in place (and turns it, with relative actions). The
+    # shield keeps a bump the network chose first, and never makes one it did not choose: a
+    # robot kept from its move waits (a bump is a wall collision, the end of the episode under
+    # collision="terminate").
+    picture = """
         #..
         0.o
+        """
+    for relative, wait in ((False, STAY_A), (True, 4)):
+        world = world_from_picture(picture, {0: (0, 2)}, moving_model="random_walk")
+        shield = PIBTShield(world, relative=relative)
+        action_set = "relative" if relative else "absolute"
+        heading = int(world.headings[0])
+        up = move_to_action((1, 0), (0, 0), heading, action_set)
+        right = move_to_action((1, 0), (1, 1), heading, action_set)
+        # Right is next to the randomly walking obstacle, up is a wall.
+        assert shield.actions(_scores({0: [right, up, wait]}, 1))[0] == wait
+        assert shield.actions(_scores({0: [up, right, wait]}, 1))[0] == up
+
+
+def test_cells_are_free_again_once_the_obstacle_has_gone():
+    # One shield over several steps: the cells it blocked for an obstacle are not kept.
+    world = world_from_picture(
+        """
+        0.o...
+        ......
         """,
-        {0: (0, 2)},
-        moving_model="random_walk",
+        {0: (0, 5)},
+        moving_dirs=(3,),
     )
     shield = PIBTShield(world, relative=False)
-    # Right is next to the randomly walking obstacle, up is a wall, then waiting.
-    assert shield.actions(_scores({0: [RIGHT_A, UP_A, STAY_A]}, 1))[0] == UP_A
+    wants_right = _scores({0: [RIGHT_A, STAY_A]}, 1)
+    assert shield.actions(wants_right)[0] == RIGHT_A  # (0, 1): the obstacle goes to (0, 3)
+    world.step(np.array([STAY]))  # the obstacle moves on to (0, 3), the robot waits
+    world.step(np.array([STAY]))  # (0, 4)
+    assert tuple(world.moving_positions[0]) == (0, 4)
+    world.positions[0] = (0, 2)  # the robot where the obstacle was
+    world.robot_grid[0, 0], world.robot_grid[0, 2] = -1, 0
+    assert shield.actions(wants_right)[0] == RIGHT_A  # (0, 3), which it held two steps ago
+
+
+def test_a_bouncing_obstacle_that_must_turn_back_blocks_the_cell_behind_it():
+    # Facing a wall, the obstacle at (0, 2) turns back into (0, 1): the robot may not go there.
+    world = world_from_picture("0.o#", {0: (0, 1)}, moving_dirs=(3,))
+    shield = PIBTShield(world, relative=False)
+    assert shield.actions(_scores({0: [RIGHT_A, STAY_A]}, 1))[0] == STAY_A
+
+
+def test_obstacles_pick_their_next_cells_in_index_order():
+    # Obstacle 0 at (0, 0) takes (0, 1); obstacle 1 at (0, 2), also heading there, finds it
+    # picked and turns back into (0, 3), which the robot below it may then not enter.
+    world = world_from_picture(
+        """
+        o.o.
+        ...0
+        """,
+        {0: (0, 3)},
+        moving_dirs=(3, 2),
+    )
+    shield = PIBTShield(world, relative=False)
+    assert shield.actions(_scores({0: [UP_A, STAY_A]}, 1))[0] == STAY_A
+    trial = copy.deepcopy(world)
+    trial.step(np.array([STAY]))
+    assert tuple(trial.moving_positions[1]) == (0, 3)  # as the rules have it
 
 
 def test_scores_of_the_wrong_shape_are_refused():

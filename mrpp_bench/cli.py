@@ -83,7 +83,8 @@ COMMANDS = {
 }
 METHOD_HELP = (
     f"{', '.join(METHODS)} (NAME@key=value sets options, e.g. lacam@max_iterations=1000), "
-    "dqn:CHECKPOINT (dqn:CHECKPOINT@eps=0.05 for seeded epsilon), or your "
+    "dqn:CHECKPOINT (dqn:CHECKPOINT@eps=0.05 for seeded epsilon, @shield=pibt for the "
+    "collision shield, both as @eps=0.05,shield=pibt), or your "
     "own policy class as package.module:Class"
 )
 COLD_CACHE_NOTICE = (
@@ -318,10 +319,28 @@ def _cmd_play(args: argparse.Namespace) -> int:
 
 
 def _parse_methods(text: str) -> list[str]:
-    methods = [m.strip() for m in text.split(",") if m.strip()]
+    """Comma-separated methods; a part that reads ``key=value`` is one more option of the method
+    before it (``dqn:x.pt@eps=0.05,shield=pibt``, ``lacam@max_iterations=1000,time_limit=5``)."""
+    methods: list[str] = []
+    for part in (m.strip() for m in text.split(",")):
+        if not part:
+            continue
+        if _OPTION.match(part):
+            if not methods or "@" not in methods[-1]:
+                raise ValueError(
+                    f"--methods: {part!r} reads as an option but follows no METHOD@option; "
+                    "give options after their method, e.g. lacam@max_iterations=1000,time_limit=5"
+                )
+            methods[-1] += f",{part}"
+        else:
+            methods.append(part)
     if not methods:
         raise ValueError("--methods is empty: give e.g. --methods astar,dstar_lite")
     return methods
+
+
+#: A ``key=value`` option (an identifier, then ``=``), as opposed to a method.
+_OPTION = re.compile(r"^[A-Za-z_][A-Za-z_0-9]*\s*=")
 
 
 def _require_writable(out: Path, what: str, given: str | Path | None = None) -> None:

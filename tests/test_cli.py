@@ -505,3 +505,16 @@ def test_play_renders_every_nth_frame_and_the_last(capsys):
     assert [int(h.split()[1].split("/")[0]) for h in headers] == [1, 2, 3, 4, 5]
     assert main(["play", "--env", "mrpp/Random-16x16-4r-v0", "--every", "2"]) == 2
     assert "add --render ansi" in capsys.readouterr().err
+
+
+def test_methods_with_several_options_stay_whole():
+    """``--method`` values are split at commas, but a ``key=value`` part is one more option of
+    the method before it."""
+    methods = "dqn:x.pt@eps=0.05,shield=pibt,astar,lacam@max_iterations=1000,time_limit=5"
+    assert cli._parse_methods(methods) == [
+        "dqn:x.pt@eps=0.05,shield=pibt",
+        "astar",
+        "lacam@max_iterations=1000,time_limit=5",
+    ]
+    with pytest.raises(ValueError, match="follows no METHOD@option"):
+        cli._parse_methods("eps=0.1,astar")

@@ -312,7 +312,13 @@ def parse_dqn_method(spec: str) -> DQNPolicy:
         raise ValueError(
             f"method {spec!r}: give the checkpoint as dqn:PATH (e.g. dqn:checkpoints/x.pt)"
         )
-    path, _, given = body.partition("@")
+    path, at, given = body.partition("@")
+    if not path:
+        raise ValueError(
+            f"method {spec!r}: dqn: needs a checkpoint path before @ (e.g. dqn:checkpoints/x.pt)"
+        )
+    if at and not given.strip():
+        raise ValueError(f"method {spec!r}: nothing after @; drop the @ or give an option")
     options = {"eps": "0", "shield": "none"}
     seen: set[str] = set()
     usage = (
@@ -321,6 +327,9 @@ def parse_dqn_method(spec: str) -> DQNPolicy:
     )
     for option in given.split(",") if given else []:
         key, equals, value = (part.strip() for part in option.partition("="))
+        if key in options and not equals:
+            example = "shield=pibt" if key == "shield" else "eps=0.05"
+            raise ValueError(f"method {spec!r}: {key} needs a value, e.g. {example}")
         if key not in options or not equals:
             close = difflib.get_close_matches(key, list(options), n=1)
             hint = f" (did you mean {close[0]}?)" if close and close[0] != key else ""
@@ -338,8 +347,10 @@ def parse_dqn_method(spec: str) -> DQNPolicy:
     if not 0.0 <= epsilon <= 1.0:
         raise ValueError(f"method {spec!r}: eps must be within [0, 1], got {epsilon:g}")
     if options["shield"] not in SHIELDS:
+        close = difflib.get_close_matches(options["shield"], SHIELDS, n=1)
+        hint = f" (did you mean {close[0]}?)" if close else ""
         raise ValueError(
-            f"method {spec!r}: shield must be one of {', '.join(SHIELDS)}, "
-            f"got {options['shield']!r}"
+            f"method {spec!r}: shield must be one of {', '.join(SHIELDS)} (none: no shield), "
+            f"got {options['shield']!r}{hint}"
         )
     return DQNPolicy.load(path, epsilon=epsilon, shield=options["shield"])

@@ -123,12 +123,26 @@ def load_method(spec: str) -> Any:
                 f"unknown method {spec!r}; {hint}the methods are {', '.join(POLICIES)}, or give "
                 "your own policy class as package.module:Class"
             )
+        takes = _parameters(POLICIES[spec])
+        known = [name.strip() for name in takes.split(",")] if takes else []
+        free = any(  # a class that takes **options checks them itself
+            p.kind is p.VAR_KEYWORD
+            for p in inspect.signature(POLICIES[spec].__init__).parameters.values()
+        )
+        unknown = [] if free else [key for key in options if key not in known]
+        if unknown:
+            close = difflib.get_close_matches(unknown[0], known, n=1)
+            dqn = " (a dqn: method's option)" if unknown[0] in ("eps", "shield") else ""
+            hint = f" (did you mean {close[0]}?)" if close else dqn
+            raise ValueError(
+                f"method {spec}@{option_text}: {spec} has no option {unknown[0]!r}{hint}; "
+                f"{spec} takes {takes or 'no options'}"
+            )
         try:
             return make_policy(spec, **options)
         except TypeError as err:
             raise ValueError(
-                f"method {spec}@{option_text}: {err}; {spec} takes "
-                f"{_parameters(POLICIES[spec]) or 'no options'}"
+                f"method {spec}@{option_text}: {err}; {spec} takes {takes or 'no options'}"
             ) from err
     module_name, _, attr = spec.partition(":")
     if not module_name or not attr:

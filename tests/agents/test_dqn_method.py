@@ -48,15 +48,19 @@ def test_method_options_name_the_method_and_bad_ones_are_refused(trained):
     assert (both.epsilon, both.shield) == (0.05, "pibt")
     assert both.name == f"dqn:{CHECKPOINT_FILE}@eps=0.05,shield=pibt"
     assert parse_dqn_method(f"dqn:{path}@shield=none").name == f"dqn:{CHECKPOINT_FILE}"
+    with pytest.raises(ValueError, match="needs a checkpoint path"):
+        parse_dqn_method("dqn:@shield=pibt")
     for spec, match in (
-        ("@shield=pbit", "shield must be one of none, pibt, got 'pbit'"),
+        ("@shield=pbit", "shield must be one of none, pibt (none: no shield), got 'pbit'"),
         ("@shields=pibt", "options are eps=E and shield=pibt"),
-        ("@shield", "options are eps=E and shield=pibt"),
         ("@eps=0.1,eps=0.2", "eps is given twice"),
         ("@eps=x", "eps must be a number"),
         ("@eps=2", "eps must be within [0, 1], got 2"),
         ("@eps=0.1@shield=pibt", "separate options with commas, not @"),
         ("@sheild=pibt", "(did you mean shield?)"),
+        ("@shield=pbit", "got 'pbit' (did you mean pibt?)"),
+        ("@shield", "shield needs a value, e.g. shield=pibt"),
+        ("@", "nothing after @"),
     ):
         with pytest.raises(ValueError, match=re.escape(match)):
             parse_dqn_method(f"dqn:{path}{spec}")

@@ -333,6 +333,8 @@ def test_prioritized_replans_around_robots_that_stay_on_their_goals():
         ("lacam@restarts=0", "restarts must be a whole number >= 1 (1: LaCAM), got 0"),
         ("lacam@restarts=2.5", "restarts must be a whole number >= 1 (1: LaCAM), got 2.5"),
         ("lacam_star@restarts=4", "drop it, or use lacam@restarts=4"),
+        ("lacam@restart=4", "lacam has no option 'restart' (did you mean restarts?)"),
+        ("pibt@shield=pibt", "pibt has no option 'shield' (a dqn: method's option)"),
     ],
 )
 def test_bad_solver_options_are_refused_at_load_naming_the_option(spec, message):

@@ -253,15 +253,24 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
         CheckpointError: for a missing, truncated or foreign file.
     """
     path = Path(path)
+    if path.is_dir():
+        inside = sorted(p.name for p in path.glob("*.pt"))
+        hint = f" (it holds {', '.join(inside[:3])})" if inside else ""
+        beside = path.with_suffix(".pt")
+        example = beside if beside.is_file() else path / (inside[0] if inside else "best.pt")
+        raise CheckpointError(
+            f"checkpoint {path} is a folder{hint}: give the .pt file, e.g. {example}"
+        )
     if not path.is_file():
         raise CheckpointError(f"checkpoint {path} does not exist (train one with mrpp-bench train)")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except (pickle.UnpicklingError, RuntimeError, EOFError, zipfile.BadZipFile, OSError) as err:
+        # Not torch's own text: it advises weights_only=False, which would run the file's code.
         raise CheckpointError(
             f"checkpoint {path} cannot be read (truncated, or not a checkpoint: "
-            f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}); "
-            "train it again or copy it whole"
+            f"{type(err).__name__}); give a .pt file written by mrpp-bench train, or train it "
+            "again or copy it whole"
         ) from err
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__

@@ -127,6 +127,15 @@ def test_truncated_and_foreign_checkpoints_fail_clearly(trained, tmp_path):
     cut.write_bytes(whole[: len(whole) // 2])
     with pytest.raises(CheckpointError, match="cannot be read"):
         load_checkpoint(cut)
+    # A text file: the message must not pass on torch's advice to load with weights_only=False.
+    text = tmp_path / "README.md"
+    text.write_text("# not a checkpoint\n")
+    with pytest.raises(CheckpointError, match="cannot be read") as error:
+        load_checkpoint(text)
+    assert "weights_only" not in str(error.value)
+    # A run's folder: the message names the .pt files in it.
+    with pytest.raises(CheckpointError, match=r"is a folder \(it holds best.pt, checkpoint.pt"):
+        load_checkpoint(out)
     foreign = tmp_path / "foreign.pt"
     torch.save({"weights": torch.zeros(3)}, foreign)
     with pytest.raises(CheckpointError, match="format"):

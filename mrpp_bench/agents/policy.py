@@ -166,27 +166,28 @@ class DQNPolicy(Policy):
 
     def _choose(self, q: np.ndarray, live: Sequence[str]) -> dict[str, int]:
         self.q_values = {agent: q[self._index[agent]] for agent in live}
-        actions = {agent: int(np.argmax(self.q_values[agent])) for agent in live}
-        explored: list[tuple[int, int]] = []
-        if self.epsilon > 0.0:
-            explore = self._rng.random(len(live)) < self.epsilon
-            draws = self._rng.integers(0, self.signature.num_actions, len(live))
-            for k, agent in enumerate(live):
-                if explore[k]:
-                    actions[agent] = int(draws[k])
-                    explored.append((self._index[agent], int(draws[k])))
-        if self._shield is not None:
-            shielded = self._shielded(q, explored)
-            actions = {agent: int(shielded[self._index[agent]]) for agent in live}
-        return actions
+        robots = np.array([self._index[agent] for agent in live], dtype=np.int64)
+        actions = self._decide(q, robots)
+        return {agent: int(actions[self._index[agent]]) for agent in live}
 
-    def _shielded(self, q: np.ndarray, explored: Sequence[tuple[int, int]]) -> np.ndarray:
-        """The shield's actions for every robot from ``(n, 5)`` Q values; ``explored``
-        ``(robot, action)`` pairs rank first."""
-        scores = q.astype(np.float64)
-        for robot, action in explored:
-            scores[robot, action] = np.inf
-        return self._shield.actions(scores)
+    def _decide(self, q: np.ndarray, robots: np.ndarray) -> np.ndarray:
+        """``int64 (n,)`` actions from ``(n, A)`` Q values for the live ``robots`` (in index
+        order; 0 for the others): greedy, then each live robot explores with probability
+        ``epsilon`` (a uniform draw from this policy's generator), then the shield if any, with
+        an exploring robot's draw ranked first."""
+        actions = np.zeros(len(q), dtype=np.int64)
+        actions[robots] = q[robots].argmax(axis=-1)
+        explorers = np.zeros(0, dtype=np.int64)
+        if self.epsilon > 0.0 and len(robots):
+            explore = self._rng.random(len(robots)) < self.epsilon
+            draws = self._rng.integers(0, self.signature.num_actions, len(robots))
+            explorers = robots[explore]
+            actions[explorers] = draws[explore]
+        if self._shield is not None and len(robots):
+            scores = q.astype(np.float64)
+            scores[explorers, actions[explorers]] = np.inf
+            actions = self._shield.actions(scores)
+        return actions
 
     @torch.no_grad()
     def q_of(self, observations: dict[str, Any]) -> dict[str, np.ndarray]:
@@ -281,18 +282,10 @@ class DQNPolicy(Policy):
                     rows = live[:, robot]
                     if rows.any():
                         q[rows, robot] = net(torch.from_numpy(observations[rows, robot])).numpy()
-        actions = q.argmax(axis=-1)
+        actions = np.zeros((worlds, n), dtype=np.int64)
         for k, policy in enumerate(policies):
-            explored: list[tuple[int, int]] = []
-            if policy.epsilon > 0.0 and live[k].any():
-                robots = np.flatnonzero(live[k])
-                explore = policy._rng.random(len(robots)) < policy.epsilon
-                draws = policy._rng.integers(0, num_actions, len(robots))
-                actions[k, robots[explore]] = draws[explore]
-                explored = list(zip(robots[explore].tolist(), draws[explore].tolist(), strict=True))
-            if policy._shield is not None and live[k].any():
-                actions[k] = policy._shielded(q[k], explored)
-        return np.where(live, actions, 0).astype(np.int64)
+            actions[k] = policy._decide(q[k], np.flatnonzero(live[k]))
+        return actions
 
 
 #: The ``shield`` options of ``DQNPolicy`` (``dqn:PATH@shield=pibt``).

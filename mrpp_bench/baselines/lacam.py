@@ -143,6 +143,7 @@ def lacam(
     if isinstance(restarts, bool) or not isinstance(restarts, int) or restarts < 1:
         raise ValueError(f"restarts={restarts!r}: give a whole number of searches, 1 or more")
     begin = time.perf_counter()
+    instance = _Instance(obstacles, starts, goals, remove_on_goal)  # shared by the searches
     best: MAPFPlan | None = None
     best_cost = 0
     nodes, steps_left = 0, max_iterations
@@ -151,15 +152,8 @@ def lacam(
         time_left = time_limit - (time.perf_counter() - begin)
         if k > 0 and (steps_left <= 0 or time_left <= 0):
             break
-        plan, steps = _search(
-            obstacles,
-            starts,
-            goals,
-            remove_on_goal,
-            steps_left,
-            time_left,
-            seed if k == 0 else [seed, k],
-            refine,
+        plan, steps, exhausted = _search(
+            instance, steps_left, time_left, seed if k == 0 else [seed, k], refine
         )
         first = first or plan
         nodes += plan.nodes
@@ -168,8 +162,8 @@ def lacam(
             cost = first_arrival_cost(plan.paths, goals)
             if best is None or cost < best_cost:
                 best, best_cost = plan, cost
-        if plan.optimal or (not plan.solved and plan.reason.startswith("the search space")):
-            break  # nothing cheaper, or nothing at all, to find
+        if exhausted:
+            break  # the whole space searched: nothing cheaper, or nothing at all, to find
     chosen = best or first
     return MAPFPlan(
         chosen.paths,
@@ -187,28 +181,39 @@ def first_arrival_cost(paths: np.ndarray, goals: np.ndarray) -> int:
     return int(np.argmax(at, axis=0).sum())
 
 
+class _Instance:
+    """What every search of one instance shares: its tables (neighbours, distances, the parked
+    robots' distance cache) and work arrays, made once however many searches run."""
+
+    def __init__(
+        self, obstacles: np.ndarray, starts: np.ndarray, goals: np.ndarray, remove_on_goal: bool
+    ) -> None:
+        height, width = obstacles.shape
+        self.obstacles = obstacles
+        self.width = width
+        self.cells = height * width
+        self.nbr = neighbour_table(obstacles)
+        self.dist = distance_tables(obstacles, goals)
+        self.start = (starts[:, 0] * width + starts[:, 1]).astype(np.int64)
+        self.goal = (goals[:, 0] * width + goals[:, 1]).astype(np.int64)
+        self.scratch = _Scratch(self.cells)
+        self.parked = None if remove_on_goal else _ParkedDistances(obstacles, self.goal, self.dist)
+
+
 def _search(
-    obstacles: np.ndarray,
-    starts: np.ndarray,
-    goals: np.ndarray,
-    remove_on_goal: bool,
+    instance: _Instance,
     max_iterations: int,
     time_limit: float,
     seed: int | list[int],
     refine: bool,
-) -> tuple[MAPFPlan, int]:
-    """One LaCAM (or LaCAM*) search: its plan and the search steps it took."""
+) -> tuple[MAPFPlan, int, bool]:
+    """One LaCAM (or LaCAM*) search: its plan, the search steps it took, and whether it ran out
+    of configurations (then no cheaper plan, or no plan at all, exists)."""
     begin = time.perf_counter()
-    height, width = obstacles.shape
-    cells = height * width
+    width, cells, nbr, dist = instance.width, instance.cells, instance.nbr, instance.dist
+    start, goal = instance.start, instance.goal
+    n = len(start)
     rng = np.random.default_rng(seed)
-    nbr = neighbour_table(obstacles)
-    dist = distance_tables(obstacles, goals)
-    n = len(starts)
-    start = (starts[:, 0] * width + starts[:, 1]).astype(np.int64)
-    goal = (goals[:, 0] * width + goals[:, 1]).astype(np.int64)
-    scratch = _Scratch(cells)
-    parked = None if remove_on_goal else _ParkedDistances(obstacles, goal, dist)
     tie = rng.random(cells)
 
     def make_node(config, parent, priorities, depth) -> _Node:
@@ -228,17 +233,17 @@ def _search(
         steps += 1
         if steps > max_iterations or time.perf_counter() - begin > time_limit:
             if best is not None:
-                return _plan(best, width, generated, begin), steps - 1
+                return _plan(best, width, generated, begin), steps - 1, False
             limit = (
                 f"max_iterations={max_iterations}"
                 if steps > max_iterations
                 else f"time_limit={time_limit:g} s"
             )
-            return _failed(n, generated, begin, f"no plan within {limit}"), steps - 1
+            return _failed(n, generated, begin, f"no plan within {limit}"), steps - 1, False
         node = stack[-1]
         if len(node.order) == 0:
             if not refine:
-                return _plan(node, width, generated, begin), steps
+                return _plan(node, width, generated, begin), steps, False
             best = best or node  # LaCAM's plan; from here on, only cheaper ones
         if best is not None and node.cost + node.h >= best.cost:
             stack.pop()  # cannot lead to a cheaper plan (the goal node itself included)
@@ -247,7 +252,7 @@ def _search(
             stack.pop()
             continue
         who, where = _next_constraint(node, nbr, rng)
-        successor = _successor(node, who, where, goal, dist, nbr, obstacles, parked, tie, scratch)
+        successor = _successor(node, who, where, instance, tie)
         if successor is None:
             continue
         key = successor.tobytes()
@@ -277,9 +282,9 @@ def _search(
         generated += 1
     if best is None:
         reason = "the search space is exhausted: no plan exists"
-        return _failed(n, generated, begin, reason), steps
+        return _failed(n, generated, begin, reason), steps, True
     plan = _plan(best, width, generated, begin)
-    return MAPFPlan(plan.paths, True, plan.nodes, plan.runtime_s, optimal=True), steps
+    return MAPFPlan(plan.paths, True, plan.nodes, plan.runtime_s, optimal=True), steps, True
 
 
 def _next_constraint(node: _Node, nbr: np.ndarray, rng: np.random.Generator) -> tuple:
@@ -417,23 +422,16 @@ def _walling_goals(nbr, blocked, cells, goals, label, queue):  # pragma: no cove
 
 
 def _successor(
-    node: _Node,
-    who: tuple,
-    where: tuple,
-    goal: np.ndarray,
-    dist: np.ndarray,
-    nbr: np.ndarray,
-    obstacles: np.ndarray,
-    parked: _ParkedDistances | None,
-    tie: np.ndarray,
-    scratch: _Scratch,
+    node: _Node, who: tuple, where: tuple, instance: _Instance, tie: np.ndarray
 ) -> np.ndarray | None:
     """PIBT's configuration after ``node`` meeting the constraints, or None (no such
     configuration, or, with ``on_goal="stay"``, one where a robot left on its goal cuts another
     off its own: such a configuration leads to no plan)."""
+    goal, dist, nbr, parked = instance.goal, instance.dist, instance.nbr, instance.parked
+    scratch = instance.scratch
     moving = node.order  # robots not yet on their goals, by priority
     config = node.config
-    blocked = obstacles.ravel().copy()
+    blocked = instance.obstacles.ravel().copy()
     avoid = NO_AVOID
     remove_on_goal = parked is None
     if not remove_on_goal:

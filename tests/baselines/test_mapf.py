@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import mrpp_bench
-from mrpp_bench.baselines.lacam import lacam
+from mrpp_bench.baselines.lacam import first_arrival_cost, lacam
 from mrpp_bench.baselines.mapf import MAPF_POLICIES, CBSPolicy, LaCAMPolicy
 from mrpp_bench.baselines.pibt import distance_tables, neighbour_table, pibt_step
 from mrpp_bench.baselines.policies import make_policy
@@ -403,11 +403,6 @@ def _optimal_soc(obstacles, starts, goals, remove_on_goal):
     return None
 
 
-def _soc(paths, goals):
-    at = (paths == goals[None]).all(axis=2)
-    return int(sum(at[:, k].argmax() for k in range(len(goals))))
-
-
 @settings(max_examples=40, deadline=None)
 @given(
     seed=st.integers(0, 2**32 - 1),
@@ -437,9 +432,9 @@ def test_lacam_star_finds_the_optimum_when_its_search_runs_out(
     if not remove_on_goal:
         assert_valid_paths(star.paths, obstacles)
     assert (star.paths[0] == starts).all() and (star.paths[-1] == goals).all()
-    assert _soc(star.paths, goals) == optimum
+    assert first_arrival_cost(star.paths, goals) == optimum
     if first.solved:
-        assert _soc(first.paths, goals) >= optimum and not first.optimal
+        assert first_arrival_cost(first.paths, goals) >= optimum and not first.optimal
 
 
 def test_lacam_star_out_of_budget_returns_its_best_plan_not_proven():
@@ -452,7 +447,7 @@ def test_lacam_star_out_of_budget_returns_its_best_plan_not_proven():
     first = lacam(obstacles, starts, goals, True)
     star = lacam(obstacles, starts, goals, True, max_iterations=3000, refine=True)
     assert first.solved and star.solved and not star.optimal
-    assert _soc(star.paths, goals) <= _soc(first.paths, goals)
+    assert first_arrival_cost(star.paths, goals) <= first_arrival_cost(first.paths, goals)
 
 
 @settings(max_examples=30, deadline=None)
@@ -479,7 +474,9 @@ def test_restarts_keep_the_cheapest_of_their_searches(seed, robots, size, remove
     assert together.solved == bool(solved)
     if not solved:
         return
-    cheapest = min(solved, key=lambda p: _soc(p.paths, goals))  # min keeps the earliest
+    cheapest = min(
+        solved, key=lambda p: first_arrival_cost(p.paths, goals)
+    )  # min keeps the earliest
     assert np.array_equal(together.paths, cheapest.paths)
     if not remove_on_goal:
         assert_valid_paths(together.paths, obstacles)

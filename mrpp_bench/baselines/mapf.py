@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from mrpp_bench.baselines.base import Policy, move_to_action, moves_to_actions
+from mrpp_bench.baselines.classical import lacam_classical, lacam_star_classical, warm_kernels
 from mrpp_bench.baselines.lacam import MAPFPlan, lacam
 from mrpp_bench.baselines.pibt import (
     NO_AVOID,
@@ -111,6 +112,10 @@ class _MAPFPolicy(Policy):
         self._env = env
         self._action_set = config.action_set
         self._remove = config.on_goal == "remove"
+        # Parking (on_goal="stay"): finished robots are obstacles for good.
+        self._parks = config.on_goal == "stay"
+        # Classical MAPF (on_goal="nothing"): nobody finishes before everyone stands on a goal.
+        self._classical = config.on_goal == "nothing"
         self._static = env.state()[0] > 0
         self._runtime = 0.0
         self._nodes = 0
@@ -149,6 +154,8 @@ class _OneShotPolicy(_MAPFPolicy):
     ) -> None:
         self._start(env, infos)
         self._seed = 0 if seed is None else int(seed)
+        if self._classical:
+            warm_kernels()  # a first call's compile is not the solver's time
         self._plan(infos, list(infos))
 
     def _search(
@@ -159,7 +166,7 @@ class _OneShotPolicy(_MAPFPolicy):
 
     def _plan(self, infos: dict[str, dict], agents: list[str]) -> None:
         obstacles = self._static.copy()
-        if not self._remove:  # finished robots stay on their goals as obstacles
+        if self._parks:  # finished robots stay on their goals as obstacles
             for agent, info in infos.items():
                 if agent not in agents:
                     obstacles[tuple(info["cell"])] = True
@@ -188,6 +195,16 @@ class _OneShotPolicy(_MAPFPolicy):
             return self._actions(infos, {a: infos[a]["cell"] for a in agents})
         index = {agent: k for k, agent in enumerate(self._agents)}
         off = any(self._scheduled(index[a], self._t) != tuple(infos[a]["cell"]) for a in agents)
+        if not off and self._parks and len(agents) < len(self._agents):
+            # A robot the env parked on its goal before its plan settles it there (a classical
+            # plan passing it over its goal) would be run into: plan again around it now.
+            live = set(agents)
+            paths = self._paths
+            off = any(
+                (paths[self._t :, k] != paths[min(self._t, len(paths) - 1), k]).any()
+                for k, agent in enumerate(self._agents)
+                if agent not in live
+            )
         if off:
             if self._calls > self.max_replans:
                 self._paths = None
@@ -242,6 +259,11 @@ class LaCAMPolicy(_OneShotPolicy):
         self.restarts = restarts
 
     def _search(self, obstacles, starts, goals):
+        if self._classical:
+            plan = self._classical_search(obstacles, starts, goals)
+            if not plan.solved:
+                return None, plan.nodes, math.nan
+            return plan.paths, plan.nodes, _first_arrival_soc(plan.paths, goals)
         plan: MAPFPlan = lacam(
             obstacles,
             starts,
@@ -256,6 +278,49 @@ class LaCAMPolicy(_OneShotPolicy):
         if not plan.solved:
             return None, plan.nodes, math.nan
         return plan.paths, plan.nodes, _first_arrival_soc(plan.paths, goals)
+
+    def _classical_search(self, obstacles, starts, goals) -> MAPFPlan:
+        """Classical MAPF (``on_goal="nothing"``): the compiled LaCAM of
+        ``mrpp_bench.baselines.classical`` (restarts: the cheapest of several seeds in the
+        one budget), or LaCAM* over configurations and settled robots (``refine``)."""
+        if self.refine:
+            return lacam_star_classical(
+                obstacles,
+                starts,
+                goals,
+                max_iterations=self.max_iterations,
+                time_limit=self.time_limit,
+                seed=self._seed,
+            )
+        begin = time.perf_counter()
+        best: MAPFPlan | None = None
+        first: MAPFPlan | None = None
+        nodes = 0
+        for k in range(self.restarts):
+            left = self.time_limit - (time.perf_counter() - begin)
+            if k > 0 and left <= 0:
+                break
+            plan = lacam_classical(
+                obstacles,
+                starts,
+                goals,
+                max_iterations=self.max_iterations,
+                time_limit=left,
+                seed=self._seed if k == 0 else self._seed * 7919 + k,
+            )
+            first = first or plan
+            nodes += plan.nodes
+            if plan.solved and (
+                best is None
+                or _first_arrival_soc(plan.paths, goals) < _first_arrival_soc(best.paths, goals)
+            ):
+                best = plan
+            if not plan.solved and "exhausted" in plan.reason:
+                break  # no plan exists: other seeds cannot find one
+        chosen = best or first
+        return MAPFPlan(
+            chosen.paths, chosen.solved, nodes, time.perf_counter() - begin, chosen.reason
+        )
 
 
 class LaCAMStarPolicy(LaCAMPolicy):
@@ -379,7 +444,7 @@ class PIBTPolicy(_MAPFPolicy):
     def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
         begin = time.perf_counter()
         agents = list(self._env.agents)
-        if not self._remove:
+        if self._parks:
             finished = frozenset(self._agents) - frozenset(agents)
             if finished != self._finished:  # robots that stay on their goals are walls now
                 self._finished = finished

@@ -18,7 +18,7 @@ MovingModel = Literal["bounce", "random_walk"]
 ActionSet = Literal["absolute", "relative"]
 View = Literal["global", "local"]
 RewardKind = Literal["paper", "paper_astar", "sparse"]
-OnGoal = Literal["remove", "stay", "next"]
+OnGoal = Literal["remove", "stay", "next", "nothing"]
 CollisionMode = Literal["continue", "terminate"]
 ObservationDtype = Literal["float32", "uint8"]
 Guidance = Literal["none", "cost_to_go"]
@@ -30,7 +30,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "action_set": ("absolute", "relative"),
     "view": ("global", "local"),
     "reward": ("paper", "paper_astar", "sparse"),
-    "on_goal": ("remove", "stay", "next"),
+    "on_goal": ("remove", "stay", "next", "nothing"),
     "collision": ("continue", "terminate"),
     "observation_dtype": ("float32", "uint8"),
     "guidance": ("none", "cost_to_go"),
@@ -167,9 +167,13 @@ class EnvConfig:
         view: ``global`` (whole map) or ``local`` (robot-centred crop of ``view_radius``).
         view_radius: Radius ``r`` of the local crop, which is ``2r+1`` cells wide.
         reward: ``paper``, ``paper_astar`` or ``sparse`` (see ``docs/rules.md``).
-        on_goal: ``remove`` takes an arrived robot off the grid, ``stay`` leaves it as an obstacle,
-            ``next`` (lifelong) gives it its next goal at once (each robot's goals come from its
-            own stream seeded by the reset seed; the episode ends at ``max_steps``).
+        on_goal: ``remove`` takes an arrived robot off the grid, ``stay`` leaves it as an obstacle
+            for good (its first arrival is final: stricter than classical MAPF), ``next``
+            (lifelong) gives it its next goal at once (each robot's goals come from its own
+            stream seeded by the reset seed; the episode ends at ``max_steps``), ``nothing``
+            (classical MAPF, POGEMA's ``on_target="nothing"``) leaves it live on its goal, free
+            to step off and come back; the episode ends for every robot at the first step after
+            which all stand on their goals (solved), else at ``max_steps``.
         collision: ``continue`` (a collided robot stays in place and goes on) or ``terminate``
             (its episode ends as a failure; it stays on the grid as an obstacle).
         max_steps: Steps after which all live robots are truncated.
@@ -291,9 +295,13 @@ class EnvConfig:
                 "on_goal='next' draws each robot's goals at random; it needs "
                 f"goal_mode='random', got goal_mode={self.goal_mode!r}"
             )
-        if self.goal_mode == "upper_right" and self.on_goal == "stay" and self.num_robots > 1:
+        if (
+            self.goal_mode == "upper_right"
+            and self.on_goal in ("stay", "nothing")
+            and self.num_robots > 1
+        ):
             raise ConfigError(
-                "a shared goal with on_goal='stay' lets only the first robot arrive: "
+                f"a shared goal with on_goal={self.on_goal!r} lets only one robot stand on it: "
                 "use on_goal='remove' or goal_mode='random'"
             )
 

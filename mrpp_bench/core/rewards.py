@@ -26,8 +26,17 @@ def compute_rewards(
     reached: np.ndarray,
     steps: np.ndarray,
     optimal_lengths: np.ndarray,
+    left: np.ndarray | None = None,
+    left_steps: np.ndarray | None = None,
 ) -> np.ndarray:
     """Rewards of one step for N robots (``float64 (N,)``; the caller picks the live ones).
+
+    Classical MAPF (``on_goal="nothing"``) lets a robot leave its goal and come back: a step
+    off the goal (``left``) takes back what the arrival it undoes earned (``-1`` for
+    ``sparse``; for ``paper`` and ``paper_astar`` minus that arrival's reward, whose ``T`` is
+    ``left_steps``), in place of the step's other terms. So goal rewards telescope: over an
+    episode they sum to one arrival's worth if the robot ends on its goal and 0 if not, and
+    stepping on and off a goal earns nothing.
 
     Args:
         kind: ``paper``, ``paper_astar`` or ``sparse``.
@@ -40,10 +49,15 @@ def compute_rewards(
         reached: ``(N,)`` bool, the robot arrived this step.
         steps: ``(N,)`` steps the robot has taken, this one included (T).
         optimal_lengths: ``(N,)`` L*, the A* length from the robot's start on the static map.
+        left: ``(N,)`` bool, the robot stepped off its goal this step (classical MAPF only).
+        left_steps: ``(N,)`` the ``steps`` of the arrival that ``left`` undoes.
     """
     if kind == "sparse":
-        return np.where(reached, SPARSE_GOAL, 0.0)
-    return _paper_rewards(
+        reward = np.where(reached, SPARSE_GOAL, 0.0)
+        if left is not None:
+            reward = np.where(left, -SPARSE_GOAL, reward)
+        return reward
+    reward = _paper_rewards(
         np.asarray(prev_positions, dtype=np.int64),
         np.asarray(positions, dtype=np.int64),
         np.asarray(goals, dtype=np.int64),
@@ -54,6 +68,15 @@ def compute_rewards(
         np.asarray(optimal_lengths, dtype=np.int64),
         kind == "paper_astar",
     )
+    if left is not None and left.any():
+        k = np.flatnonzero(left)
+        value = np.full(len(k), PAPER_GOAL)
+        if kind == "paper_astar":
+            lengths = np.asarray(optimal_lengths, dtype=np.int64)[k]
+            taken = np.maximum(np.asarray(left_steps, dtype=np.int64)[k], 1)
+            value = PAPER_GOAL * np.minimum(1.0, lengths / taken)
+        reward[k] = -value
+    return reward
 
 
 _ACTION_TERM = PAPER_ACTION_TERM.copy()  # the compiled kernel freezes this copy

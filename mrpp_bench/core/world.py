@@ -14,7 +14,10 @@ One step, in this order:
 5. a moving obstacle whose next cell now holds a robot stays (``bounce`` also reverses);
 6. a robot on its goal has arrived: it is done (``on_goal="remove"`` takes it off the grid,
    ``"stay"`` leaves it there), or with ``on_goal="next"`` (lifelong) it stays live and gets its
-   next goal from its own stream (``GoalStreams``) at once.
+   next goal from its own stream (``GoalStreams``) at once. With ``on_goal="nothing"``
+   (classical MAPF) an arrival ends nothing: the robot stays live and may leave its goal and
+   come back; when every robot stands on its goal at the end of a step, the instance is solved
+   and every robot is done at once.
 """
 
 from __future__ import annotations
@@ -138,7 +141,9 @@ class World:
             per robot); by default a child of ``rng``'s seed sequence, so the goals follow
             the reset seed and never the actions.
 
-    Attributes (besides the positions and flags): ``goal_issued`` (the step each robot's
+    Attributes (besides the positions and flags): ``reached`` (arrived; with
+    ``on_goal="nothing"``, on its goal now), ``arrival_t`` (the step of the latest arrival),
+    ``goal_issued`` (the step each robot's
     current goal was issued, 0 for the first), ``goal_lb`` (its lower bound: the BFS distance
     from the robot's cell then; for the first goal the scenario's L*) and ``goals_reached``
     (arrivals so far; at most 1 unless ``on_goal="next"``).
@@ -158,6 +163,7 @@ class World:
         self.rng = rng
         self.remove_on_goal = config.on_goal == "remove"
         self.next_goal = config.on_goal == "next"
+        self.classical = config.on_goal == "nothing"
         self.terminate_on_collision = config.collision == "terminate"
         self.random_walk = config.moving_model == "random_walk"
         n = len(scenario.starts)
@@ -167,8 +173,12 @@ class World:
         self.headings = initial_headings(self.positions, self.goals)
         self.live = np.ones(n, dtype=bool)
         self.on_grid = np.ones(n, dtype=bool)
-        self.reached = np.zeros(n, dtype=bool)
+        # Classical MAPF: ``reached`` is "on its goal now" (a robot may start there).
+        self.reached = (self.positions == self.goals).all(axis=1) & self.classical
         self.steps = np.zeros(n, dtype=np.int64)
+        #: The step of each robot's latest arrival on its goal (classical MAPF: its cost while
+        #: it stays there; 0 for a robot that starts on it).
+        self.arrival_t = np.zeros(n, dtype=np.int64)
         self.goal_issued = np.zeros(n, dtype=np.int64)
         self.goal_lb = np.array(scenario.optimal_lengths, dtype=np.int64).reshape(n)
         self.goals_reached = np.zeros(n, dtype=np.int64)
@@ -233,7 +243,10 @@ class World:
             self.random_walk,
             self.remove_on_goal,
             self.next_goal,
+            self.classical,
             self.terminate_on_collision,
+            self.reached,
+            self.arrival_t,
             collision,
             moved,
             reached,
@@ -298,7 +311,10 @@ def _step_kernel(
     random_walk,
     remove_on_goal,
     next_goal,
+    classical,
     terminate_on_collision,
+    at_goal,
+    arrival_t,
     collision,
     moved,
     reached,
@@ -423,12 +439,33 @@ def _step_kernel(
         moving_grid[next_cells[m, 0], next_cells[m, 1]] = True
 
     # 6. arrivals and the per-robot clocks.
+    if classical:
+        # Classical MAPF: nobody leaves; ``at_goal`` follows who stands on a goal, an arrival
+        # is a step onto it, and the instance ends for all once everyone stands on theirs.
+        solved = True
+        for i in range(n):
+            if live[i]:
+                steps[i] += 1
+            on = positions[i, 0] == goals[i, 0] and positions[i, 1] == goals[i, 1]
+            if on and not at_goal[i]:
+                reached[i] = True
+                arrival_t[i] = steps[i]
+            at_goal[i] = on
+            if not on:
+                solved = False
+                if live[i] and terminate_on_collision and collision[i] > 0:
+                    live[i] = False
+        if solved:
+            for i in range(n):
+                live[i] = False
+        return
     for i in range(n):
         if not live[i]:
             continue
         steps[i] += 1
         if positions[i, 0] == goals[i, 0] and positions[i, 1] == goals[i, 1]:
             reached[i] = True
+            arrival_t[i] = steps[i]
             if next_goal:
                 continue  # lifelong: it stays live; World gives it its next goal
             live[i] = False
@@ -454,6 +491,7 @@ _STACKED = (
     "goal_issued",
     "goal_lb",
     "goals_reached",
+    "arrival_t",
 )
 #: The config fields the step rules read (``StackedWorlds`` steps worlds that agree on them).
 _STEP_RULES = ("moving_model", "on_goal", "collision")
@@ -485,6 +523,7 @@ class StackedWorlds:
         self.random_walk = config.moving_model == "random_walk"
         self.remove_on_goal = config.on_goal == "remove"
         self.next_goal = config.on_goal == "next"
+        self.classical = config.on_goal == "nothing"
         self.terminate_on_collision = config.collision == "terminate"
         self.num_worlds, self.shape, self.num_robots = w, (h, wd), n
         self.worlds: list[World | None] = [None] * w
@@ -502,6 +541,7 @@ class StackedWorlds:
         self.goal_issued = np.zeros((w, n), dtype=np.int64)
         self.goal_lb = np.zeros((w, n), dtype=np.int64)
         self.goals_reached = np.zeros((w, n), dtype=np.int64)
+        self.arrival_t = np.zeros((w, n), dtype=np.int64)
         self.moving_counts = np.zeros(w, dtype=np.int64)
         self._allocate_moving(0)
         # Per-step outcome, over every world (zero for worlds not stepped).
@@ -638,7 +678,10 @@ class StackedWorlds:
             random_walk,
             self.remove_on_goal,
             self.next_goal,
+            self.classical,
             self.terminate_on_collision,
+            self.reached,
+            self.arrival_t,
             self.collision,
             self.moved,
             self.step_reached,
@@ -670,7 +713,10 @@ def _step_worlds(
     random_walk,
     remove_on_goal,
     next_goal,
+    classical,
     terminate_on_collision,
+    at_goal,
+    arrival_t,
     collision,
     moved,
     reached,
@@ -697,7 +743,10 @@ def _step_worlds(
             random_walk,
             remove_on_goal,
             next_goal,
+            classical,
             terminate_on_collision,
+            at_goal[w],
+            arrival_t[w],
             collision[w],
             moved[w],
             reached[w],

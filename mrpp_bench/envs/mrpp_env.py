@@ -104,18 +104,24 @@ class MultiRobotGridEnv(ParallelEnv):
         ``paper_astar``: the same with arrival worth ``100 * min(1, L*/T)`` (L* the robot's A*
         length from its start, T its steps). ``sparse``: +1 on arrival, else 0. Lifelong
         (``on_goal="next"``): every arrival scores; ``paper_astar`` takes L as the goal's lower
-        bound and T as the steps since its issue.
+        bound and T as the steps since its issue. Classical MAPF (``on_goal="nothing"``): a
+        step off the goal takes back the arrival's reward (``sparse``: -1), so goal rewards
+        sum to one arrival's worth when a robot ends on its goal and to 0 when not.
 
     Episode end:
         A robot is terminated when it reaches its goal (``on_goal="remove"`` takes it off the
-        grid, ``"stay"`` leaves it as an obstacle) or, with ``collision="terminate"``, when it
-        collides. With ``on_goal="next"`` (lifelong) an arrival ends nothing: the robot gets its
-        next goal at once (from its own stream, seeded by the reset seed and never by the
-        actions: ``docs/rules.md#lifelong``) and every robot runs until truncation (or, with
-        ``collision="terminate"``, until it collides). All live
-        robots are truncated after ``max_steps`` steps. Robots finish at
-        different times. Once ``agents`` is empty, ``step()`` returns five empty dicts (as
-        PettingZoo's own wrappers do) until the next ``reset()``; ``step()`` before any
+        grid, ``"stay"`` leaves it as an obstacle for good) or, with ``collision="terminate"``,
+        when it collides. With ``on_goal="nothing"`` (classical MAPF, the ``*MAPF-*-v1`` ids) an
+        arrival ends nothing: a robot on its goal is live and may step off to let another pass
+        and come back; at the end of the first step where every robot stands on its goal, all
+        are terminated at once (solved); ``info["reached"]`` is "on its goal now" and a robot's
+        cost is its latest arrival (``docs/rules.md#classical-mapf``). With ``on_goal="next"``
+        (lifelong) an arrival ends nothing: the robot gets its next goal at once (from its own
+        stream, seeded by the reset seed and never by the actions: ``docs/rules.md#lifelong``)
+        and every robot runs until truncation (or, with ``collision="terminate"``, until it
+        collides). All live robots are truncated after ``max_steps`` steps. Under ``remove``
+        and ``stay`` robots finish at different times. Once ``agents`` is empty, ``step()``
+        returns five empty dicts (as PettingZoo's own wrappers do) until the next ``reset()``; ``step()`` before any
         ``reset()`` raises ``RuntimeError``. A robot whose start is its goal (only a ``.scen``
         file can give one; generated scenarios never do) is live after ``reset()`` like any other
         and is done at the end of its first step if it stays (arrival 0 in the metrics, the MAPF
@@ -174,12 +180,14 @@ class MultiRobotGridEnv(ParallelEnv):
     ``mrpp/Warehouse-48x64-{N}r-v0``         shelves and aisles, side bands as ends     64-256
     ``mrpp/Dense-32x32-{N}r-v0``             density 0.3, largest component only        32-160
     ``mrpp/{Family}Moving-...``              a hard id plus W/8 moving obstacles        as it
-    ``mrpp/{Family}MAPF-...``                a hard id with ``on_goal="stay"``          as it
+    ``mrpp/{Family}MAPF-...-v1``             a hard id, classical ``on_goal="nothing"``  as it
+    ``mrpp/{Family}MAPF-...-v0``             the same with ``on_goal="stay"`` (parking)  as it
     ``mrpp/LifelongWarehouse-64x64-{N}r-v0``  lifelong (``on_goal="next"``), goals in bands  32-256
     ``mrpp/LifelongRandom-32x32-{N}r-v0``     lifelong, density 0.2, largest component    16-128
     ``mrpp/LifelongRooms-33x33-{N}r-v0``      lifelong, 4x4 rooms of 7x7                  16-128
     ``mrpp/Lifelong{Family}Moving-...``       a lifelong id plus W/8 moving obstacles      as it
-    ``mrpp/MovingAI-v0``                     a MovingAI ``.map`` (``map_path=``)        4
+    ``mrpp/MovingAI-v1``                     a MovingAI ``.map`` (``map_path=``), classical  4
+    ``mrpp/MovingAI-v0``                     the same with ``on_goal="remove"``          4
     ======================================  =========================================  ========
 
     ``info[agent]`` holds numbers only (so TorchRL's ``PettingZooWrapper`` can make tensors of
@@ -223,6 +231,15 @@ class MultiRobotGridEnv(ParallelEnv):
 
         mrpp-bench 0.7 changes no rule: it adds ``guidance="cost_to_go"`` (default
         ``"none"``, so every config hash and observation is unchanged).
+
+        v1 (mrpp-bench 0.8): ``on_goal="nothing"``, classical MAPF as the field defines it
+        (MovingAI, the LaCAM, CBS and PIBT papers, pymapf, POGEMA's ``on_target="nothing"``).
+        The ``*MAPF-*`` ids move to it as ``-v1``. Their ``-v0`` stays registered, unchanged,
+        for the results made with it: there (``on_goal="stay"``, parking) a robot's first
+        arrival is final, which no published MAPF number uses, so ``-v0`` numbers do not
+        compare with the field's. ``mrpp/MovingAI-v1`` is ``MovingAI-v0`` with the classical
+        rule (for a ``.scen``'s instances); ``-v0`` keeps ``on_goal="remove"``. Every other id
+        is unchanged.
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -282,6 +299,7 @@ class MultiRobotGridEnv(ParallelEnv):
         self._relative = config.action_set == "relative"
         self._needs_relative = config.reward in ("paper", "paper_astar")
         self._lifelong = config.on_goal == "next"
+        self._classical = config.on_goal == "nothing"
 
     # -- spaces -------------------------------------------------------------------------------
     def observation_space(self, agent: str) -> spaces.Box:
@@ -410,6 +428,9 @@ class MultiRobotGridEnv(ParallelEnv):
             # the step replaces the goals of the robots that arrive.
             goals, lengths = world.goals.copy(), world.goal_lb.copy()
             issued = world.goal_issued.copy()
+        if self._classical:
+            # Classical MAPF: a robot may step off its goal, which takes back its arrival.
+            was_on, arrived_at = world.reached.copy(), world.arrival_t.copy()
         outcome = world.step(directions)
         active = np.flatnonzero(outcome.active)
         if self._lifelong:
@@ -428,9 +449,11 @@ class MultiRobotGridEnv(ParallelEnv):
             outcome.reached,
             steps,
             lengths,
+            *((was_on & ~world.reached, arrived_at) if self._classical else ()),
         )
-        # A lifelong robot's arrival does not end its episode.
-        arrived = outcome.reached if not self._lifelong else False
+        # A lifelong or classical robot's arrival does not end its episode (a classical one
+        # ends for all robots at once, when every robot stands on its goal: world.live).
+        arrived = outcome.reached if not (self._lifelong or self._classical) else False
         terminated = arrived | (outcome.active & ~world.live)
         truncated = np.zeros(n, dtype=bool)
         if world.t >= self.config.max_steps:

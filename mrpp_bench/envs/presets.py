@@ -220,21 +220,35 @@ HARD_FAMILIES = (
     ),
 )
 
-#: The variants of every hard family: id infix, what it adds, the fields it changes.
-HARD_VARIANTS: tuple[tuple[str, str, dict[str, object]], ...] = (
-    ("", "robots leave on arrival", {}),
-    ("Moving", "robots leave on arrival, plus random-walk moving obstacles", {}),
-    ("MAPF", "classical MAPF: robots stay on their goals as obstacles", {"on_goal": "stay"}),
+#: The variants of every hard family: id infix, version, what it adds, the fields it changes.
+HARD_VARIANTS: tuple[tuple[str, int, str, dict[str, object]], ...] = (
+    ("", 0, "robots leave on arrival", {}),
+    ("Moving", 0, "robots leave on arrival, plus random-walk moving obstacles", {}),
+    (
+        "MAPF",
+        1,
+        "classical MAPF: robots stay live on their goals and may leave them; solved when all "
+        "stand on their goals at once",
+        {"on_goal": "nothing"},
+    ),
+    (
+        "MAPF",
+        0,
+        "parking (stricter than classical MAPF, kept for the results made with it): a robot's "
+        "first arrival is final",
+        {"on_goal": "stay"},
+    ),
 )
 
 
 def hard_presets() -> tuple[Preset, ...]:
-    """``mrpp/{Family}{Variant}-{H}x{W}-{N}r-v0`` for every hard family, variant and count."""
+    """``mrpp/{Family}{Variant}-{H}x{W}-{N}r-v{K}`` for every hard family, variant and count
+    (the MAPF variant twice: ``-v1`` classical, ``-v0`` parking)."""
     presets = []
     for family in HARD_FAMILIES:
         base = family.config
         size = f"{base.height}x{base.width}"
-        for infix, what, fields in HARD_VARIANTS:
+        for infix, version, what, fields in HARD_VARIANTS:
             for robots in family.robots:
                 changes: dict[str, object] = {"num_robots": robots, **fields}
                 if infix == "Moving":
@@ -242,7 +256,7 @@ def hard_presets() -> tuple[Preset, ...]:
                     what = f"robots leave on arrival, plus {base.width // 8} random-walk obstacles"
                 presets.append(
                     Preset(
-                        f"mrpp/{family.name}{infix}-{size}-{robots}r-v0",
+                        f"mrpp/{family.name}{infix}-{size}-{robots}r-v{version}",
                         f"{size} {family.what}, {robots} robots; {what}",
                         base.replace(**changes),
                     )
@@ -309,6 +323,15 @@ MOVINGAI_PRESET = Preset(
     "a MovingAI .map file (map_path=, optional scen_path=), 4 robots, random goals, local view",
     # Validated as an open map until make() adds the map file.
     _family_base(32, 4).replace(map_kind="open", max_steps=256),
+    requires=("map_path",),
+    fixed=(("map_kind", "movingai"),),
+)
+#: MovingAI maps under classical MAPF: a ``.scen``'s first N entries as the field plays them.
+MOVINGAI_CLASSICAL_PRESET = Preset(
+    "mrpp/MovingAI-v1",
+    "a MovingAI .map file (map_path=, optional scen_path=) under classical MAPF: robots stay "
+    "live on their goals; solved when all stand on them at once",
+    _family_base(32, 4).replace(map_kind="open", max_steps=256, on_goal="nothing"),
     requires=("map_path",),
     fixed=(("map_kind", "movingai"),),
 )
@@ -387,4 +410,5 @@ ALL_PRESETS: tuple[Preset, ...] = (
     *hard_presets(),
     *lifelong_presets(),
     MOVINGAI_PRESET,
+    MOVINGAI_CLASSICAL_PRESET,
 )

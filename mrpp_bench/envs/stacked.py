@@ -72,6 +72,7 @@ class StackedEnvs:
         self.relative = config.action_set == "relative"
         self._needs_relative = config.reward in ("paper", "paper_astar")
         self._lifelong = config.on_goal == "next"
+        self._classical = config.on_goal == "nothing"
         self._names = list(first.possible_agents)
         # The builder every world's env makes for itself (the same observations).
         self._observer = ObservationBuilder(
@@ -177,6 +178,9 @@ class StackedEnvs:
             # replaces it), its bound and the steps since its issue.
             goals, lengths = stack.goals.copy(), stack.goal_lb.copy()
             issued = stack.goal_issued.copy()
+        if self._classical:
+            # As MultiRobotGridEnv.step: a step off the goal takes back the arrival.
+            was_on, arrived_at = stack.reached.copy(), stack.arrival_t.copy()
         stack.step(directions, stepping)
         positions, steps = stack.positions, stack.steps
         reached, collision = stack.step_reached, stack.collision
@@ -188,7 +192,9 @@ class StackedEnvs:
         self._observer.build_stacked(stack, active, obs)
 
         # The end of MultiRobotGridEnv.step, over all worlds at once.
-        terminated = (active & ~live) if self._lifelong else reached | (active & ~live)
+        terminated = (
+            (active & ~live) if self._lifelong or self._classical else reached | (active & ~live)
+        )
         truncated = np.zeros_like(terminated)
         for i in out_of_time:
             truncated[i] = active[i] & ~terminated[i]
@@ -219,6 +225,11 @@ class StackedEnvs:
             reached.reshape(-1),
             steps.reshape(-1),
             lengths.reshape(-1),
+            *(
+                ((was_on & ~stack.reached).reshape(-1), arrived_at.reshape(-1))
+                if self._classical
+                else ()
+            ),
         ).reshape(active.shape)
         if self.shaping:
             # Potential-based shaping, -k * (Manhattan distance to the goal): see Arguments.

@@ -14,11 +14,12 @@ from mrpp_bench.envs import MultiRobotGridEnv
 from mrpp_bench.envs.registration import PRESETS
 
 IDS = mrpp_bench.registered_ids()
-GENERATED_IDS = [env_id for env_id in IDS if env_id != "mrpp/MovingAI-v0"]
+MOVINGAI_IDS = ("mrpp/MovingAI-v0", "mrpp/MovingAI-v1")
+GENERATED_IDS = [env_id for env_id in IDS if env_id not in MOVINGAI_IDS]
 
 
 def make_any(env_id: str, movingai_files, **kwargs) -> MultiRobotGridEnv:
-    if env_id == "mrpp/MovingAI-v0":
+    if env_id in MOVINGAI_IDS:
         map_path, _ = movingai_files
         kwargs.setdefault("map_path", str(map_path))
     return pettingzoo.make("parallel", env_id, **kwargs)
@@ -59,6 +60,7 @@ def test_all_required_ids_are_registered():
         "mrpp/PaperDynamic-v0",
         "mrpp/PaperOpen-v0",
         "mrpp/MovingAI-v0",
+        "mrpp/MovingAI-v1",
     }
     for size in (16, 32, 64):
         for robots in (4, 16, 64):

@@ -120,6 +120,13 @@ def test_whole_episode_with_robots_finishing_at_different_times(env_id, movingai
         assert len(td) == max_steps and not done[:-1].any()
         assert raw.world.goals_reached.sum() > 0
         return
+    if raw.config.on_goal == "nothing":
+        # Classical MAPF: every robot runs to the end together (solved or truncated),
+        # standing on and leaving goals on the way.
+        assert not done[:-1].any()
+        assert raw.world.goals_reached.sum() > 0
+        assert len(td) == max_steps or raw.world.reached.all()
+        return
     # Some robot is done at a step where another one is still going.
     assert (done.any(dim=1) & ~done.all(dim=1)).any()
     finish = done.int().argmax(dim=0)

@@ -1,0 +1,962 @@
+"""Classical MAPF solvers, compiled whole with numba: LaCAM (Okumura, AAAI 2023) and one-shot
+PIBT (Okumura et al., AIJ 2022) for the field's rule (``on_goal="nothing"``).
+
+Under classical MAPF a robot on its goal stays a live agent: it may be pushed off its goal and
+come back, and an instance is solved when every robot stands on its goal at once. That is the
+setting LaCAM was designed for, so the search here is LaCAM as published, with no rule of the
+stricter parking variant (``mrpp_bench.baselines.lacam`` keeps those for ``on_goal="stay"``):
+
+- The search runs over joint configurations (one cell per robot), depth first. Each node keeps
+  a queue of constraints ("robot i goes to cell v", one more robot per level, in the node's
+  priority order, each robot's cells in a random order); every visit pops one and asks PIBT for
+  a configuration that meets it. The first visit has no constraint, so LaCAM follows PIBT where
+  PIBT succeeds; where PIBT loops, the constraints eventually enumerate every successor, which
+  makes the search complete: it finds a plan whenever one exists, given the budget, and proves
+  there is none when it runs out of configurations. A configuration met again is pushed back
+  on the stack (its remaining constraints lead elsewhere).
+- PIBT: robots decide in priority order (a robot's priority grows by one each step it is off
+  its goal and drops to its fractional part on it); each takes the free neighbour (or its own
+  cell) closest to its goal by breadth-first distance, random ties; a robot in the way is asked
+  to move first (priority inheritance) and the asker tries its next cell if it cannot. With
+  ``swap`` (on by default), a robot that must pass another head-on in a corridor (the other
+  one's goal lies behind it, nowhere to step aside) reverses its preference and pulls the other
+  after it: the swap operation of LaCAM3 (Okumura, AAMAS 2024), which solves corridor
+  instances that plain PIBT needs thousands of search nodes for.
+
+Everything (the distance tables, PIBT, the constraint trees, the explored-configuration hash
+table) runs in one compiled call; Python sees only the plan. Cells are flat indices
+``row * width + col``; plans come back as ``(T+1, N, 2)`` cells.
+"""
+
+from __future__ import annotations
+
+import heapq
+import time
+from collections import deque
+
+import numba
+import numpy as np
+
+from mrpp_bench.baselines.lacam import MAPFPlan
+from mrpp_bench.baselines.pibt import (
+    NO_AVOID,
+    distance_tables,
+    initial_priorities,
+    neighbour_table,
+    pibt_step,
+    step_order,
+    update_priorities,
+)
+
+NONE = -1
+#: What ``_search`` returns in its status.
+SOLVED, NO_PLAN, OUT_OF_BUDGET, OUT_OF_TIME = 0, 1, 2, 3
+
+
+@numba.njit(cache=True, nogil=True)
+def _distances32(nbr: np.ndarray, goals: np.ndarray) -> np.ndarray:  # pragma: no cover
+    """``int32 (N, cells)``: BFS distance to each goal (``cells + 1`` where unreachable)."""
+    cells = nbr.shape[0]
+    n = goals.shape[0]
+    unreachable = cells + 1
+    dist = np.full((n, cells), unreachable, dtype=np.int32)
+    queue = np.empty(cells, dtype=np.int64)
+    for k in range(n):
+        row = dist[k]
+        row[goals[k]] = 0
+        queue[0] = goals[k]
+        head, tail = 0, 1
+        while head < tail:
+            u = queue[head]
+            head += 1
+            d = row[u] + 1
+            for a in range(4):
+                v = nbr[u, a]
+                if v >= 0 and row[v] == unreachable:
+                    row[v] = d
+                    queue[tail] = v
+                    tail += 1
+    return dist
+
+
+@numba.njit(cache=True, nogil=True)
+def _pullable(v, v_pusher, nbr, deg, occ_now, goal):  # pragma: no cover (compiled)
+    """Neighbours of ``v`` a robot could be pulled to (not ``v_pusher``, not a dead end held by
+    a robot on its own goal), and the last of them: ``(count, cell)``."""
+    n = deg[v]
+    last = NONE
+    for a in range(4):
+        u = nbr[v, a]
+        if u < 0:
+            continue
+        r = occ_now[u]
+        if u == v_pusher or (deg[u] == 1 and r != NONE and goal[r] == u):
+            n -= 1
+        else:
+            last = u
+    return n, last
+
+
+@numba.njit(cache=True, nogil=True)
+def _swap_required(
+    pusher, puller, v_pusher, v_puller, dist, nbr, deg, occ_now, goal
+):  # pragma: no cover
+    """Whether ``pusher`` (at ``v_pusher``) and ``puller`` (at ``v_puller``) must trade places
+    to progress: down the corridor ahead of the pusher there is no room to step aside, and both
+    want to go where the other is."""
+    cells = nbr.shape[0]
+    for _ in range(cells):
+        if dist[pusher, v_puller] >= dist[pusher, v_pusher]:
+            break
+        n, nxt = _pullable(v_puller, v_pusher, nbr, deg, occ_now, goal)
+        if n >= 2:
+            return False  # room to step aside: no swap needed
+        if n <= 0:
+            break
+        v_pusher, v_puller = v_puller, nxt
+    return dist[puller, v_pusher] < dist[puller, v_puller] and (
+        dist[pusher, v_pusher] == 0 or dist[pusher, v_puller] < dist[pusher, v_pusher]
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _swap_possible(v_pusher, v_puller, nbr, deg, occ_now, goal):  # pragma: no cover (compiled)
+    """Whether pulling back from ``v_puller`` (away from ``v_pusher``) reaches a cell with room
+    to let the other pass."""
+    origin = v_pusher
+    for _ in range(nbr.shape[0]):
+        if v_puller == origin:
+            return False
+        n, nxt = _pullable(v_puller, v_pusher, nbr, deg, occ_now, goal)
+        if n >= 2:
+            return True
+        if n <= 0:
+            return False
+        v_pusher, v_puller = v_puller, nxt
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
+def _swap_partner(i, best, now, nxt, occ_now, dist, nbr, deg, goal):  # pragma: no cover
+    """The robot ``i`` should swap with (LaCAM3's swap), or -1."""
+    here = now[i]
+    if best == here:
+        return NONE
+    j = occ_now[best]
+    if (
+        j != NONE
+        and nxt[j] == NONE
+        and _swap_required(i, j, here, best, dist, nbr, deg, occ_now, goal)
+        and _swap_possible(best, here, nbr, deg, occ_now, goal)
+    ):
+        return j
+    # Clearing the way for a robot behind (as push and swap does).
+    for a in range(4):
+        u = nbr[here, a]
+        if u < 0:
+            continue
+        k = occ_now[u]
+        if k == NONE or u == best:
+            continue
+        if _swap_required(k, i, here, best, dist, nbr, deg, occ_now, goal) and _swap_possible(
+            best, here, nbr, deg, occ_now, goal
+        ):
+            return k
+    return NONE
+
+
+@numba.njit(cache=True, nogil=True)
+def _pibt(i, now, nxt, occ_now, occ_nxt, dist, nbr, deg, goal, cand, key, swap):  # pragma: no cover
+    """PIBT's recursive step for robot ``i``: True if it got a cell the others allow."""
+    here = now[i]
+    c = cand[i]
+    k = key[i]
+    n = 0
+    for a in range(4):
+        u = nbr[here, a]
+        if u >= 0:
+            c[n] = u
+            n += 1
+    c[n] = here
+    n += 1
+    d = dist[i]
+    for a in range(n):
+        k[a] = d[c[a]] + np.random.random()
+    for a in range(1, n):  # insertion sort by key: at most 5 cells
+        v, kv = c[a], k[a]
+        b = a - 1
+        while b >= 0 and k[b] > kv:
+            c[b + 1], k[b + 1] = c[b], k[b]
+            b -= 1
+        c[b + 1], k[b + 1] = v, kv
+    partner = NONE
+    if swap:
+        partner = _swap_partner(i, c[0], now, nxt, occ_now, dist, nbr, deg, goal)
+        if partner != NONE:
+            for a in range(n // 2):
+                c[a], c[n - 1 - a] = c[n - 1 - a], c[a]
+    for a in range(n):
+        u = c[a]
+        if occ_nxt[u] != NONE:
+            continue
+        j = occ_now[u]
+        if j != NONE and j != i and nxt[j] == here:
+            continue  # it would swap with a robot that moves into this one's cell
+        occ_nxt[u] = i
+        nxt[i] = u
+        if (
+            j != NONE
+            and j != i
+            and nxt[j] == NONE
+            and not _pibt(j, now, nxt, occ_now, occ_nxt, dist, nbr, deg, goal, cand, key, swap)
+        ):
+            continue
+        if swap and a == 0 and partner != NONE and nxt[partner] == NONE and occ_nxt[here] == NONE:
+            nxt[partner] = here  # pull the partner into the cell this robot leaves
+            occ_nxt[here] = partner
+        return True
+    occ_nxt[here] = i
+    nxt[i] = here
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
+def _configure(
+    cfg, order, cw, cv, nc, nxt, occ_now, occ_nxt, dist, nbr, deg, goal, cand, key, swap
+):  # pragma: no cover
+    """The configuration after ``cfg`` (into ``nxt``) meeting the constraints ``cw[k] -> cv[k]``
+    (``k < nc``), PIBT for the rest in ``order``; False if there is none this way. A
+    configuration with a shared cell or a swap is never returned (checked at the end)."""
+    n = cfg.shape[0]
+    for i in range(n):
+        nxt[i] = NONE
+        occ_now[cfg[i]] = i
+    ok = True
+    for k in range(nc):
+        i, v = cw[k], cv[k]
+        j = occ_now[v]
+        if occ_nxt[v] != NONE or (j != NONE and j != i and nxt[j] == cfg[i]):
+            ok = False
+            break
+        nxt[i] = v
+        occ_nxt[v] = i
+    if ok:
+        for k in range(n):
+            # int64 as in the recursion (one specialisation: numba's cache cannot load two
+            # that call each other)
+            i = np.int64(order[k])
+            if nxt[i] == NONE and not _pibt(
+                i, cfg, nxt, occ_now, occ_nxt, dist, nbr, deg, goal, cand, key, swap
+            ):
+                ok = False
+                break
+    if ok:  # the safety net: every cell claimed once, no swaps
+        for i in range(n):
+            if occ_nxt[nxt[i]] != i:
+                ok = False
+                break
+            j = occ_now[nxt[i]]
+            if j != NONE and j != i and nxt[j] == cfg[i]:
+                ok = False
+                break
+    for i in range(n):
+        occ_now[cfg[i]] = NONE
+        if nxt[i] != NONE:
+            occ_nxt[nxt[i]] = NONE
+    return ok
+
+
+@numba.njit(cache=True, nogil=True)
+def _hash(cfg):  # pragma: no cover (compiled)
+    h = 1469598103934665603
+    for v in cfg:
+        h = (h ^ v) * 1099511628211
+    return h
+
+
+# The monotonic clock from the C library, by name (so cached kernels stay valid in every
+# process: numba's objmode and ctypes pointers do not survive its cache).
+_clock_gettime = numba.types.ExternalFunction(
+    "clock_gettime",
+    numba.types.int32(numba.types.int32, numba.types.CPointer(numba.types.int64)),
+)
+_MONOTONIC = time.CLOCK_MONOTONIC
+
+
+def monotonic() -> float:
+    """The clock the kernels' deadlines are on (seconds)."""
+    return time.clock_gettime(_MONOTONIC)
+
+
+@numba.njit(cache=True, nogil=True)
+def _now():  # pragma: no cover (compiled)
+    buf = np.zeros(2, dtype=np.int64)  # struct timespec: seconds, nanoseconds
+    _clock_gettime(_MONOTONIC, buf.ctypes)
+    return buf[0] + buf[1] * 1e-9
+
+
+@numba.njit(cache=True, nogil=True)
+def _order(prio):  # pragma: no cover (compiled)
+    return np.argsort(-prio, kind="mergesort").astype(np.int32)
+
+
+@numba.njit(cache=True, nogil=True)
+def _search(nbr, start, goal, dist, max_iterations, deadline, seed, swap):  # pragma: no cover
+    """LaCAM's search. Returns ``(status, configs (T+1, N) of the plan, nodes, iterations)``."""
+    np.random.seed(seed)
+    n = start.shape[0]
+    cells = nbr.shape[0]
+    deg = np.zeros(cells, dtype=np.int64)
+    for u in range(cells):
+        for a in range(4):
+            if nbr[u, a] >= 0:
+                deg[u] += 1
+    occ_now = np.full(cells, NONE, dtype=np.int64)
+    occ_nxt = np.full(cells, NONE, dtype=np.int64)
+    nxt = np.full(n, NONE, dtype=np.int64)
+    cand = np.empty((n, 5), dtype=np.int64)
+    key = np.empty((n, 5), dtype=np.float64)
+    cw = np.empty(n, dtype=np.int64)
+    cv = np.empty(n, dtype=np.int64)
+    options = np.empty(5, dtype=np.int64)
+
+    cap = 256
+    h_cfg = np.empty((cap, n), dtype=np.int32)
+    h_prio = np.empty((cap, n), dtype=np.float32)
+    h_order = np.empty((cap, n), dtype=np.int32)
+    h_parent = np.empty(cap, dtype=np.int64)
+    h_head = np.empty(cap, dtype=np.int64)
+    h_tail = np.empty(cap, dtype=np.int64)
+    h_goal = np.empty(cap, dtype=np.bool_)
+    l_cap = 1024
+    l_who = np.empty(l_cap, dtype=np.int32)
+    l_where = np.empty(l_cap, dtype=np.int32)
+    l_parent = np.empty(l_cap, dtype=np.int64)
+    l_depth = np.empty(l_cap, dtype=np.int32)
+    l_next = np.empty(l_cap, dtype=np.int64)
+    table_size = 1024
+    table = np.full(table_size, NONE, dtype=np.int64)
+
+    # The root: the starts, PIBT's initial priorities (farther from the goal first).
+    far = 0
+    for i in range(n):
+        far = max(far, dist[i, start[i]])
+    for i in range(n):
+        h_cfg[0, i] = start[i]
+        h_prio[0, i] = dist[i, start[i]] / (far + 1.0)
+    h_order[0] = _order(h_prio[0])
+    at = True
+    for i in range(n):
+        if start[i] != goal[i]:
+            at = False
+    h_goal[0] = at
+    h_parent[0] = NONE
+    l_who[0], l_where[0], l_parent[0], l_depth[0], l_next[0] = -1, -1, NONE, 0, NONE
+    h_head[0], h_tail[0] = 0, 0
+    nodes, lows = 1, 1
+    table[_hash(h_cfg[0]) & (table_size - 1)] = 0
+    stack = np.empty(1024, dtype=np.int64)
+    stack[0] = 0
+    sp = 1
+    status = NO_PLAN
+    found = NONE
+    iterations = 0
+    while sp > 0:
+        iterations += 1
+        if iterations > max_iterations:
+            status = OUT_OF_BUDGET
+            break
+        if (iterations & 31) == 0 and _now() > deadline:
+            status = OUT_OF_TIME
+            break
+        h = stack[sp - 1]
+        if h_goal[h]:
+            status = SOLVED
+            found = h
+            break
+        low = h_head[h]
+        if low == NONE:
+            sp -= 1
+            continue
+        h_head[h] = l_next[low]
+        if h_head[h] == NONE:
+            h_tail[h] = NONE
+        depth = l_depth[low]
+        if depth < n:
+            # Queue the children: one more robot constrained, to each of its cells.
+            i = h_order[h, depth]
+            here = h_cfg[h, i]
+            m = 0
+            options[m] = here
+            m += 1
+            for a in range(4):
+                if nbr[here, a] >= 0:
+                    options[m] = nbr[here, a]
+                    m += 1
+            for a in range(m - 1, 0, -1):  # Fisher-Yates
+                b = np.random.randint(0, a + 1)
+                options[a], options[b] = options[b], options[a]
+            if lows + m > l_cap:
+                l_cap *= 2
+                l_who = _grow1(l_who, l_cap)
+                l_where = _grow1(l_where, l_cap)
+                l_parent = _grow1(l_parent, l_cap)
+                l_depth = _grow1(l_depth, l_cap)
+                l_next = _grow1(l_next, l_cap)
+            for a in range(m):
+                c = lows
+                lows += 1
+                l_who[c], l_where[c], l_parent[c], l_depth[c] = i, options[a], low, depth + 1
+                l_next[c] = NONE
+                if h_head[h] == NONE:
+                    h_head[h] = c
+                else:
+                    l_next[h_tail[h]] = c
+                h_tail[h] = c
+        # The constraints of this low-level node, from its ancestors.
+        nc = 0
+        c = low
+        while l_depth[c] > 0:
+            cw[nc], cv[nc] = l_who[c], l_where[c]
+            nc += 1
+            c = l_parent[c]
+        cfg = h_cfg[h]
+        if not _configure(
+            cfg,
+            h_order[h],
+            cw,
+            cv,
+            nc,
+            nxt,
+            occ_now,
+            occ_nxt,
+            dist,
+            nbr,
+            deg,
+            goal,
+            cand,
+            key,
+            swap,
+        ):
+            continue
+        # Known configuration?
+        hv = _hash(nxt)
+        slot = hv & (table_size - 1)
+        known = NONE
+        while table[slot] != NONE:
+            other = table[slot]
+            same = True
+            for i in range(n):
+                if h_cfg[other, i] != nxt[i]:
+                    same = False
+                    break
+            if same:
+                known = other
+                break
+            slot = (slot + 1) & (table_size - 1)
+        if sp + 1 > stack.shape[0]:
+            stack = _grow1(stack, 2 * stack.shape[0])
+        if known != NONE:
+            stack[sp] = known  # revisit: its remaining constraints lead elsewhere
+            sp += 1
+            continue
+        if nodes + 1 > cap:
+            cap *= 2
+            h_cfg = _grow2(h_cfg, cap)
+            h_prio = _grow2(h_prio, cap)
+            h_order = _grow2(h_order, cap)
+            h_parent = _grow1(h_parent, cap)
+            h_head = _grow1(h_head, cap)
+            h_tail = _grow1(h_tail, cap)
+            h_goal = _grow1(h_goal, cap)
+        new = nodes
+        nodes += 1
+        at = True
+        for i in range(n):
+            v = nxt[i]
+            h_cfg[new, i] = v
+            p = h_prio[h, i]
+            if v != goal[i]:
+                at = False
+                h_prio[new, i] = p + 1.0
+            else:
+                h_prio[new, i] = p - np.floor(p)
+        h_order[new] = _order(h_prio[new])
+        h_goal[new] = at
+        h_parent[new] = h
+        if lows + 1 > l_cap:
+            l_cap *= 2
+            l_who = _grow1(l_who, l_cap)
+            l_where = _grow1(l_where, l_cap)
+            l_parent = _grow1(l_parent, l_cap)
+            l_depth = _grow1(l_depth, l_cap)
+            l_next = _grow1(l_next, l_cap)
+        l_who[lows], l_where[lows], l_parent[lows], l_depth[lows] = -1, -1, NONE, 0
+        l_next[lows] = NONE
+        h_head[new], h_tail[new] = lows, lows
+        lows += 1
+        if 2 * nodes > table_size:  # keep the table at most half full
+            table_size *= 2
+            table = np.full(table_size, NONE, dtype=np.int64)
+            for k in range(nodes):
+                s = _hash(h_cfg[k]) & (table_size - 1)
+                while table[s] != NONE:
+                    s = (s + 1) & (table_size - 1)
+                table[s] = k
+        else:
+            table[slot] = new
+        stack[sp] = new
+        sp += 1
+    if found == NONE:
+        return status, np.empty((0, n), dtype=np.int32), nodes, iterations
+    length = 0
+    k = found
+    while k != NONE:
+        length += 1
+        k = h_parent[k]
+    plan = np.empty((length, n), dtype=np.int32)
+    k = found
+    for t in range(length - 1, -1, -1):
+        plan[t] = h_cfg[k]
+        k = h_parent[k]
+    return status, plan, nodes, iterations
+
+
+@numba.njit(cache=True, nogil=True)
+def _grow1(a, size):  # pragma: no cover (compiled)
+    out = np.empty(size, dtype=a.dtype)
+    out[: a.shape[0]] = a
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _grow2(a, size):  # pragma: no cover (compiled)
+    out = np.empty((size, a.shape[1]), dtype=a.dtype)
+    out[: a.shape[0]] = a
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _pibt_run(nbr, start, goal, dist, max_steps, deadline, seed, swap):  # pragma: no cover
+    """PIBT alone, step after step from the starts until every robot stands on its goal or
+    ``max_steps`` pass: ``(status, configs (T+1, N))``."""
+    np.random.seed(seed)
+    n = start.shape[0]
+    cells = nbr.shape[0]
+    deg = np.zeros(cells, dtype=np.int64)
+    for u in range(cells):
+        for a in range(4):
+            if nbr[u, a] >= 0:
+                deg[u] += 1
+    occ_now = np.full(cells, NONE, dtype=np.int64)
+    occ_nxt = np.full(cells, NONE, dtype=np.int64)
+    nxt = np.full(n, NONE, dtype=np.int64)
+    cand = np.empty((n, 5), dtype=np.int64)
+    key = np.empty((n, 5), dtype=np.float64)
+    none = np.empty(0, dtype=np.int64)
+    plan = np.empty((max_steps + 1, n), dtype=np.int32)
+    prio = np.empty(n, dtype=np.float32)
+    far = 0
+    for i in range(n):
+        far = max(far, dist[i, start[i]])
+    for i in range(n):
+        plan[0, i] = start[i]
+        prio[i] = dist[i, start[i]] / (far + 1.0)
+    for t in range(max_steps + 1):
+        done = True
+        for i in range(n):
+            if plan[t, i] != goal[i]:
+                done = False
+                break
+        if done:
+            return SOLVED, plan[: t + 1].copy()
+        if t == max_steps:
+            break
+        if (t & 15) == 15 and _now() > deadline:
+            return OUT_OF_TIME, np.empty((0, n), dtype=np.int32)
+        cfg = plan[t]
+        if not _configure(
+            cfg,
+            _order(prio),
+            none,
+            none,
+            0,
+            nxt,
+            occ_now,
+            occ_nxt,
+            dist,
+            nbr,
+            deg,
+            goal,
+            cand,
+            key,
+            swap,
+        ):
+            return NO_PLAN, np.empty((0, n), dtype=np.int32)
+        for i in range(n):
+            plan[t + 1, i] = nxt[i]
+            if nxt[i] != goal[i]:
+                prio[i] += 1.0
+            else:
+                prio[i] -= np.floor(prio[i])
+    return OUT_OF_BUDGET, np.empty((0, n), dtype=np.int32)
+
+
+_WARM = []
+
+
+def warm_kernels() -> None:
+    """Compile (or load from numba's cache) the kernels on a one-robot instance, once per
+    process, so that a first call's time limit does not pay for compiling."""
+    if not _WARM:
+        nbr = neighbour_table(np.zeros((1, 2), dtype=bool))
+        one = np.array([0], dtype=np.int64)
+        dist = _distances32(nbr, one + 1)
+        _search(nbr, one, one + 1, dist, 100, np.inf, 0, True)
+        _pibt_run(nbr, one, one + 1, dist, 10, np.inf, 0, True)
+        _WARM.append(True)
+
+
+def _flat(cells: np.ndarray, width: int) -> np.ndarray:
+    cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    return cells[:, 0] * width + cells[:, 1]
+
+
+def _check_instance(obstacles: np.ndarray, starts: np.ndarray, goals: np.ndarray) -> None:
+    """``ValueError`` for an instance no solver can take (shared or blocked cells)."""
+    for name, cells in (("starts", starts), ("goals", goals)):
+        if len({tuple(c) for c in cells.tolist()}) != len(cells):
+            raise ValueError(f"two robots share a cell in {name}: give every robot its own")
+        if len(cells) and (
+            (cells < 0).any()
+            or (cells[:, 0] >= obstacles.shape[0]).any()
+            or (cells[:, 1] >= obstacles.shape[1]).any()
+            or obstacles[cells[:, 0], cells[:, 1]].any()
+        ):
+            raise ValueError(f"{name} hold a cell outside the map or on an obstacle")
+
+
+def _result(status, configs, width, nodes, begin, what) -> MAPFPlan:
+    runtime = time.perf_counter() - begin
+    if status == SOLVED:
+        paths = np.stack(np.divmod(configs.astype(np.int64), width), axis=2)
+        return MAPFPlan(paths, True, int(nodes), runtime)
+    n = configs.shape[1]
+    reason = {
+        NO_PLAN: "the search space is exhausted: no plan exists"
+        if what == "lacam"
+        else "PIBT found no step",
+        OUT_OF_BUDGET: f"no plan within the {what} budget",
+        OUT_OF_TIME: "no plan within the time limit",
+    }[int(status)]
+    return MAPFPlan(np.zeros((0, n, 2), dtype=np.int64), False, int(nodes), runtime, reason)
+
+
+def unreachable_goal(obstacles: np.ndarray, starts: np.ndarray, goals: np.ndarray) -> int:
+    """The first robot whose goal cannot be reached from its start, or -1."""
+    width = obstacles.shape[1]
+    dist = _distances32(neighbour_table(obstacles), _flat(goals, width))
+    start = _flat(starts, width)
+    far = dist[np.arange(len(start)), start] > obstacles.size
+    return int(np.argmax(far)) if far.any() else -1
+
+
+def lacam_classical(
+    obstacles: np.ndarray,
+    starts: np.ndarray,
+    goals: np.ndarray,
+    max_iterations: int = 10_000_000,
+    time_limit: float = 30.0,
+    seed: int = 0,
+    swap: bool = True,
+) -> MAPFPlan:
+    """Solve a classical MAPF instance with compiled LaCAM (first solution).
+
+    Args:
+        obstacles: ``bool (H, W)`` static obstacles.
+        starts, goals: ``int64 (N, 2)`` cells ``(row, col)``; starts distinct, goals distinct.
+        max_iterations: Search steps (each pops one constraint and calls PIBT once) before
+            giving up; deterministic, unlike ``time_limit``.
+        time_limit: Wall-clock seconds before giving up (distance tables included).
+        seed: Tie-breaking and the order of constraints.
+        swap: LaCAM3's swap operation in PIBT (see the module docstring).
+
+    Returns:
+        The plan (``paths (T+1, N, 2)``, ``paths[0]`` the starts, ``paths[-1]`` the goals);
+        ``solved`` False with a ``reason`` (and empty paths) when the budget ran out or the
+        search proved that no plan exists.
+    """
+    warm_kernels()
+    begin = time.perf_counter()
+    obstacles = np.ascontiguousarray(obstacles, dtype=bool)
+    starts = np.asarray(starts, dtype=np.int64).reshape(-1, 2)
+    goals = np.asarray(goals, dtype=np.int64).reshape(-1, 2)
+    _check_instance(obstacles, starts, goals)
+    width = obstacles.shape[1]
+    nbr = neighbour_table(obstacles)
+    goal = _flat(goals, width)
+    start = _flat(starts, width)
+    dist = _distances32(nbr, goal)
+    n = len(start)
+    if n and (dist[np.arange(n), start] > obstacles.size).any():
+        reason = f"robot {unreachable_goal(obstacles, starts, goals)} cannot reach its goal"
+        return MAPFPlan(np.zeros((0, n, 2), dtype=np.int64), False, 0, 0.0, reason)
+    status, configs, nodes, _ = _search(
+        nbr,
+        start,
+        goal,
+        dist,
+        max_iterations,
+        monotonic() + time_limit - (time.perf_counter() - begin),
+        seed,
+        swap,
+    )
+    return _result(status, configs, width, nodes, begin, "lacam")
+
+
+def pibt_classical(
+    obstacles: np.ndarray,
+    starts: np.ndarray,
+    goals: np.ndarray,
+    max_steps: int = 1000,
+    time_limit: float = 30.0,
+    seed: int = 0,
+    swap: bool = True,
+) -> MAPFPlan:
+    """One-shot PIBT: step every robot with PIBT until all stand on their goals at once (then
+    the plan), or ``max_steps`` pass (unsolved). Incomplete, but often the fastest plan."""
+    warm_kernels()
+    begin = time.perf_counter()
+    obstacles = np.ascontiguousarray(obstacles, dtype=bool)
+    starts = np.asarray(starts, dtype=np.int64).reshape(-1, 2)
+    goals = np.asarray(goals, dtype=np.int64).reshape(-1, 2)
+    _check_instance(obstacles, starts, goals)
+    width = obstacles.shape[1]
+    nbr = neighbour_table(obstacles)
+    goal = _flat(goals, width)
+    dist = _distances32(nbr, goal)
+    status, configs = _pibt_run(
+        nbr,
+        _flat(starts, width),
+        goal,
+        dist,
+        max_steps,
+        monotonic() + time_limit - (time.perf_counter() - begin),
+        seed,
+        swap,
+    )
+    return _result(status, configs, width, len(configs), begin, "pibt")
+
+
+class _StarNode:
+    """A LaCAM* node of the classical search: a configuration and the robots settled on their
+    goals (see ``lacam_star_classical``)."""
+
+    __slots__ = (
+        "config",
+        "cost",
+        "h",
+        "neighbours",
+        "order",
+        "parent",
+        "priorities",
+        "settled",
+        "tree",
+    )
+
+    def __init__(self, config, settled, parent, priorities, order, cost, h):
+        self.config = config
+        self.settled = settled
+        self.parent = parent
+        self.priorities = priorities
+        self.order = order  # unsettled robots, highest priority first
+        self.tree: deque = deque([((), (), ())])
+        self.cost = cost
+        self.h = h
+        self.neighbours: dict[int, tuple[_StarNode, int]] = {}
+
+
+def lacam_star_classical(
+    obstacles: np.ndarray,
+    starts: np.ndarray,
+    goals: np.ndarray,
+    max_iterations: int = 200_000,
+    time_limit: float = 30.0,
+    seed: int = 0,
+) -> MAPFPlan:
+    """LaCAM* (Okumura, IJCAI 2023) for the sum of costs of classical MAPF, exactly.
+
+    A robot's cost is the time it reaches its goal for good, which a configuration alone does
+    not tell (a robot on its goal may still have to leave). So a node is a configuration plus
+    the set of robots *settled*: on their goals and never to move again. A robot may be
+    settled on any step that ends on its goal (a constraint choice beside "go to the goal and
+    stay free"); a step costs one per robot not settled, except a robot that was on its goal
+    already and settles while staying there (it settled at the step's start: so a robot that
+    never leaves the goal it starts on costs 0). Once every robot stands on its goal the plan
+    ends, the unsettled robots settling then. Every plan's settling times are in this
+    space, so LaCAM*'s search over it (lazy constraints, an edge for every configuration met
+    again, costs lowered through it by a Dijkstra pass, nodes that cannot beat the best plan
+    dropped) returns the optimal sum of costs when it runs out of nodes (``optimal`` True).
+    The state space is larger than LaCAM's by the settled sets: for small instances.
+
+    Args:
+        obstacles, starts, goals: As ``lacam_classical``.
+        max_iterations: Search steps (one PIBT call each) before returning the best plan.
+        time_limit: Wall-clock seconds, likewise.
+        seed: Tie-breaking and the order of constraints.
+    """
+    begin = time.perf_counter()
+    obstacles = np.ascontiguousarray(obstacles, dtype=bool)
+    starts = np.asarray(starts, dtype=np.int64).reshape(-1, 2)
+    goals = np.asarray(goals, dtype=np.int64).reshape(-1, 2)
+    _check_instance(obstacles, starts, goals)
+    n = len(starts)
+    width, cells = obstacles.shape[1], obstacles.size
+    nbr = neighbour_table(obstacles)
+    goal, start = _flat(goals, width), _flat(starts, width)
+    dist = distance_tables(obstacles, goals)
+    empty = np.zeros((0, n, 2), dtype=np.int64)
+    if n and (dist[np.arange(n), start] > cells).any():
+        reason = f"robot {unreachable_goal(obstacles, starts, goals)} cannot reach its goal"
+        return MAPFPlan(empty, False, 0, 0.0, reason)
+    rng = np.random.default_rng(seed)
+    tie = rng.random(cells)
+    occ_now = np.full(cells, -1, dtype=np.int64)
+    occ_nxt = np.full(cells, -1, dtype=np.int64)
+    robots = np.arange(n)
+
+    def make(config, settled, parent, priorities, cost) -> _StarNode:
+        free = np.flatnonzero(~settled)
+        order = free[step_order(priorities[free])]
+        h = int(dist[free, config[free]].sum())
+        return _StarNode(config, settled, parent, priorities, order, cost, h)
+
+    def key(config, settled) -> bytes:
+        return config.tobytes() + settled.tobytes()
+
+    root = make(start, np.zeros(n, dtype=bool), None, initial_priorities(dist[robots, start]), 0)
+    explored = {key(root.config, root.settled): root}
+    stack = [root]
+    best: _StarNode | None = None
+    generated, steps = 1, 0
+    exhausted = True
+    while stack:
+        steps += 1
+        if steps > max_iterations or time.perf_counter() - begin > time_limit:
+            exhausted = False
+            break
+        node = stack[-1]
+        if (node.config == goal).all() and (best is None or node.cost < best.cost):
+            best = node
+        if best is not None and node.cost + node.h >= best.cost:
+            stack.pop()  # cannot lead to a cheaper plan (a goal node itself included)
+            continue
+        if not node.tree:
+            stack.pop()
+            continue
+        who, where, settle = node.tree.popleft()
+        depth = len(who)
+        if depth < len(node.order):
+            i = int(node.order[depth])
+            here = int(node.config[i])
+            options = [(here, False)] + [(int(u), False) for u in nbr[here] if u >= 0]
+            options += [(cell, True) for cell, _ in options if cell == goal[i]]
+            for k in rng.permutation(len(options)).tolist():
+                cell, flag = options[k]
+                node.tree.append(((*who, i), (*where, cell), (*settle, flag)))
+        successor = _star_successor(
+            node, who, where, nbr, dist, goal, tie, occ_now, occ_nxt, obstacles
+        )
+        if successor is None:
+            continue
+        settled = node.settled.copy()
+        settled[[i for i, flag in zip(who, settle, strict=True) if flag]] = True
+        # One per robot not settled, but those settled while staying on their goals.
+        stayed = sum(
+            1
+            for i, cell, flag in zip(who, where, settle, strict=True)
+            if flag and cell == node.config[i]
+        )
+        step = len(node.order) - stayed
+        found = explored.get(key(successor, settled))
+        if found is not None:
+            known = node.neighbours.get(id(found))
+            if known is None or step < known[1]:
+                node.neighbours[id(found)] = (found, step)
+                _lower_costs(node, stack, best)
+            stack.append(found)
+            continue
+        at_goal = successor == goal
+        child = make(
+            successor,
+            settled,
+            node,
+            update_priorities(node.priorities, at_goal),
+            node.cost + step,
+        )
+        node.neighbours[id(child)] = (child, step)
+        explored[key(successor, settled)] = child
+        stack.append(child)
+        generated += 1
+    runtime = time.perf_counter() - begin
+    if best is None:
+        reason = (
+            "the search space is exhausted: no plan exists"
+            if exhausted
+            else "no plan within the budget"
+        )
+        return MAPFPlan(empty, False, generated, runtime, reason)
+    configs = []
+    walk: _StarNode | None = best
+    while walk is not None:
+        configs.append(walk.config)
+        walk = walk.parent
+    flat = np.stack(configs[::-1])
+    paths = np.stack(np.divmod(flat, width), axis=2).astype(np.int64)
+    return MAPFPlan(paths, True, generated, runtime, optimal=exhausted)
+
+
+def _star_successor(node, who, where, nbr, dist, goal, tie, occ_now, occ_nxt, obstacles):
+    """PIBT's configuration after ``node`` for its unsettled robots under the constraints,
+    the settled ones staying where they are (their cells blocked), or None."""
+    moving = node.order
+    config = node.config
+    blocked = obstacles.ravel().copy()
+    blocked[config[node.settled]] = True
+    local = {int(robot): k for k, robot in enumerate(moving.tolist())}
+    nxt = pibt_step(
+        config[moving],
+        np.arange(len(moving), dtype=np.int64),
+        moving,
+        dist,
+        nbr,
+        blocked,
+        tie,
+        np.array([local[i] for i in who], dtype=np.int64),
+        np.array(where, dtype=np.int64),
+        occ_now,
+        occ_nxt,
+        NO_AVOID,
+    )
+    if nxt.size == 0 and len(moving):
+        return None
+    successor = config.copy()
+    successor[moving] = nxt
+    return successor
+
+
+def _lower_costs(source, stack, best) -> None:
+    """Lower the costs reachable through ``source``'s edges (Dijkstra from it, each edge with
+    its step's cost); a node made cheaper goes back on the stack while it may beat ``best``."""
+    heap = [(source.cost, id(source), source)]
+    while heap:
+        cost, _, node = heapq.heappop(heap)
+        if cost > node.cost:
+            continue
+        for nxt, step in node.neighbours.values():
+            if node.cost + step < nxt.cost:
+                nxt.cost = node.cost + step
+                nxt.parent = node
+                heapq.heappush(heap, (nxt.cost, id(nxt), nxt))
+                if best is not None and nxt.cost + nxt.h < best.cost:
+                    stack.append(nxt)

@@ -30,8 +30,11 @@ methods that apply): a plan made once cannot see them.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import math
+import signal
+import threading
 import time
 from typing import Any
 
@@ -374,7 +377,26 @@ class PymapfPolicy(_OneShotPolicy):
         options = dict(self.options)
         if self.algorithm != "cbs":  # pymapf's randomised solvers take a seed
             options.setdefault("seed", self._seed)
-        solution = pymapf.solve(problem, self.algorithm, **options)
+        limit = options.get("time_limit")
+        latest: list[dict] = []  # LNS: the best plan so far, from its events
+        if self.algorithm == "lns" and limit is not None:
+            # pymapf's LNS checks its clock between repairs only and gives its initial solver
+            # that solver's own default budget: bound the initial plan to half the limit.
+            options.setdefault("initial_kwargs", {"time_limit": 0.5 * limit})
+
+        def keep(event: Any) -> None:
+            paths = event.payload.get("paths")
+            if paths:
+                latest[:] = [paths]
+
+        observer = keep if self.algorithm == "lns" else None  # events cost time: LNS only
+        try:
+            with _deadline(limit):
+                solution = pymapf.solve(problem, self.algorithm, observer=observer, **options)
+        except _OutOfTime:
+            solution = None
+            if latest:  # an anytime solver's best plan when the clock ran out
+                solution = pymapf.Solution(paths=latest[0], algorithm=self.algorithm)
         if solution is None or not solution.is_valid():
             return None, 0 if solution is None else solution.expansions, math.nan
         horizon = max(len(path) for path in solution.paths.values())
@@ -499,6 +521,38 @@ class PIBTPolicy(_MAPFPolicy):
     @property
     def solver_record(self) -> SolverRecord:
         return SolverRecord(None, self._runtime, self._nodes, self._nodes, math.nan)
+
+
+class _OutOfTime(Exception):
+    """A pymapf solver ran past its ``time_limit`` (raised by ``_deadline``'s alarm)."""
+
+
+@contextlib.contextmanager
+def _deadline(seconds: float | None):
+    """Stop the code inside after ``seconds`` (wall clock) with ``_OutOfTime``: pymapf's
+    solvers check their clocks only between their own steps, which can each take longer
+    than the whole limit. Needs the main thread (a signal); elsewhere the solvers' own checks
+    are all there is."""
+    usable = (
+        seconds is not None
+        and seconds > 0
+        and hasattr(signal, "setitimer")
+        and threading.current_thread() is threading.main_thread()
+    )
+    if not usable:
+        yield
+        return
+
+    def ring(signum: int, frame: Any) -> None:
+        raise _OutOfTime
+
+    previous = signal.signal(signal.SIGALRM, ring)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 def _pymapf(algorithm: str, label: str, **defaults: Any) -> type:

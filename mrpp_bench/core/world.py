@@ -453,8 +453,8 @@ def _step_kernel(
             at_goal[i] = on
             if not on:
                 solved = False
-                if live[i] and terminate_on_collision and collision[i] > 0:
-                    live[i] = False
+            if live[i] and terminate_on_collision and collision[i] > 0:
+                live[i] = False  # stopped for good where it stands (home or not)
         if solved:
             for i in range(n):
                 live[i] = False

@@ -109,23 +109,23 @@ class MultiRobotGridEnv(ParallelEnv):
         sum to one arrival's worth when a robot ends on its goal and to 0 when not.
 
     Episode end:
-        A robot is terminated when it reaches its goal (``on_goal="remove"`` takes it off the
-        grid, ``"stay"`` leaves it as an obstacle for good) or, with ``collision="terminate"``,
-        when it collides. With ``on_goal="nothing"`` (classical MAPF, the ``*MAPF-*-v1`` ids) an
-        arrival ends nothing: a robot on its goal is live and may step off to let another pass
-        and come back; at the end of the first step where every robot stands on its goal, all
-        are terminated at once (solved); ``info["reached"]`` is "on its goal now" and a robot's
-        cost is its latest arrival (``docs/rules.md#classical-mapf``). With ``on_goal="next"``
-        (lifelong) an arrival ends nothing: the robot gets its next goal at once (from its own
-        stream, seeded by the reset seed and never by the actions: ``docs/rules.md#lifelong``)
-        and every robot runs until truncation (or, with ``collision="terminate"``, until it
-        collides). All live robots are truncated after ``max_steps`` steps. Under ``remove``
-        and ``stay`` robots finish at different times. Once ``agents`` is empty, ``step()``
-        returns five empty dicts (as PettingZoo's own wrappers do) until the next ``reset()``; ``step()`` before any
-        ``reset()`` raises ``RuntimeError``. A robot whose start is its goal (only a ``.scen``
-        file can give one; generated scenarios never do) is live after ``reset()`` like any other
-        and is done at the end of its first step if it stays (arrival 0 in the metrics, the MAPF
-        cost); if it moves off, it has to come back.
+        A robot is terminated when it reaches its goal (``on_goal="remove"`` takes it off the grid,
+        ``"stay"`` leaves it as an obstacle for good) or, with ``collision="terminate"``, when it
+        collides. With ``on_goal="nothing"`` (classical MAPF, the ``*MAPF-*-v1`` ids) an arrival
+        ends nothing: a robot on its goal is live and may step off to let another pass and come
+        back; at the end of the first step where every robot stands on its goal, all are terminated
+        at once (solved); ``info["reached"]`` is "on its goal now" and a robot's cost is its latest
+        arrival (``docs/rules.md#classical-mapf``). With ``on_goal="next"`` (lifelong) an arrival
+        ends nothing: the robot gets its next goal at once (from its own stream, seeded by the reset
+        seed and never by the actions: ``docs/rules.md#lifelong``) and every robot runs until
+        truncation (or, with ``collision="terminate"``, until it collides). All live robots are
+        truncated after ``max_steps`` steps. Under ``remove`` and ``stay`` robots finish at
+        different times. Once ``agents`` is empty, ``step()`` returns five empty dicts (as
+        PettingZoo's own wrappers do) until the next ``reset()``; ``step()`` before any ``reset()``
+        raises ``RuntimeError``. A robot whose start is its goal (only a ``.scen`` file can give
+        one; generated scenarios never do) is live after ``reset()`` like any other and is done at
+        the end of its first step if it stays (arrival 0 in the metrics, the MAPF cost); if it moves
+        off, it has to come back.
 
     Rendering:
         ``"ansi"`` returns the text frame: a header line, one line per map row (``.`` free,

@@ -118,6 +118,26 @@ EQUIVALENCE_CASES = [
         {"height": 6, "width": 6, "max_blocks": 2, "max_steps": 16, "guidance": "cost_to_go"},
         80,
     ),
+    # Classical MAPF: robots leave and retake their goals (rewards taken back), everyone
+    # ends together, solved or truncated; with the study's reward and a moving obstacle.
+    (
+        "mrpp/Random-16x16-4r-v0",
+        {"height": 2, "width": 3, "num_robots": 2, "on_goal": "nothing", "max_steps": 12},
+        96,
+    ),
+    (
+        "mrpp/Moving-16x16-4r-v0",
+        {
+            "height": 3,
+            "width": 3,
+            "num_robots": 2,
+            "num_moving": 1,
+            "on_goal": "nothing",
+            "reward": "paper_astar",
+            "max_steps": 16,
+        },
+        96,
+    ),
 ]
 
 
@@ -136,7 +156,7 @@ def test_transitions_identical_to_pettingzoo_wrapper(env_id, overrides, steps):
     assert_same_state(td_b, td_a, [*obs_keys, *flag_keys], "reset")
 
     generator = torch.Generator().manual_seed(0)
-    arrival_among_live = truncation = world_resets = quirk = lifelong_arrivals = 0
+    arrival_among_live = truncation = world_resets = quirk = lifelong_arrivals = solved = 0
     for t in range(steps):
         actions = torch.randint(0, 5, (num_worlds, n), generator=generator)
         td_b.set((GROUP, "action"), actions)
@@ -157,6 +177,7 @@ def test_transitions_identical_to_pettingzoo_wrapper(env_id, overrides, steps):
         still_live = out_b["next", GROUP, "mask"]
         arrival_among_live += int(((acting & term & ~trunc).any(1) & still_live.any(1)).sum())
         truncation += int((acting & trunc & ~term).sum())
+        solved += int(((acting & term & ~trunc) | ~acting).all(1).sum())
         world_resets += int(out_b["next", "done"].sum())
         # A robot arrived on the last step while another was truncated: root done only.
         root = [out_b["next", k][:, 0] for k in FLAGS]
@@ -174,6 +195,11 @@ def test_transitions_identical_to_pettingzoo_wrapper(env_id, overrides, steps):
     if overrides.get("on_goal") == "next":
         assert lifelong_arrivals > 5, "too few lifelong arrivals"
         assert arrival_among_live == 0, "a lifelong robot finished on arrival"
+        return
+    if overrides.get("on_goal") == "nothing":
+        assert solved > 0, "no classical episode was solved"
+        if overrides.get("collision") != "terminate":
+            assert arrival_among_live == 0, "a classical robot finished before the others"
         return
     assert arrival_among_live > 0, "no robot finished while another was live"
     if overrides.get("collision") != "terminate":  # there, few robots live to the time limit

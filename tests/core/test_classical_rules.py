@@ -90,7 +90,7 @@ def _episode(env, seed, rng):
     while env.agents:
         actions = {a: int(rng.integers(5)) for a in env.agents}
         before = {a: infos[a]["cell"] for a in env.agents}
-        obs, rewards, terms, truncs, infos = env.step(actions)
+        _obs, rewards, terms, truncs, infos = env.step(actions)
         log.append((before, rewards, terms, truncs, infos))
     return log
 
@@ -123,7 +123,7 @@ def test_random_play_keeps_the_classical_invariants(seed, robots, height, width,
     on_goal_start = {
         a: world.scenario.starts[i].tolist() == list(goals[a]) for i, a in enumerate(goals)
     }
-    for k, (_before, rewards, terms, truncs, infos) in enumerate(log):
+    for k, (_before, _rewards, terms, truncs, infos) in enumerate(log):
         # Every robot acts at every step until the end: nobody finishes alone.
         assert set(infos) == set(goals)
         cells = [infos[a]["cell"] for a in goals]
@@ -173,7 +173,9 @@ def test_metrics_of_random_classical_episodes_match_a_plain_reference(seed, robo
     goals = {a: infos[a]["goal"] for a in infos}
     lower = {a: infos[a]["optimal_length"] for a in infos}
     while env.agents:
-        obs, rewards, terms, truncs, infos = env.step({a: int(rng.integers(5)) for a in env.agents})
+        _obs, rewards, _terms, _truncs, infos = env.step(
+            {a: int(rng.integers(5)) for a in env.agents}
+        )
         trace.record(infos, rewards)
         for a, info in infos.items():
             history[a].append(info["cell"])

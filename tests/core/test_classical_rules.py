@@ -85,7 +85,7 @@ def test_a_collided_robot_under_terminate_still_counts_where_it_stands():
 
 def _episode(env, seed, rng):
     """Random play: per step the actions, cells, rewards, terms, truncs and infos."""
-    obs, infos = env.reset(seed=seed)
+    _obs, infos = env.reset(seed=seed)
     log = []
     while env.agents:
         actions = {a: int(rng.integers(5)) for a in env.agents}
@@ -166,7 +166,7 @@ def test_metrics_of_random_classical_episodes_match_a_plain_reference(seed, robo
         on_goal="nothing",
         max_steps=25,
     )
-    obs, infos = env.reset(seed=seed)
+    _obs, infos = env.reset(seed=seed)
     trace = EpisodeTrace(infos)
     rng = np.random.default_rng(seed)
     history = {a: [infos[a]["cell"]] for a in infos}

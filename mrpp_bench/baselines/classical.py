@@ -699,7 +699,8 @@ def lacam_classical(
     dist = _distances32(nbr, goal)
     n = len(start)
     if n and (dist[np.arange(n), start] > obstacles.size).any():
-        reason = f"robot {unreachable_goal(obstacles, starts, goals)} cannot reach its goal: no plan exists"
+        robot = unreachable_goal(obstacles, starts, goals)
+        reason = f"robot {robot} cannot reach its goal: no plan exists"
         return MAPFPlan(np.zeros((0, n, 2), dtype=np.int64), False, 0, 0.0, reason)
     status, configs, nodes, _ = _search(
         nbr,
@@ -817,7 +818,8 @@ def lacam_star_classical(
     dist = distance_tables(obstacles, goals)
     empty = np.zeros((0, n, 2), dtype=np.int64)
     if n and (dist[np.arange(n), start] > cells).any():
-        reason = f"robot {unreachable_goal(obstacles, starts, goals)} cannot reach its goal: no plan exists"
+        robot = unreachable_goal(obstacles, starts, goals)
+        reason = f"robot {robot} cannot reach its goal: no plan exists"
         return MAPFPlan(empty, False, 0, 0.0, reason)
     rng = np.random.default_rng(seed)
     tie = rng.random(cells)

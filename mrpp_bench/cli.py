@@ -80,6 +80,7 @@ COMMANDS = {
     "select": "re-score a training run's snapshots on more validation episodes; keep the best",
     "sweep": "run an experiment file (experiments/*.toml): chunked Parquet results, a report",
     "report": "write report.md and figures (the study's tables) from a sweep's results folder",
+    "movingai": "the MovingAI benchmark on a folder of .map/.scen files: success against agents",
 }
 METHOD_HELP = (
     f"{', '.join(METHODS)} (NAME@key=value sets options, e.g. lacam@max_iterations=1000), "
@@ -171,8 +172,8 @@ def cold_cache(policies: Sequence[Any] = ()) -> bool:
     ``baselines/pibt.py``; for ``cost_to_go`` and ``pibt_state``, ``baselines/teacher.py``; for
     ``astar`` and ``dstar_lite``, ``baselines/policies.py``; for ``prioritized`` and
     ``windowed``, ``baselines/prioritized.py``; for ``lacam`` and ``lacam_star``,
-    ``baselines/lacam.py``; for a ``dqn:`` method with ``shield=pibt``, ``baselines/shield.py``
-    and ``baselines/pibt.py``) need a
+    ``baselines/lacam.py`` and ``baselines/classical.py``; for a ``dqn:`` method with
+    ``shield=pibt``, ``baselines/shield.py`` and ``baselines/pibt.py``) need a
     ``{module}.*.nbi`` index in their cache
     folder (``__pycache__``, or under ``NUMBA_CACHE_DIR``); a module without one compiles on
     its first use. (Kernels compile lazily: a module no method calls is never compiled.)
@@ -195,6 +196,7 @@ def cold_cache(policies: Sequence[Any] = ()) -> bool:
         used.add("teacher")
     if names & {"lacam", "lacam_star", "LaCAMPolicy", "LaCAMStarPolicy"}:
         used.add("lacam")  # its checks for robots that stay on their goals
+        used.add("classical")  # the compiled classical LaCAM (on_goal="nothing")
     if any(_shielded(policy) for policy in policies):
         used |= {"shield", "pibt"}
     for module in _kernel_modules():
@@ -784,7 +786,63 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("report", help=COMMANDS["report"], description=COMMANDS["report"])
     rp.add_argument("dir", metavar="DIR", help="a sweep's results folder")
     rp.set_defaults(func=_cmd_report)
+
+    ma = sub.add_parser("movingai", help=COMMANDS["movingai"], description=COMMANDS["movingai"])
+    ma.add_argument("folder", metavar="DIR", help="a folder of MovingAI .map and .scen files")
+    ma.add_argument(
+        "--solvers",
+        default="lacam",
+        help="comma-separated: lacam, pibt, lacam_star, pymapf_lacam, pymapf_pibt, cbs, lns "
+        "(default lacam)",
+    )
+    ma.add_argument("--step", type=_positive, default=10, help="agents added per instance (10)")
+    ma.add_argument(
+        "--max-agents", type=_positive, default=None, help="stop the ramp here (default: all)"
+    )
+    ma.add_argument(
+        "--time-limit", type=float, default=30.0, help="seconds per instance (default 30)"
+    )
+    ma.add_argument("--out", default="runs/movingai", help="results folder (runs/movingai)")
+    ma.add_argument("--backend", choices=("local", "ray"), default="local", help="(default local)")
+    ma.add_argument(
+        "--workers", type=_positive, default=1, help="processes or Ray CPUs (default 1)"
+    )
+    ma.add_argument("--resume", action="store_true", help="finish the benchmark in --out")
+    ma.add_argument("--ray-address", default=None, metavar="ADDRESS", help="join a Ray cluster")
+    ma.set_defaults(func=_cmd_movingai)
     return parser
+
+
+def _cmd_movingai(args: argparse.Namespace) -> int:
+    from mrpp_bench.experiments.movingai import benchmark
+
+    solvers = [s.strip() for s in args.solvers.split(",") if s.strip()]
+    command = "mrpp-bench " + " ".join(sys.argv[1:]) if sys.argv[1:] else ""
+    _announce_compilation(["lacam"])
+    try:
+        out = benchmark(
+            args.folder,
+            args.out,
+            solvers=solvers,
+            step=args.step,
+            max_agents=args.max_agents,
+            time_limit=args.time_limit,
+            workers=args.workers,
+            backend=args.backend,
+            resume=args.resume,
+            ray_address=args.ray_address,
+            progress=lambda line: print(f"movingai: {line}", flush=True),
+            command=command,
+        )
+    except KeyboardInterrupt:
+        print(
+            f"\nmrpp-bench: interrupted; finished tasks are kept: finish with the same command "
+            f"and --resume (--out {args.out})",
+            file=sys.stderr,
+        )
+        return 130
+    print(f"results {out}/results.csv\nsummary {out}/summary.md\nreadme  {out}/README.md")
+    return 0
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:

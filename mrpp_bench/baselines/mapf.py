@@ -363,49 +363,62 @@ class PymapfPolicy(_OneShotPolicy):
         pymapf.get_solver(algorithm, **options)  # a wrong option fails here, not mid-episode
 
     def _search(self, obstacles, starts, goals):
-        import pymapf
+        return pymapf_plan(self.algorithm, obstacles, starts, goals, self.options, self._seed)
 
-        n = len(starts)
-        if n == 0:
-            return np.zeros((1, 0, 2), dtype=np.int64), 0, 0.0
-        grid = pymapf.GridMap(obstacles.astype(np.uint8).tolist())
-        agents = [
-            pymapf.Agent(f"r{k}", tuple(starts[k].tolist()), tuple(goals[k].tolist()))
-            for k in range(n)
-        ]
-        problem = pymapf.MAPFProblem(grid, agents)
-        options = dict(self.options)
-        if self.algorithm != "cbs":  # pymapf's randomised solvers take a seed
-            options.setdefault("seed", self._seed)
-        limit = options.get("time_limit")
-        latest: list[dict] = []  # LNS: the best plan so far, from its events
-        if self.algorithm == "lns" and limit is not None:
-            # pymapf's LNS checks its clock between repairs only and gives its initial solver
-            # that solver's own default budget: bound the initial plan to half the limit.
-            options.setdefault("initial_kwargs", {"time_limit": 0.5 * limit})
 
-        def keep(event: Any) -> None:
-            paths = event.payload.get("paths")
-            if paths:
-                latest[:] = [paths]
+def pymapf_plan(
+    algorithm: str,
+    obstacles: np.ndarray,
+    starts: np.ndarray,
+    goals: np.ndarray,
+    options: dict[str, Any],
+    seed: int = 0,
+) -> tuple[np.ndarray | None, int, float]:
+    """A pymapf solver's plan for one instance: ``(paths (T+1, n, 2) or None, expansions, its
+    sum of costs)``, stopped at ``options["time_limit"]`` (``_deadline``; LNS keeps the best
+    plan it reported by then)."""
+    import pymapf
 
-        observer = keep if self.algorithm == "lns" else None  # events cost time: LNS only
-        try:
-            with _deadline(limit):
-                solution = pymapf.solve(problem, self.algorithm, observer=observer, **options)
-        except _OutOfTime:
-            solution = None
-            if latest:  # an anytime solver's best plan when the clock ran out
-                solution = pymapf.Solution(paths=latest[0], algorithm=self.algorithm)
-        if solution is None or not solution.is_valid():
-            return None, 0 if solution is None else solution.expansions, math.nan
-        horizon = max(len(path) for path in solution.paths.values())
-        paths = np.empty((horizon, n, 2), dtype=np.int64)
-        for k in range(n):
-            path = solution.paths[f"r{k}"]
-            padded = path + [path[-1]] * (horizon - len(path))
-            paths[:, k] = np.array(padded, dtype=np.int64)
-        return paths, int(solution.expansions), float(solution.sum_of_costs)
+    n = len(starts)
+    if n == 0:
+        return np.zeros((1, 0, 2), dtype=np.int64), 0, 0.0
+    grid = pymapf.GridMap(obstacles.astype(np.uint8).tolist())
+    agents = [
+        pymapf.Agent(f"r{k}", tuple(starts[k].tolist()), tuple(goals[k].tolist())) for k in range(n)
+    ]
+    problem = pymapf.MAPFProblem(grid, agents)
+    options = dict(options)
+    if algorithm != "cbs":  # pymapf's randomised solvers take a seed
+        options.setdefault("seed", seed)
+    limit = options.get("time_limit")
+    latest: list[dict] = []  # LNS: the best plan so far, from its events
+    if algorithm == "lns" and limit is not None:
+        # pymapf's LNS checks its clock between repairs only and gives its initial solver
+        # that solver's own default budget: bound the initial plan to half the limit.
+        options.setdefault("initial_kwargs", {"time_limit": 0.5 * limit})
+
+    def keep(event: Any) -> None:
+        paths = event.payload.get("paths")
+        if paths:
+            latest[:] = [paths]
+
+    observer = keep if algorithm == "lns" else None  # events cost time: LNS only
+    try:
+        with _deadline(limit):
+            solution = pymapf.solve(problem, algorithm, observer=observer, **options)
+    except _OutOfTime:
+        solution = None
+        if latest:  # an anytime solver's best plan when the clock ran out
+            solution = pymapf.Solution(paths=latest[0], algorithm=algorithm)
+    if solution is None or not solution.is_valid():
+        return None, 0 if solution is None else solution.expansions, math.nan
+    horizon = max(len(path) for path in solution.paths.values())
+    paths = np.empty((horizon, n, 2), dtype=np.int64)
+    for k in range(n):
+        path = solution.paths[f"r{k}"]
+        padded = path + [path[-1]] * (horizon - len(path))
+        paths[:, k] = np.array(padded, dtype=np.int64)
+    return paths, int(solution.expansions), float(solution.sum_of_costs)
 
 
 class PIBTPolicy(_MAPFPolicy):

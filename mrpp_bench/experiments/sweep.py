@@ -684,13 +684,21 @@ def _progress(chunks: list[Chunk], todo: list[Chunk], show: bool):
     return tqdm(total=total, initial=done, unit="ep", desc="sweep", disable=not show)
 
 
-def _run_pool(todo: list[Chunk], workers: int, finished: Callable[[Chunk, pa.Table], None]):
+def _run_pool(
+    todo: list[Any],
+    workers: int,
+    finished: Callable[[Any, Any], None],
+    task: Callable[[Any], Any] | None = None,
+):
+    """``task(item)`` (default ``run_chunk``) for every item in a pool of spawned processes,
+    ``finished(item, result)`` in the driver as each one ends."""
+    task = task or run_chunk
     # spawn, not fork: numba and torch hold threads a fork would copy half-made.
     context = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(
         workers, mp_context=context, initializer=_init_worker, initargs=(os.getpid(),)
     )
-    futures = {pool.submit(run_chunk, chunk): chunk for chunk in todo}
+    futures = {pool.submit(task, chunk): chunk for chunk in todo}
     try:
         for future in as_completed(futures):
             finished(futures[future], future.result())
@@ -718,11 +726,14 @@ def _stop_workers(pool: ProcessPoolExecutor, grace_s: float = 2.0) -> None:
 
 
 def _run_ray(
-    todo: list[Chunk],
+    todo: list[Any],
     workers: int,
     address: str | None,
-    finished: Callable[[Chunk, pa.Table], None],
+    finished: Callable[[Any, Any], None],
+    task: Callable[[Any], Any] | None = None,
 ) -> None:
+    """As ``_run_pool``, as Ray tasks (a local runtime of ``workers`` CPUs, or a cluster)."""
+    task = task or run_chunk
     try:
         import ray
     except ImportError as err:
@@ -736,7 +747,7 @@ def _run_ray(
             kwargs["num_cpus"] = workers  # a local runtime the size of --workers
         ray.init(address=address, **kwargs)
     try:
-        remote = ray.remote(num_cpus=1)(run_chunk)
+        remote = ray.remote(num_cpus=1)(task)
         refs = {remote.remote(chunk): chunk for chunk in todo}
         pending = list(refs)
         while pending:

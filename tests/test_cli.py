@@ -359,6 +359,8 @@ def test_a_cold_numba_cache_is_announced_once(tmp_path, monkeypatch, capsys):
     assert not cli.cold_cache(["pibt", "dstar_lite"])
     assert cli.cold_cache(["lacam@max_iterations=10"])
     index("baselines", "lacam")
+    assert cli.cold_cache(["lacam@max_iterations=10"])  # the classical LaCAM's kernels too
+    index("baselines", "classical")
     assert not cli.cold_cache(["lacam@max_iterations=10", "lacam_star", "pibt"])
     # A DQN behind the collision shield runs the shield's kernel (and PIBT's).
     assert cli.cold_cache(["dqn:x.pt@shield=pibt"]) and not cli.cold_cache(["dqn:x.pt@eps=0.1"])

@@ -516,8 +516,10 @@ class PrioritizedPolicy(_PlannerBase):
         self._static = state[0] > 0
         config = env.unwrapped.config
         self._remove = config.on_goal == "remove"
-        # Robots that stay on their goals hold them for good; lifelong ones move on.
-        self._stays = config.on_goal == "stay"
+        # Robots that stay on their goals hold them for good; lifelong ones move on. Under
+        # classical MAPF ("nothing") a robot may leave its goal, but a plan that keeps it
+        # there once arrived is a valid classical plan (prioritized planning's usual rule).
+        self._stays = config.on_goal in ("stay", "nothing")
         self._lifelong = config.on_goal == "next"
         self._horizon = config.max_steps
         self._goal_of = {agent: infos[agent]["goal"] for agent in infos}

@@ -124,9 +124,18 @@ def test_scaling_groups_gather_ids_that_differ_in_robot_count():
 
 def test_the_reference_experiment_covers_every_generated_id_with_what_applies():
     experiment = load_experiment(ROOT / "experiments/reference.toml")
+    classical = load_experiment(ROOT / "experiments/reference_classical.toml")
     ids = {entry.id for entry in experiment.envs}
     lifelong = {i for i in mrpp_bench.registered_ids() if i.startswith("mrpp/Lifelong")}
-    assert ids == set(mrpp_bench.registered_ids()) - {"mrpp/MovingAI-v0"} - lifelong
+    fixed = {"mrpp/MovingAI-v0", "mrpp/MovingAI-v1"}
+    v1 = {i for i in mrpp_bench.registered_ids() if "MAPF-" in i and i.endswith("-v1")}
+    assert ids == set(mrpp_bench.registered_ids()) - fixed - lifelong - v1
+    # The classical MAPF ids have their own file, on the same instances.
+    assert {entry.id for entry in classical.envs} == v1 and len(v1) == 12
+    assert classical.base_seed == experiment.base_seed
+    for k, _ in enumerate(classical.envs):
+        labels = {label for label, _, why in env_methods(classical, k) if why is None}
+        assert {"astar", "prioritized", "pibt", "lacam", "pymapf_lacam"} <= labels
     playing: dict[str, set[str]] = {}
     for k, entry in enumerate(experiment.envs):
         # An id may have a second entry (the DQNs that read guidance): only observation options

@@ -381,6 +381,7 @@ def test_a_cold_numba_cache_is_announced_once(tmp_path, monkeypatch, capsys):
         "prioritized",
         "lacam",
         "shield",
+        "classical",
     }
 
 

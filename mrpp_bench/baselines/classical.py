@@ -166,22 +166,41 @@ def _swap_partner(i, best, now, nxt, occ_now, dist, nbr, deg, goal):  # pragma: 
 
 
 @numba.njit(cache=True, nogil=True)
-def _pibt(i, now, nxt, occ_now, occ_nxt, dist, nbr, deg, goal, cand, key, swap):  # pragma: no cover
-    """PIBT's recursive step for robot ``i``: True if it got a cell the others allow."""
+def _pibt(
+    i, now, nxt, occ_now, occ_nxt, dist, nbr, deg, goal, cand, key, swap, cells
+):  # pragma: no cover
+    """PIBT's recursive step for robot ``i``: True if it got a cell the others allow.
+
+    ``cells`` holds the per-cell flags of online play (``_CellFlags``): ``blocked`` cells are
+    never entered (a moving obstacle's cell, or one it enters next); ``risky`` ones may be
+    entered by a robot that a moving obstacle might stop there, so nobody follows it into the
+    cell it leaves (``held``); ``tie`` keys break ties between cells at equal distance
+    (LaCAM draws them at random instead: an empty ``tie``); ``stay_cost[i]`` is added to
+    the key of robot ``i``'s own cell (online play: a robot kept waiting off its goal comes to
+    prefer stepping aside, which frees what waits on it; empty for LaCAM); ``want[i] >= 0`` is
+    a cell robot ``i`` takes before any other (a planner's next cell, with PIBT as its
+    executor; empty: none)."""
+    blocked, risky, held, tie, stay_cost, want = cells
     here = now[i]
     c = cand[i]
     k = key[i]
     n = 0
     for a in range(4):
         u = nbr[here, a]
-        if u >= 0:
+        if u >= 0 and not blocked[u]:
             c[n] = u
             n += 1
     c[n] = here
     n += 1
     d = dist[i]
     for a in range(n):
-        k[a] = d[c[a]] + np.random.random()
+        k[a] = d[c[a]] + (tie[c[a]] if tie.shape[0] else np.random.random())
+    if stay_cost.shape[0]:
+        k[n - 1] += stay_cost[i]  # the last candidate is its own cell
+    if want.shape[0] and want[i] >= 0:
+        for a in range(n):
+            if c[a] == want[i]:
+                k[a] = -1.0
     for a in range(1, n):  # insertion sort by key: at most 5 cells
         v, kv = c[a], k[a]
         b = a - 1
@@ -197,23 +216,36 @@ def _pibt(i, now, nxt, occ_now, occ_nxt, dist, nbr, deg, goal, cand, key, swap):
                 c[a], c[n - 1 - a] = c[n - 1 - a], c[a]
     for a in range(n):
         u = c[a]
-        if occ_nxt[u] != NONE:
+        if occ_nxt[u] != NONE or (held[u] and u != here):
             continue
         j = occ_now[u]
         if j != NONE and j != i and nxt[j] == here:
             continue  # it would swap with a robot that moves into this one's cell
         occ_nxt[u] = i
         nxt[i] = u
+        if j != NONE and j != i and nxt[j] == NONE:
+            if not _pibt(
+                j, now, nxt, occ_now, occ_nxt, dist, nbr, deg, goal, cand, key, swap, cells
+            ):
+                continue  # j stays on u (it holds u now)
+            if held[u]:
+                occ_nxt[u] = NONE  # j moves where an obstacle may stop it: keep off its cell
+                nxt[i] = NONE
+                continue
+        if risky[u] and u != here:
+            held[here] = True  # a moving obstacle may stop this robot: nobody follows it
         if (
-            j != NONE
-            and j != i
-            and nxt[j] == NONE
-            and not _pibt(j, now, nxt, occ_now, occ_nxt, dist, nbr, deg, goal, cand, key, swap)
+            swap
+            and a == 0
+            and partner != NONE
+            and nxt[partner] == NONE
+            and occ_nxt[here] == NONE
+            and not held[here]
         ):
-            continue
-        if swap and a == 0 and partner != NONE and nxt[partner] == NONE and occ_nxt[here] == NONE:
             nxt[partner] = here  # pull the partner into the cell this robot leaves
             occ_nxt[here] = partner
+            if risky[here]:
+                held[now[partner]] = True
         return True
     occ_nxt[here] = i
     nxt[i] = here
@@ -222,12 +254,30 @@ def _pibt(i, now, nxt, occ_now, occ_nxt, dist, nbr, deg, goal, cand, key, swap):
 
 @numba.njit(cache=True, nogil=True)
 def _configure(
-    cfg, order, cw, cv, nc, nxt, occ_now, occ_nxt, dist, nbr, deg, goal, cand, key, swap
+    cfg,
+    order,
+    cw,
+    cv,
+    nc,
+    nxt,
+    occ_now,
+    occ_nxt,
+    dist,
+    nbr,
+    deg,
+    goal,
+    cand,
+    key,
+    swap,
+    cells,
+    strict,
 ):  # pragma: no cover
     """The configuration after ``cfg`` (into ``nxt``) meeting the constraints ``cw[k] -> cv[k]``
-    (``k < nc``), PIBT for the rest in ``order``; False if there is none this way. A
-    configuration with a shared cell or a swap is never returned (checked at the end)."""
+    (``k < nc``), PIBT for the rest in ``order``; False if there is none this way (``strict``,
+    LaCAM's search: a robot PIBT cannot move fails it; else that robot stays). A configuration
+    with a shared cell or a swap is never returned (checked at the end)."""
     n = cfg.shape[0]
+    held = cells[2]
     for i in range(n):
         nxt[i] = NONE
         occ_now[cfg[i]] = i
@@ -245,25 +295,44 @@ def _configure(
             # int64 as in the recursion (one specialisation: numba's cache cannot load two
             # that call each other)
             i = np.int64(order[k])
-            if nxt[i] == NONE and not _pibt(
-                i, cfg, nxt, occ_now, occ_nxt, dist, nbr, deg, goal, cand, key, swap
+            if (
+                nxt[i] == NONE
+                and not _pibt(
+                    i, cfg, nxt, occ_now, occ_nxt, dist, nbr, deg, goal, cand, key, swap, cells
+                )
+                and strict
             ):
                 ok = False
                 break
-    if ok:  # the safety net: every cell claimed once, no swaps
+    if ok:  # the safety net: every cell claimed once, no swaps, nobody follows a held robot
         for i in range(n):
             if occ_nxt[nxt[i]] != i:
                 ok = False
                 break
             j = occ_now[nxt[i]]
-            if j != NONE and j != i and nxt[j] == cfg[i]:
+            if j != NONE and j != i and (nxt[j] == cfg[i] or held[nxt[i]]):
                 ok = False
                 break
     for i in range(n):
         occ_now[cfg[i]] = NONE
+        held[cfg[i]] = False
         if nxt[i] != NONE:
             occ_nxt[nxt[i]] = NONE
     return ok
+
+
+@numba.njit(cache=True, nogil=True)
+def _no_flags(cells):  # pragma: no cover (compiled)
+    """``(blocked, risky, held, tie)`` for a search on the static map: nothing blocked or
+    risky, LaCAM's random ties."""
+    return (
+        np.zeros(cells, dtype=np.bool_),
+        np.zeros(cells, dtype=np.bool_),
+        np.zeros(cells, dtype=np.bool_),
+        np.empty(0, dtype=np.float64),
+        np.empty(0, dtype=np.float64),
+        np.empty(0, dtype=np.int64),
+    )
 
 
 @numba.njit(cache=True, nogil=True)
@@ -319,6 +388,7 @@ def _search(nbr, start, goal, dist, max_iterations, deadline, seed, swap):  # pr
     cw = np.empty(n, dtype=np.int64)
     cv = np.empty(n, dtype=np.int64)
     options = np.empty(5, dtype=np.int64)
+    flags = _no_flags(cells)
 
     cap = 256
     h_cfg = np.empty((cap, n), dtype=np.int32)
@@ -437,6 +507,8 @@ def _search(nbr, start, goal, dist, max_iterations, deadline, seed, swap):  # pr
             cand,
             key,
             swap,
+            flags,
+            True,
         ):
             continue
         # Known configuration?
@@ -554,6 +626,7 @@ def _pibt_run(nbr, start, goal, dist, max_steps, deadline, seed, swap):  # pragm
     cand = np.empty((n, 5), dtype=np.int64)
     key = np.empty((n, 5), dtype=np.float64)
     none = np.empty(0, dtype=np.int64)
+    flags = _no_flags(cells)
     plan = np.empty((max_steps + 1, n), dtype=np.int32)
     prio = np.empty(n, dtype=np.float32)
     far = 0
@@ -591,6 +664,8 @@ def _pibt_run(nbr, start, goal, dist, max_steps, deadline, seed, swap):  # pragm
             cand,
             key,
             swap,
+            flags,
+            False,
         ):
             return NO_PLAN, np.empty((0, n), dtype=np.int32)
         for i in range(n):
@@ -962,3 +1037,178 @@ def _lower_costs(source, stack, best) -> None:
                 heapq.heappush(heap, (nxt.cost, id(nxt), nxt))
                 if best is not None and nxt.cost + nxt.h < best.cost:
                     stack.append(nxt)
+
+
+@numba.njit(cache=True, nogil=True)
+def _online_step(
+    cfg, prio, goal, dist, nbr, deg, frozen, nxt, occ_now, occ_nxt, cand, key, swap, cells
+):  # pragma: no cover (compiled)
+    """One PIBT step for online play: every robot but the ``frozen`` ones (which stay), in
+    priority order; priorities updated by PIBT's rule. Returns False (and ``nxt`` holding the
+    current cells) if the safety net refused the step."""
+    n = cfg.shape[0]
+    cw = np.flatnonzero(frozen).astype(np.int64)
+    cv = cfg[cw].astype(np.int64)
+    order = _order(prio)
+    ok = _configure(
+        cfg, order, cw, cv, cw.shape[0], nxt, occ_now, occ_nxt, dist, nbr, deg, goal, cand, key,
+        swap, cells, False,
+    )  # fmt: skip
+    if not ok and swap:  # never seen; PIBT without the swap operation as a second line
+        ok = _configure(
+            cfg, order, cw, cv, cw.shape[0], nxt, occ_now, occ_nxt, dist, nbr, deg, goal, cand,
+            key, False, cells, False,
+        )  # fmt: skip
+    if not ok:
+        for i in range(n):
+            nxt[i] = cfg[i]
+    for i in range(n):
+        if nxt[i] != goal[i]:
+            prio[i] += 1.0
+        else:
+            prio[i] -= np.floor(prio[i])
+    return ok
+
+
+class OnlinePIBT:
+    """PIBT step by step for robots that never leave the grid (classical MAPF and lifelong
+    play), with LaCAM3's swap and moving obstacles handled so that no robot ever runs into
+    another.
+
+    A moving obstacle's cell is never entered, nor, under ``bounce``, the cell it enters next
+    (known from its heading, as the rules' step 1 picks it). Under ``random_walk`` any free
+    neighbour of it may be its next cell: a robot may still step there (the obstacle may stop
+    it, an obstacle collision), but then no robot follows it into the cell it leaves, so a robot
+    stopped that way is never run into (the online ``pibt`` before mrpp-bench 0.8 blocked those
+    cells outright, which left robots next to a trapped obstacle unable to move at all: the jams
+    of the lifelong Moving ids). Robots stopped for good (``collision="terminate"``) stay.
+
+    Args:
+        obstacles: ``bool (H, W)`` static obstacles.
+        goals: ``(N, 2)`` the robots' goals (``set_goals`` changes them).
+        starts: ``(N, 2)`` their cells at the start (for the initial priorities).
+        seed: Tie-breaking keys are drawn each step from a generator of this seed.
+        swap: LaCAM3's swap operation (default on).
+    """
+
+    def __init__(
+        self,
+        obstacles: np.ndarray,
+        goals: np.ndarray,
+        starts: np.ndarray,
+        seed: int | None = 0,
+        swap: bool = True,
+    ) -> None:
+        self.obstacles = np.ascontiguousarray(obstacles, dtype=bool)
+        self.height, self.width = self.obstacles.shape
+        self.nbr = neighbour_table(self.obstacles)
+        self.deg = (self.nbr >= 0).sum(axis=1).astype(np.int64)
+        self.goal = _flat(goals, self.width)
+        self.dist = _distances32(self.nbr, self.goal)
+        #: Distance tables built (one per robot at the start, one per new goal after).
+        self.tables_built = len(self.goal)
+        n, cells = len(self.goal), self.obstacles.size
+        start = _flat(starts, self.width)
+        far = self.dist[np.arange(n), start].astype(np.float64)
+        self.prio = far / (far.max() + 1.0) if n and far.max() > 0 else np.zeros(n)
+        self.rng = np.random.default_rng(seed)
+        self.swap = swap
+        self._nxt = np.empty(n, dtype=np.int64)
+        self._occ_now = np.full(cells, NONE, dtype=np.int64)
+        self._occ_nxt = np.full(cells, NONE, dtype=np.int64)
+        self._held = np.zeros(cells, dtype=np.bool_)
+        self._cand = np.empty((n, 5), dtype=np.int64)
+        self._key = np.empty((n, 5), dtype=np.float64)
+        #: Steps each robot has waited in a row off its goal.
+        self.waited = np.zeros(n, dtype=np.int64)
+        #: Steps whose PIBT result the safety net refused (everyone waited instead).
+        self.refused = 0
+
+    #: Waits off the goal before staying starts to cost (``STAY_STEP`` more per wait after).
+    PATIENCE = 3
+    STAY_STEP = 0.5
+
+    def set_goals(self, goals: np.ndarray) -> None:
+        """New goals (lifelong arrivals): the robots whose goal changed get a new table."""
+        flat = _flat(goals, self.width)
+        changed = np.flatnonzero(flat != self.goal)
+        if changed.size:
+            self.goal = flat
+            self.dist[changed] = _distances32(self.nbr, flat[changed])
+            self.tables_built += changed.size
+
+    def step(
+        self,
+        cells: np.ndarray,
+        frozen: np.ndarray | None = None,
+        blocked: np.ndarray | None = None,
+        risky: np.ndarray | None = None,
+        want: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """The robots' next cells ``(N, 2)`` from ``cells`` (``(N, 2)``).
+
+        Args:
+            cells: Every robot's cell.
+            frozen: ``bool (N,)`` robots that stay where they are.
+            blocked: ``bool (H*W,)`` cells no robot may enter.
+            risky: ``bool (H*W,)`` cells a robot may enter but nobody follows it from.
+            want: ``(N, 2)`` a cell each robot takes first where it can (a planner's next
+                cell: PIBT as the executor of a plan); rows of -1 for none.
+        """
+        n, size = len(self.goal), self.obstacles.size
+        cfg = _flat(cells, self.width)
+        frozen = np.zeros(n, dtype=np.bool_) if frozen is None else frozen
+        blocked = np.zeros(size, dtype=np.bool_) if blocked is None else blocked
+        risky = np.zeros(size, dtype=np.bool_) if risky is None else risky
+        tie = self.rng.random(size)
+        stay_cost = np.maximum(self.waited - self.PATIENCE + 1, 0) * self.STAY_STEP
+        wanted = np.empty(0, dtype=np.int64)
+        if want is not None:
+            want = np.asarray(want, dtype=np.int64)
+            wanted = np.where(want[:, 0] >= 0, want[:, 0] * self.width + want[:, 1], -1)
+        self.refused += not _online_step(
+            cfg, self.prio, self.goal, self.dist, self.nbr, self.deg, frozen, self._nxt,
+            self._occ_now, self._occ_nxt, self._cand, self._key, self.swap,
+            (blocked, risky, self._held, tie, stay_cost.astype(np.float64), wanted),
+        )  # fmt: skip
+        waiting = (self._nxt == cfg) & (cfg != self.goal)
+        self.waited = np.where(waiting, self.waited + 1, 0)
+        return np.stack(np.divmod(self._nxt, self.width), axis=1)
+
+
+def moving_obstacle_flags(world) -> tuple[np.ndarray, np.ndarray]:
+    """``(blocked, risky)`` cells (flat, ``bool (H*W,)``) of a world's moving obstacles for
+    ``OnlinePIBT.step``: their cells, and under ``bounce`` the cell each enters next (blocked)
+    or under ``random_walk`` every free neighbour (risky)."""
+    from mrpp_bench.core.world import DIRECTIONS, TURN_BACK
+
+    height, width = world.obstacles.shape
+    blocked = np.zeros(height * width, dtype=np.bool_)
+    risky = np.zeros(height * width, dtype=np.bool_)
+    moving = world.moving_positions
+    if len(moving) == 0:
+        return blocked, risky
+    blocked[moving[:, 0] * width + moving[:, 1]] = True
+    if world.random_walk:
+        for dr, dc in DIRECTIONS.tolist():
+            rr, cc = moving[:, 0] + dr, moving[:, 1] + dc
+            inside = (rr >= 0) & (rr < height) & (cc >= 0) & (cc < width)
+            rr, cc = rr[inside], cc[inside]
+            free = ~world.obstacles[rr, cc]
+            risky[rr[free] * width + cc[free]] = True
+        risky &= ~blocked
+        return blocked, risky
+    # Bounce: ahead, else back, else stay, in index order (the rules' step 1).
+    taken = set(map(tuple, moving.tolist()))
+    picked: set[tuple[int, int]] = set()
+    for (r, c), d in zip(moving.tolist(), world.moving_dirs.tolist(), strict=True):
+        for heading in (d, int(TURN_BACK[d])):
+            nr, nc = r + int(DIRECTIONS[heading, 0]), c + int(DIRECTIONS[heading, 1])
+            inside = 0 <= nr < height and 0 <= nc < width
+            if inside and not world.obstacles[nr, nc] and (nr, nc) not in taken | picked:
+                picked.add((nr, nc))
+                blocked[nr * width + nc] = True
+                break
+        else:
+            picked.add((r, c))
+    return blocked, risky

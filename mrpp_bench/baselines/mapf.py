@@ -41,7 +41,13 @@ from typing import Any
 import numpy as np
 
 from mrpp_bench.baselines.base import Policy, move_to_action, moves_to_actions
-from mrpp_bench.baselines.classical import lacam_classical, lacam_star_classical, warm_kernels
+from mrpp_bench.baselines.classical import (
+    OnlinePIBT,
+    lacam_classical,
+    lacam_star_classical,
+    moving_obstacle_flags,
+    warm_kernels,
+)
 from mrpp_bench.baselines.lacam import MAPFPlan, lacam
 from mrpp_bench.baselines.pibt import (
     NO_AVOID,
@@ -422,12 +428,18 @@ def pymapf_plan(
 
 
 class PIBTPolicy(_MAPFPolicy):
-    """PIBT online: every step, one PIBT step for the live robots (``mrpp_bench.baselines.pibt``).
+    """PIBT online: every step, one PIBT step for the live robots.
 
-    Robots finished under ``on_goal="stay"`` are obstacles (their distance tables are
-    recomputed when one finishes); the cells moving obstacles hold or may enter next are
-    blocked for the step. Ties between cells at equal distance are broken by keys drawn from
-    the reset seed.
+    Where robots never leave the grid (classical MAPF, ``on_goal="nothing"``, and lifelong
+    play, ``"next"``) it is ``mrpp_bench.baselines.classical.OnlinePIBT``: LaCAM3's swap, one
+    distance table per robot at reset and one per new goal, never one per arrival of another
+    robot; a moving obstacle's cell (and under ``bounce`` its next cell) is never entered, a
+    robot may step next to a random-walk obstacle but nobody follows it there, so none is ever
+    run into. Elsewhere (``remove``, ``stay``) it is the PIBT step of
+    ``mrpp_bench.baselines.pibt``: robots finished under ``on_goal="stay"`` are obstacles (their
+    distance tables are recomputed when one finishes) and the cells moving obstacles hold or
+    may enter next are blocked for the step. Ties between cells at equal distance are broken by
+    keys drawn from the reset seed.
     """
 
     name = "pibt"
@@ -452,6 +464,12 @@ class PIBTPolicy(_MAPFPolicy):
         self._finished: frozenset[str] = frozenset()
         self._lifelong = env.unwrapped.config.on_goal == "next"
         begin = time.perf_counter()
+        self._online: OnlinePIBT | None = None
+        if self._lifelong or self._classical:
+            starts = _cells(infos, self._agents, "cell")
+            self._online = OnlinePIBT(self._static, self._goals, starts, seed=seed)
+            self._runtime += time.perf_counter() - begin
+            return
         self._tables(self._static)
         starts = np.array([infos[a]["cell"] for a in self._agents], dtype=np.int64)
         start_flat = starts[:, 0] * width + starts[:, 1]
@@ -476,7 +494,30 @@ class PIBTPolicy(_MAPFPolicy):
         self._dist = distance_tables(obstacles, self._goals)
         self._blocked_static = obstacles.ravel().copy()
 
+    def _act_online(self, infos: dict[str, dict]) -> dict[str, int]:
+        """``OnlinePIBT``'s step for every robot (they all stay on the grid)."""
+        begin = time.perf_counter()
+        online = self._online
+        agents = list(self._env.agents)
+        world = self._env.unwrapped.world
+        if self._lifelong:
+            online.set_goals(world.goals)
+        blocked, risky = moving_obstacle_flags(world)
+        cells = world.positions
+        nxt = online.step(cells, frozen=~world.live, blocked=blocked, risky=risky)
+        self._nodes += 1
+        rows = np.array([self._index[a] for a in agents], dtype=np.int64)
+        if self._action_set == "relative":
+            headings = world.headings[rows]
+        else:
+            headings = np.zeros(len(agents), dtype=np.int64)
+        actions = moves_to_actions(cells[rows], nxt[rows], headings, self._action_set)
+        self._runtime += time.perf_counter() - begin
+        return dict(zip(agents, actions.tolist(), strict=True))
+
     def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
+        if self._online is not None:
+            return self._act_online(infos)
         begin = time.perf_counter()
         agents = list(self._env.agents)
         if self._parks:

@@ -18,6 +18,7 @@ import numba
 import numpy as np
 
 from mrpp_bench.baselines.base import NO_CELLS, Policy, move_to_action
+from mrpp_bench.baselines.classical import OnlinePIBT, moving_obstacle_flags
 from mrpp_bench.baselines.dstar_lite import DStarLite
 from mrpp_bench.baselines.mapf import MAPF_POLICIES
 from mrpp_bench.baselines.prioritized import Reservations, prioritized_plan, space_time_astar
@@ -523,6 +524,14 @@ class PrioritizedPolicy(_PlannerBase):
         self._lifelong = config.on_goal == "next"
         self._horizon = config.max_steps
         self._goal_of = {agent: infos[agent]["goal"] for agent in infos}
+        # Lifelong: PIBT executes the plan (every robot's next cell checked against the others'
+        # actual next cells and the moving obstacles), so no robot runs into one whose plan
+        # failed or that an obstacle stopped.
+        self._executor = None
+        self._index = {agent: i for i, agent in enumerate(env.possible_agents)}
+        if self._lifelong:
+            world = env.unwrapped.world
+            self._executor = OnlinePIBT(self._static, world.goals, world.positions, seed=seed)
         self._plan(infos, list(infos), state)
 
     #: Steps for which a replan keeps clear of the cells around moving obstacles seen now.
@@ -643,6 +652,17 @@ class PrioritizedPolicy(_PlannerBase):
             retry = [a for a in agents if not self._paths[a] and a not in new_goal]
         due = self.period is not None and self._t >= self.period
         state = self._env.state()
+        if self._executor is not None and off_schedule and not due:
+            # The executor kept every robot safe; the ones it moved off their schedules plan
+            # again alone, around the others (a full plan waits for the period).
+            retry += [
+                a
+                for a in agents
+                if self._scheduled(a, self._t, infos[a]["cell"]) != infos[a]["cell"]
+                and a not in new_goal
+                and a not in retry
+            ]
+            off_schedule = False
         if off_schedule or due:
             for agent in agents:
                 self.stats[agent].replans += 1
@@ -658,6 +678,8 @@ class PrioritizedPolicy(_PlannerBase):
                     self.stats[agent].replans += 1
                 self._plan(infos, agents, state)
         moving = state[1] > 0
+        if self._executor is not None:
+            return self._execute(agents, infos)
         actions = {}
         for agent in agents:
             cell = infos[agent]["cell"]
@@ -668,6 +690,27 @@ class PrioritizedPolicy(_PlannerBase):
             actions[agent] = self._action(infos[agent], target)
         self._t += 1
         return actions
+
+    def _execute(self, agents: list[str], infos: dict[str, dict]) -> dict[str, int]:
+        """The schedules' next cells through PIBT (``OnlinePIBT`` with them as each robot's
+        first choice): collision free whatever the schedules say."""
+        world = self._env.unwrapped.world
+        names = self._env.possible_agents
+        want = np.full((len(names), 2), -1, dtype=np.int64)
+        for agent in agents:
+            cell = infos[agent]["cell"]
+            self._report(agent)
+            want[self._index[agent]] = self._scheduled(agent, self._t + 1, cell)
+        self._executor.set_goals(world.goals)
+        blocked, risky = moving_obstacle_flags(world)
+        nxt = self._executor.step(
+            world.positions, frozen=~world.live, blocked=blocked, risky=risky, want=want
+        )
+        self._t += 1
+        return {
+            agent: self._action(infos[agent], tuple(nxt[self._index[agent]].tolist()))
+            for agent in agents
+        }
 
 
 class WindowedPolicy(PrioritizedPolicy):

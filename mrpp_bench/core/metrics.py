@@ -45,6 +45,8 @@ class RobotTrace:
     goal_lb: int = 0
     #: Lifelong: the robot's goal at every step (step 0 first), for recordings.
     goal_cells: list[Cell] = field(default_factory=list)
+    #: Lifelong: the step of each of its arrivals.
+    arrival_steps: list[int] = field(default_factory=list)
 
     @property
     def searched(self) -> set[Cell]:
@@ -153,6 +155,7 @@ class EpisodeTrace:
             if self.lifelong and int(info["goals_reached"]) > robot.goals_reached:
                 # It reached the goal it had (issued at goal_issued, bound goal_lb).
                 robot.services.append((self.length - robot.goal_issued, robot.goal_lb))
+                robot.arrival_steps.append(self.length)
                 robot.goals_reached = int(info["goals_reached"])
                 robot.goal_issued = int(info["goal_issued"])
                 robot.goal_lb = int(info["optimal_length"])
@@ -230,6 +233,13 @@ class EpisodeMetrics:
     goals_per_robot: float | None = None
     service_time: float | None = None
     service_lb: float | None = None
+    service_time_all: float | None = None
+    service_lb_all: float | None = None
+    open_goals: int | None = None
+    open_age: float | None = None
+    robots_no_goal: int | None = None
+    throughput_min_window: float | None = None
+    throughput_last_window: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -311,11 +321,22 @@ def episode_metrics(trace: EpisodeTrace) -> EpisodeMetrics:
     if trace.lifelong:
         goals = sum(r.goals_reached for r in robots)
         services = [s for r in robots for s in r.services]
+        # Every robot's current goal is still open at the end: counted at its age then.
+        opened = [(trace.length - r.goal_issued, r.goal_lb) for r in robots]
+        every = services + opened
+        curve = throughput_curve(trace, THROUGHPUT_WINDOW)
         lifelong = {
             "throughput": goals / trace.length if trace.length else math.nan,
             "goals_per_robot": goals / len(robots),
             "service_time": float(np.mean([s for s, _ in services])) if services else math.nan,
             "service_lb": float(np.mean([b for _, b in services])) if services else math.nan,
+            "service_time_all": float(np.mean([s for s, _ in every])),
+            "service_lb_all": float(np.mean([b for _, b in every])),
+            "open_goals": len(opened),
+            "open_age": float(np.mean([s for s, _ in opened])),
+            "robots_no_goal": sum(r.goals_reached == 0 for r in robots),
+            "throughput_min_window": float(curve.min()) if curve.size else math.nan,
+            "throughput_last_window": float(curve[-1]) if curve.size else math.nan,
         }
     return EpisodeMetrics(
         success=all(r.reached for r in robots),
@@ -343,6 +364,26 @@ def episode_metrics(trace: EpisodeTrace) -> EpisodeMetrics:
         ),
         **lifelong,
     )
+
+
+#: Steps per window of ``throughput_curve`` in the episode rows (the lowest and the last).
+THROUGHPUT_WINDOW = 32
+
+
+def throughput_curve(trace: EpisodeTrace, window: int = THROUGHPUT_WINDOW) -> np.ndarray:
+    """Lifelong: goals reached per step in consecutive windows of ``window`` steps (the
+    congestion curve of one episode; a trailing part shorter than the window is left out,
+    and an episode shorter than one window is one window of its own length)."""
+    arrivals = np.zeros(trace.length, dtype=np.int64)
+    for robot in trace.robots.values():
+        for step in robot.arrival_steps:
+            arrivals[step - 1] += 1
+    if trace.length == 0:
+        return np.zeros(0)
+    if trace.length < window:
+        return np.array([arrivals.sum() / trace.length])
+    whole = trace.length // window * window
+    return arrivals[:whole].reshape(-1, window).sum(axis=1) / window
 
 
 def search_area_by_step(trace: EpisodeTrace) -> list[np.ndarray]:

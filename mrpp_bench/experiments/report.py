@@ -71,6 +71,12 @@ REPORT_COLUMNS = [
     "goals_per_robot",
     "service_time",
     "service_lb",
+    "service_time_all",
+    "service_lb_all",
+    "open_goals",
+    "open_age",
+    "robots_no_goal",
+    "throughput_min_window",
 ]
 #: The label of the optimal solver whose plans give ``soc_over_optimal``.
 OPTIMAL_METHOD = "cbs"
@@ -239,6 +245,13 @@ def method_table(
             "service_over_lb": Estimate.of(
                 _column(episodes, "service_time")[e] / _column(episodes, "service_lb")[e]
             ),
+            "service_time_all": Estimate.of(_column(episodes, "service_time_all")[e]),
+            "service_all_over_lb": Estimate.of(
+                _column(episodes, "service_time_all")[e] / _column(episodes, "service_lb_all")[e]
+            ),
+            "open_age": Estimate.of(_column(episodes, "open_age")[e]),
+            "robots_no_goal": Estimate.of(_column(episodes, "robots_no_goal")[e]),
+            "throughput_min_window": Estimate.of(_column(episodes, "throughput_min_window")[e]),
         }
     return table
 
@@ -580,9 +593,14 @@ def _lifelong_section(table: dict[str, dict[str, Any]]) -> list[str]:
         "episodes",
         "throughput (goals / step)",
         "goals per robot",
-        "service time",
+        "service time (goals reached)",
         "its lower bound",
         "service / LB",
+        "service time, every goal (open ones at their age)",
+        "every goal / LB",
+        "open goals' age",
+        "robots with no goal",
+        "lowest 32-step throughput",
         "wall / obstacle / robot collisions per episode",
         "decision ms per robot-step",
     ]
@@ -595,14 +613,23 @@ def _lifelong_section(table: dict[str, dict[str, Any]]) -> list[str]:
             t["service_time"].text(2),
             t["service_lb"].text(2),
             t["service_over_lb"].text(3),
+            t["service_time_all"].text(2),
+            t["service_all_over_lb"].text(3),
+            t["open_age"].text(1),
+            t["robots_no_goal"].text(2),
+            t["throughput_min_window"].text(3),
             " / ".join(t[f"collisions_{k}"].text(2) for k in ("wall", "obstacle", "robot")),
             f"{t['decision_ms_per_step']:.3f}",
         ]
         for method, t in table.items()
     ]
     intro = (
-        "Lifelong (docs/rules.md#lifelong): goals reached per step; service time from a goal's "
-        "issue to its arrival, over the goals reached, beside the BFS distance at issue:"
+        "Lifelong (docs/rules.md#lifelong): goals reached per step (read this first); service "
+        "time from a goal's issue to its arrival over the goals reached, beside the BFS "
+        "distance at issue (it leaves out the goals still open, so a method that strands "
+        "robots looks faster there: read the service time over every goal, open ones at their "
+        "age, with the open goals' age and the robots that reached none); the lowest "
+        "throughput of any 32-step window (0: a jam):"
     )
     return ["", intro, "", *_md_table(header, rows)]
 

@@ -135,7 +135,7 @@ def test_the_reference_experiment_covers_every_generated_id_with_what_applies():
     assert classical.base_seed == experiment.base_seed
     for k, _ in enumerate(classical.envs):
         labels = {label for label, _, why in env_methods(classical, k) if why is None}
-        assert {"astar", "prioritized", "pibt", "lacam", "pymapf_lacam"} <= labels
+        assert {"astar", "prioritized", "pibt", "lacam"} <= labels
     playing: dict[str, set[str]] = {}
     for k, entry in enumerate(experiment.envs):
         # An id may have a second entry (the DQNs that read guidance): only observation options

@@ -7,7 +7,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test test-slow lint format bench docs docs-check docs-serve clean
+.PHONY: run test test-slow lint format bench docs docs-check docs-serve clean mutate
 
 $(STAMP): pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "mrpp-bench needs Python >= 3.11: run make PYTHON=python3.11")'
@@ -56,6 +56,24 @@ docs-check: docs
 
 docs-serve: $(STAMP)
 	DISABLE_MKDOCS_2_WARNING=true NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs serve
+
+# Mutation testing with cosmic-ray: every mutant of MODULE written to disk (numba then
+# recompiles the kernels it changes, in a cache of its own), TESTS run against it; the catch
+# rate and the survivors are printed. make mutate MODULE=mrpp_bench/baselines/plans.py
+# TESTS="tests/experiments/test_movingai.py" (docs/recordings-and-speed.md#mutation-testing).
+MODULE ?= mrpp_bench/baselines/plans.py
+TESTS ?= tests/experiments/test_movingai.py
+MUTATE := .mutate
+mutate: $(STAMP)
+	$(BIN)/python -m pip install --quiet "cosmic-ray==8.7.*"
+	rm -rf $(MUTATE) && mkdir -p $(MUTATE)
+	printf '[cosmic-ray]\nmodule-path = "%s"\ntimeout = 300.0\nexcluded-modules = []\ntest-command = "env NUMBA_CACHE_DIR=$(CURDIR)/$(MUTATE)/numba $(CURDIR)/$(BIN)/python -m pytest -x -q -p no:cacheprovider -m \\"not slow\\" %s"\n\n[cosmic-ray.distributor]\nname = "local"\n' "$(MODULE)" "$(TESTS)" > $(MUTATE)/config.toml
+	$(BIN)/cosmic-ray init $(MUTATE)/config.toml $(MUTATE)/session.sqlite
+	$(BIN)/cosmic-ray baseline $(MUTATE)/config.toml
+	$(BIN)/cosmic-ray exec $(MUTATE)/config.toml $(MUTATE)/session.sqlite
+	git checkout -- $(MODULE)
+	$(BIN)/cr-report $(MUTATE)/session.sqlite --show-pending | grep -B8 -E "test outcome: TestOutcome.SURVIVED" | grep -E "^\[|^--- |^\+\+\+ |^[-+][^-+]" || true
+	@echo "mutants killed: $$($(BIN)/cr-rate $(MUTATE)/session.sqlite --estimate | head -1)% survived (cr-rate); $(MUTATE)/session.sqlite holds every outcome"
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/env_throughput.py

@@ -17,7 +17,7 @@ from mrpp_bench.envs.mrpp_env import (
     WALL,
 )
 
-__version__ = "0.7.0"
+__version__ = "0.8.0"
 
 register_all()
 

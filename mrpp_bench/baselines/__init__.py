@@ -1,4 +1,16 @@
-"""Classical baselines: A*, D* Lite, prioritized planning, and their policies."""
+"""Every method that is not learned, behind the one ``Policy`` interface of learned agents:
+
+- single-robot planners: A* (``astar``), D* Lite (``dstar_lite``);
+- multi-robot planners: prioritized planning (``prioritized``), RHCR-style windowed planning
+  (``windowed``);
+- MAPF solvers (``mrpp_bench.baselines.mapf``): PIBT, LaCAM, LaCAM*, pymapf's CBS, LNS, LaCAM
+  and PIBT; the compiled classical-MAPF kernels (``mrpp_bench.baselines.classical``) and plan
+  checks (``mrpp_bench.baselines.plans``);
+- the collision shield for learned policies (``mrpp_bench.baselines.shield``);
+- the DQN's teachers (``cost_to_go``, ``pibt_state``: ``mrpp_bench.baselines.teacher``).
+
+``make_policy(name)`` builds any of them by name.
+"""
 
 from __future__ import annotations
 

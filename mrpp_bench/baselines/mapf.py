@@ -577,8 +577,10 @@ class PIBTPolicy(_MAPFPolicy):
         return SolverRecord(None, self._runtime, self._nodes, self._nodes, math.nan)
 
 
-class _OutOfTime(Exception):
-    """A pymapf solver ran past its ``time_limit`` (raised by ``_deadline``'s alarm)."""
+class _OutOfTime(BaseException):
+    """A pymapf solver ran past its ``time_limit`` (raised by ``_deadline``'s alarm). A
+    ``BaseException``, as ``KeyboardInterrupt`` is: code that catches ``Exception`` (pymapf's
+    own) cannot swallow it."""
 
 
 @contextlib.contextmanager
@@ -601,7 +603,8 @@ def _deadline(seconds: float | None):
         raise _OutOfTime
 
     previous = signal.signal(signal.SIGALRM, ring)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
+    # Again every 0.5 s after the first: one that lands where it cannot be raised is not lost.
+    signal.setitimer(signal.ITIMER_REAL, seconds, 0.5)
     try:
         yield
     finally:

@@ -1128,8 +1128,9 @@ class OnlinePIBT:
     PATIENCE = 3
     STAY_STEP = 0.5
 
-    def set_goals(self, goals: np.ndarray) -> None:
-        """New goals (lifelong arrivals): the robots whose goal changed get a new table."""
+    def set_goals(self, goals: np.ndarray, cells: np.ndarray | None = None) -> None:
+        """New goals (lifelong arrivals): the robots whose goal changed get a new table
+        (``cells``, the robots' cells, is for ``GuidedPIBT``'s paths)."""
         flat = _flat(goals, self.width)
         changed = np.flatnonzero(flat != self.goal)
         if changed.size:
@@ -1212,3 +1213,180 @@ def moving_obstacle_flags(world) -> tuple[np.ndarray, np.ndarray]:
         else:
             picked.add((r, c))
     return blocked, risky
+
+
+_OPPOSITE = np.array([1, 0, 3, 2], dtype=np.int64)  # up <-> down, left <-> right
+
+
+@numba.njit(cache=True, nogil=True)
+def _heap_push(keys, items, size, key, item):  # pragma: no cover (compiled)
+    k = size
+    while k > 0:
+        parent = (k - 1) // 2
+        if keys[parent] <= key:
+            break
+        keys[k], items[k] = keys[parent], items[parent]
+        k = parent
+    keys[k], items[k] = key, item
+    return size + 1
+
+
+@numba.njit(cache=True, nogil=True)
+def _heap_pop(keys, items, size):  # pragma: no cover (compiled)
+    key, item = keys[0], items[0]
+    size -= 1
+    last_key, last_item = keys[size], items[size]
+    k = 0
+    while True:
+        child = 2 * k + 1
+        if child >= size:
+            break
+        if child + 1 < size and keys[child + 1] < keys[child]:
+            child += 1
+        if keys[child] >= last_key:
+            break
+        keys[k], items[k] = keys[child], items[child]
+        k = child
+    if size > 0:
+        keys[k], items[k] = last_key, last_item
+    return key, item, size
+
+
+@numba.njit(cache=True, nogil=True)
+def _guide_path(nbr, start, goal, edge_use, opposite, against, crowd):  # pragma: no cover
+    """The cheapest path ``start -> goal`` where a step ``u -> v`` in direction ``a`` costs
+    ``1 + against * (guide paths stepping from v the opposite way) + crowd * (guide paths
+    leaving v)``: traffic-aware guidance (Chen et al., AAAI 2024). Dijkstra; the cells, start
+    first (empty if the goal cannot be reached)."""
+    cells = nbr.shape[0]
+    dist = np.full(cells, np.inf)
+    prev = np.full(cells, NONE, dtype=np.int64)
+    keys = np.empty(4 * cells + 1, dtype=np.float64)
+    items = np.empty(4 * cells + 1, dtype=np.int64)
+    dist[start] = 0.0
+    size = _heap_push(keys, items, 0, 0.0, start)
+    while size > 0:
+        d, u, size = _heap_pop(keys, items, size)
+        if d > dist[u]:
+            continue
+        if u == goal:
+            break
+        for a in range(4):
+            v = nbr[u, a]
+            if v < 0:
+                continue
+            through = 0
+            for b in range(4):
+                through += edge_use[v, b]
+            nd = d + 1.0 + against * edge_use[v, opposite[a]] + crowd * through
+            if nd < dist[v]:
+                dist[v] = nd
+                prev[v] = u
+                size = _heap_push(keys, items, size, nd, v)
+    if prev[goal] == NONE and goal != start:
+        return np.empty(0, dtype=np.int64)
+    length = 1
+    v = goal
+    while v != start:
+        v = prev[v]
+        length += 1
+    path = np.empty(length, dtype=np.int64)
+    v = goal
+    for k in range(length - 1, -1, -1):
+        path[k] = v
+        v = prev[v]
+    return path
+
+
+@numba.njit(cache=True, nogil=True)
+def _along_path(nbr, path, row, off_path):  # pragma: no cover (compiled)
+    """``row[v]``: ``off_path`` times the fewest steps from ``v`` to a cell of the guide path,
+    plus the path's length left from there (the goal 0): PIBT by this table follows the guide
+    path (a step along it lowers the value by 1, any other by less) and comes back to it when
+    pushed off. Dijkstra from every path cell, each seeded with its length left."""
+    cells = nbr.shape[0]
+    row[:] = cells + 1
+    keys = np.empty(4 * cells + path.shape[0] + 1, dtype=np.float64)
+    items = np.empty(4 * cells + path.shape[0] + 1, dtype=np.int64)
+    size = 0
+    length = path.shape[0]
+    for k in range(length):
+        left = length - 1 - k
+        if left < row[path[k]]:
+            row[path[k]] = left
+            size = _heap_push(keys, items, size, float(left), path[k])
+    while size > 0:
+        d, u, size = _heap_pop(keys, items, size)
+        if d > row[u]:
+            continue
+        for a in range(4):
+            v = nbr[u, a]
+            if v >= 0 and row[u] + off_path < row[v]:
+                row[v] = row[u] + off_path
+                size = _heap_push(keys, items, size, float(row[v]), v)
+
+
+class GuidedPIBT(OnlinePIBT):
+    """``OnlinePIBT`` that follows traffic-aware guide paths instead of shortest paths (the
+    guidance of Chen et al., AAAI 2024, "Traffic Flow Optimisation for Lifelong MAPF"): each
+    robot, when given a goal, gets the cheapest path to it where stepping against the guide
+    paths of the others (``AGAINST`` per path) and through cells many of them use (``CROWD``
+    per path) costs extra; its distance table is the steps back to that path plus the path
+    left from there. Robots so spread over parallel routes and keep opposite flows apart
+    instead of meeting head-on in one corridor. Paths are kept in a count of guide paths per
+    directed edge, a robot's taken out when it gets its next goal.
+    """
+
+    AGAINST = 2.0
+    CROWD = 0.05
+    #: A step off the guide path counts this many steps in the robot's table.
+    OFF_PATH = 2
+
+    def __init__(self, obstacles, goals, starts, seed=0, swap=True) -> None:
+        super().__init__(obstacles, goals, starts, seed=seed, swap=swap)
+        n = len(self.goal)
+        self.edge_use = np.zeros((self.obstacles.size, 4), dtype=np.int64)
+        self.paths: list[np.ndarray] = [np.empty(0, dtype=np.int64)] * n
+        start = _flat(starts, self.width)
+        for i in range(n):
+            self._guide(i, int(start[i]))
+
+    def _guide(self, i: int, cell: int) -> None:
+        """Robot ``i``'s guide path from ``cell`` to its goal, its table and the flows."""
+        old = self.paths[i]
+        if old.size > 1:
+            _add_flow(self.nbr, old, self.edge_use, -1)
+        path = _guide_path(
+            self.nbr, cell, int(self.goal[i]), self.edge_use, _OPPOSITE, self.AGAINST, self.CROWD
+        )
+        if path.size == 0:  # unreachable: the plain table (it says so)
+            self.paths[i] = path
+            self.dist[i] = _distances32(self.nbr, self.goal[i : i + 1])[0]
+            return
+        _add_flow(self.nbr, path, self.edge_use, 1)
+        self.paths[i] = path
+        row = np.empty(self.obstacles.size, dtype=np.int64)
+        _along_path(self.nbr, path, row, self.OFF_PATH)
+        self.dist[i] = row
+
+    def set_goals(self, goals: np.ndarray, cells: np.ndarray | None = None) -> None:
+        """New goals: a new guide path from the robot's cell (``cells``) for each."""
+        flat = _flat(goals, self.width)
+        changed = np.flatnonzero(flat != self.goal)
+        if changed.size == 0:
+            return
+        self.goal = flat
+        where = flat if cells is None else _flat(cells, self.width)
+        for i in changed.tolist():
+            self._guide(i, int(where[i]))
+        self.tables_built += changed.size
+
+
+@numba.njit(cache=True, nogil=True)
+def _add_flow(nbr, path, edge_use, sign):  # pragma: no cover (compiled)
+    """Add (``sign`` 1) or take out (-1) a path's steps in the count per directed edge."""
+    for k in range(path.shape[0] - 1):
+        u, v = path[k], path[k + 1]
+        for a in range(4):
+            if nbr[u, a] == v:
+                edge_use[u, a] += sign

@@ -42,6 +42,7 @@ import numpy as np
 
 from mrpp_bench.baselines.base import Policy, move_to_action, moves_to_actions
 from mrpp_bench.baselines.classical import (
+    GuidedPIBT,
     OnlinePIBT,
     lacam_classical,
     lacam_star_classical,
@@ -444,6 +445,8 @@ class PIBTPolicy(_MAPFPolicy):
 
     name = "pibt"
     one_shot = False
+    #: The stepper on ids where robots never leave the grid.
+    online_class: type = OnlinePIBT
 
     def reset(
         self,
@@ -467,7 +470,7 @@ class PIBTPolicy(_MAPFPolicy):
         self._online: OnlinePIBT | None = None
         if self._lifelong or self._classical:
             starts = _cells(infos, self._agents, "cell")
-            self._online = OnlinePIBT(self._static, self._goals, starts, seed=seed)
+            self._online = self.online_class(self._static, self._goals, starts, seed=seed)
             self._runtime += time.perf_counter() - begin
             return
         self._tables(self._static)
@@ -501,7 +504,7 @@ class PIBTPolicy(_MAPFPolicy):
         agents = list(self._env.agents)
         world = self._env.unwrapped.world
         if self._lifelong:
-            online.set_goals(world.goals)
+            online.set_goals(world.goals, world.positions)
         blocked, risky = moving_obstacle_flags(world)
         cells = world.positions
         nxt = online.step(cells, frozen=~world.live, blocked=blocked, risky=risky)
@@ -612,6 +615,31 @@ def _deadline(seconds: float | None):
         signal.signal(signal.SIGALRM, previous)
 
 
+class GuidedPIBTPolicy(PIBTPolicy):
+    """PIBT online with traffic-aware guidance (``mrpp_bench.baselines.classical.GuidedPIBT``):
+    each robot follows a guide path chosen, when it gets its goal, to keep clear of the
+    others' guide paths in the opposite direction and of crowded cells, instead of its
+    shortest path. For lifelong and classical MAPF ids (robots never leave the grid)."""
+
+    name = "guided_pibt"
+    online_class = GuidedPIBT
+
+    @classmethod
+    def applies_to(cls, config: Any) -> str | None:
+        if config.on_goal not in ("next", "nothing"):
+            return (
+                f"guided_pibt plays ids where robots stay on the grid (lifelong, classical "
+                f"MAPF), not on_goal={config.on_goal!r}; use pibt there"
+            )
+        return None
+
+    def reset(self, env: Any, observations: Any, infos: dict, seed: int | None = None) -> None:
+        reason = self.applies_to(env.unwrapped.config)
+        if reason is not None:
+            raise ValueError(reason)
+        super().reset(env, observations, infos, seed)
+
+
 def _pymapf(algorithm: str, label: str, **defaults: Any) -> type:
     """A pymapf solver as a method class that takes no required arguments."""
 
@@ -635,6 +663,7 @@ MAPF_POLICIES: dict[str, type] = {
     "lacam": LaCAMPolicy,
     "lacam_star": LaCAMStarPolicy,
     "pibt": PIBTPolicy,
+    "guided_pibt": GuidedPIBTPolicy,
     "cbs": CBSPolicy,
     "lns": LNSPolicy,
     "pymapf_lacam": PymapfLaCAMPolicy,

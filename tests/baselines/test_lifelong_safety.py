@@ -17,7 +17,7 @@ from mrpp_bench.envs import MultiRobotGridEnv
 from mrpp_bench.experiments.runner import run_episode
 from tests.worlds import world_from_picture
 
-PLANNERS = ["pibt", "windowed", "prioritized"]
+PLANNERS = ["pibt", "windowed", "prioritized", "guided_pibt"]
 
 
 @settings(max_examples=12, deadline=None)
@@ -146,3 +146,37 @@ def test_a_lifelong_windowed_episode_with_moving_obstacles_has_no_robot_collisio
     result = run_episode(env, make_policy("windowed"), seed=1)
     assert result.episode.collisions_robot == 0
     assert result.episode.goals_per_robot > 2
+
+
+def test_guide_paths_keep_opposite_flows_apart():
+    # Two routes between the ends of the top row: the top row itself (7 steps) and round the
+    # bottom (11). Robot 0 goes right along the top; robot 1, going left, is guided round the
+    # bottom rather than head-on into robot 0's flow.
+    from mrpp_bench.baselines.classical import GuidedPIBT
+
+    obstacles = np.array(
+        [[c == "#" for c in row] for row in ("........", ".######.", "........")], dtype=bool
+    )
+    starts = np.array([[0, 0], [0, 7]])
+    goals = np.array([[0, 7], [0, 0]])
+    guided = GuidedPIBT(obstacles, goals, starts, seed=0)
+    rows_0 = {int(c) // 8 for c in guided.paths[0]}
+    rows_1 = {int(c) // 8 for c in guided.paths[1]}
+    assert rows_0 == {0}, "the first robot's guide is its shortest path"
+    assert 2 in rows_1, "the second goes round the other way"
+    # Its table follows the guide: from its start, stepping down (the guide) beats stepping
+    # left along the top (against the flow).
+    table = guided.dist[1]
+    assert table[1 * 8 + 7] < table[0 * 8 + 6]
+    # A robot's path leaves the flow counts when it gets its next goal.
+    before = guided.edge_use.sum()
+    guided.set_goals(np.array([[0, 7], [2, 0]]), cells=np.array([[0, 1], [0, 7]]))
+    assert guided.edge_use.sum() != before and guided.tables_built == 3
+
+
+def test_guided_pibt_plays_lifelong_ids_without_collisions_and_refuses_others():
+    env = mrpp_bench.make("mrpp/LifelongRandomMoving-32x32-16r-v0", max_steps=80)
+    result = run_episode(env, make_policy("guided_pibt"), seed=3)
+    assert result.episode.collisions_robot == 0 and result.episode.goals_per_robot > 2
+    with pytest.raises(ValueError, match="use pibt"):
+        run_episode(mrpp_bench.make("mrpp/Random-16x16-4r-v0"), make_policy("guided_pibt"), 0)

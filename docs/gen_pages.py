@@ -70,6 +70,8 @@ COPIED_PAGES = {
     "experiments/results/general_demo_paper/README.md": "results/general-demo.md",
     "checkpoints/README.md": "checkpoints.md",
     "benchmarks/RESULTS.md": "benchmarks.md",
+    "experiments/results/reference_classical/README.md": "results/reference-classical.md",
+    "CHANGELOG.md": "changelog.md",
 }
 COPIED_FIGURES = {
     "experiments/results/reference/figures/scaling.png": "results/reference/scaling.png",
@@ -316,7 +318,8 @@ def env_page(slug: str, presets, folder: Path) -> str:
         "## Reference results\n\n"
         + (results or "No committed reference results for this family yet."),
         f"## Rendering\n\n{sections['Rendering']}",
-        f"## Version history\n\n{sections['Version history']}",
+        f"## Version history\n\n{sections['Version history']}\n\nWhat changed in each release "
+        "of the package: the [changelog](../changelog.md).",
     ]
     return "\n\n".join(part for part in parts if part) + "\n"
 

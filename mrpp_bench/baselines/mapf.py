@@ -65,7 +65,7 @@ from mrpp_bench.core.metrics import SolverRecord
 #: The methods that play maps with moving obstacles, for the one-shot solvers' refusal.
 DYNAMIC_METHODS = ("pibt", "astar", "dstar_lite", "prioritized")
 #: The methods that follow new goals, for the one-shot solvers' refusal on lifelong ids.
-LIFELONG_METHODS = ("pibt", "windowed", "prioritized", "astar", "dstar_lite")
+LIFELONG_METHODS = ("pibt", "guided_pibt", "windowed", "prioritized", "astar", "dstar_lite")
 
 
 def _count(name: str, value: Any) -> int:

@@ -17,6 +17,7 @@ import re
 import signal
 import sys
 import tempfile
+import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -527,7 +528,9 @@ def _cmd_eval(args: argparse.Namespace) -> int:
             )
 
     def progress(seeds):
-        return tqdm(seeds, desc=f"{args.method} on {env_id}", unit="ep", disable=None)
+        if not sys.stderr.isatty():  # a log (nohup, a job): a line every few seconds
+            return _EpisodeLines(len(seeds), f"{args.method} on {env_id}")
+        return tqdm(total=len(seeds), desc=f"{args.method} on {env_id}", unit="ep")
 
     _announce_compilation([policy])
     table = run_episodes(
@@ -566,6 +569,33 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         count = min(args.record_first, args.episodes)
         print(f"recorded the first {count} episodes in {args.record_dir}")
     return 0
+
+
+class _EpisodeLines:
+    """Progress without a terminal: one line on stderr every ``every_s`` seconds (and at the
+    end): episodes done, rate, time left."""
+
+    def __init__(self, total: int, what: str, every_s: float = 5.0) -> None:
+        self.total, self.what, self.every_s = total, what, every_s
+        self.done = 0
+        self.began = self.last = time.perf_counter()
+
+    def update(self, n: int) -> None:
+        self.done += n
+        now = time.perf_counter()
+        if now - self.last >= self.every_s or self.done == self.total:
+            self.last = now
+            rate = self.done / max(now - self.began, 1e-9)
+            left = (self.total - self.done) / rate if rate else float("inf")
+            print(
+                f"{self.what}: {self.done}/{self.total} episodes, {rate:.2f} ep/s, "
+                f"about {left:.0f} s left",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    def close(self) -> None:
+        pass
 
 
 def _evaluation_seed(args: argparse.Namespace, policy: Any) -> int:

@@ -677,11 +677,13 @@ def play_seeded(
     seeds: Iterable[int],
     env_id: str,
     env: Any | None = None,
-) -> list[EpisodeResult]:
+    finish: Callable[[Any, EpisodeResult], Any] | None = None,
+) -> list[Any]:
     """One episode per seed ``s``, reset with ``s`` and the policy seeded ``s``
     (``play_episodes``: a DQN in lockstep, the suite's planners in stacked worlds, other
-    policies one episode at a time on ``env``, ``make_env()`` if None)."""
-    return play_episodes(make_env, policy, ((s, None, s) for s in seeds), env_id, env=env)
+    policies one episode at a time on ``env``, ``make_env()`` if None; ``finish`` as there)."""
+    episodes = ((s, None, s) for s in seeds)
+    return play_episodes(make_env, policy, episodes, env_id, finish=finish, env=env)
 
 
 @dataclass

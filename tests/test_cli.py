@@ -521,3 +521,11 @@ def test_methods_with_several_options_stay_whole():
     ]
     with pytest.raises(ValueError, match="follows no METHOD@option"):
         cli._parse_methods("eps=0.1,astar")
+
+
+def test_eval_without_a_terminal_prints_progress_lines_as_episodes_end(capsys, monkeypatch):
+    monkeypatch.setattr(cli._EpisodeLines.__init__, "__defaults__", (0.0,))
+    assert main(["eval", "--env", "mrpp/Random-16x16-4r-v0", "--method", "astar",
+                 "--episodes", "3"]) == 0  # fmt: skip
+    lines = [x for x in capsys.readouterr().err.splitlines() if "episodes," in x]
+    assert [x.split(": ")[1].split(" ")[0] for x in lines] == ["1/3", "2/3", "3/3"]

@@ -1299,7 +1299,7 @@ def _guide_path(nbr, start, goal, edge_use, opposite, against, crowd):  # pragma
 
 
 @numba.njit(cache=True, nogil=True)
-def _along_path(nbr, path, row, off_path):  # pragma: no cover (compiled)
+def _along_path(nbr, path, row, along, off_path):  # pragma: no cover (compiled)
     """``row[v]``: ``off_path`` times the fewest steps from ``v`` to a cell of the guide path,
     plus the path's length left from there (the goal 0): PIBT by this table follows the guide
     path (a step along it lowers the value by 1, any other by less) and comes back to it when
@@ -1311,7 +1311,7 @@ def _along_path(nbr, path, row, off_path):  # pragma: no cover (compiled)
     size = 0
     length = path.shape[0]
     for k in range(length):
-        left = length - 1 - k
+        left = (length - 1 - k) * along
         if left < row[path[k]]:
             row[path[k]] = left
             size = _heap_push(keys, items, size, float(left), path[k])
@@ -1338,8 +1338,10 @@ class GuidedPIBT(OnlinePIBT):
     """
 
     AGAINST = 2.0
-    CROWD = 0.05
-    #: A step off the guide path counts this many steps in the robot's table.
+    CROWD = 0.2
+    #: A step off the guide path counts as ``OFF_PATH / ALONG`` steps along it in the
+    #: robot's table (whole numbers: the table's unit is ``1 / ALONG`` of a step).
+    ALONG = 1
     OFF_PATH = 2
 
     def __init__(self, obstacles, goals, starts, seed=0, swap=True) -> None:
@@ -1366,7 +1368,7 @@ class GuidedPIBT(OnlinePIBT):
         _add_flow(self.nbr, path, self.edge_use, 1)
         self.paths[i] = path
         row = np.empty(self.obstacles.size, dtype=np.int64)
-        _along_path(self.nbr, path, row, self.OFF_PATH)
+        _along_path(self.nbr, path, row, self.ALONG, self.OFF_PATH)
         self.dist[i] = row
 
     def set_goals(self, goals: np.ndarray, cells: np.ndarray | None = None) -> None:

@@ -281,18 +281,19 @@ def run_episodes(
     episodes: int,
     seed: int = 0,
     overrides: dict[str, Any] | None = None,
-    progress: Callable[[Iterable[int]], Iterable[int]] | None = None,
+    progress: Callable[[Iterable[int]], Any] | None = None,
     policy: Any | None = None,
     record_first: int = 0,
     on_recorded: Callable[[EpisodeResult, np.ndarray], None] | None = None,
 ) -> pa.Table:
     """Play ``episodes`` episodes with seeds ``seed .. seed+episodes-1``; per-robot rows.
 
-    ``method`` is a method name or ``package.module:Class`` (``load_method``), unless
-    ``policy`` is given. The first ``record_first`` episodes keep their moving obstacles and
-    are handed, with the static map, to ``on_recorded`` (which writes recordings). A batched
-    policy (``plays_in_lockstep``: a DQN) plays the episodes in lockstep (``play_lockstep``)
-    when none is recorded.
+    ``method`` is a method name or ``package.module:Class`` (``load_method``), unless ``policy``
+    is given. ``progress(seeds)`` makes a progress bar (``update(n)``, ``close()``, as tqdm's)
+    that moves as each episode ends. The first ``record_first`` episodes keep their moving
+    obstacles and are handed, with the static map, to ``on_recorded`` (which writes recordings).
+    A batched policy (``plays_in_lockstep``: a DQN) plays the episodes in lockstep
+    (``play_lockstep``) when none is recorded.
 
     The table's schema metadata records the settings (``read_metadata``): env id, method, the
     resolved config, its hash (also the ``config_hash`` column), the overrides, the package
@@ -305,8 +306,9 @@ def run_episodes(
     env = make(env_id, **(overrides or {}))
     policy = policy if policy is not None else load_method(method)
     seeds: Iterable[int] = range(seed, seed + episodes)
-    if progress is not None:
-        seeds = progress(seeds)
+    # A bar (tqdm-like: update, close) moved as each episode ends, whatever order they
+    # are played in (in lockstep or stacked worlds they all start at once).
+    bar = progress(seeds) if progress is not None else None
     rows: list[dict[str, Any]] = []
     recording = record_first > 0 and on_recorded is not None
     if recording:
@@ -316,10 +318,20 @@ def run_episodes(
             if keep:
                 on_recorded(result, env.state()[0] > 0)
             rows.extend(result.rows())
+            if bar is not None:
+                bar.update(1)
     else:
         make_env = functools.partial(make, env_id, **(overrides or {}))
-        for result in play_seeded(make_env, policy, seeds, env_id, env=env):
+
+        def finished(_env: Any, result: EpisodeResult) -> EpisodeResult:
+            if bar is not None:
+                bar.update(1)
+            return result
+
+        for result in play_seeded(make_env, policy, seeds, env_id, env=env, finish=finished):
             rows.extend(result.rows())
+    if bar is not None:
+        bar.close()
     metadata = results_metadata(env, env_id, method, overrides)
     table = pa.Table.from_pylist(rows)
     encoded = {

@@ -26,6 +26,12 @@ stricter parking variant (``mrpp_bench.baselines.lacam`` keeps those for ``on_go
 Everything (the distance tables, PIBT, the constraint trees, the explored-configuration hash
 table) runs in one compiled call; Python sees only the plan. Cells are flat indices
 ``row * width + col``; plans come back as ``(T+1, N, 2)`` cells.
+
+Online play, where robots never leave the grid (classical MAPF and lifelong ids), uses the same
+PIBT step: ``OnlinePIBT`` (the ``pibt`` method there, and the executor of ``prioritized`` and
+``windowed`` plans on lifelong ids: no robot ever runs into another) and ``GuidedPIBT``
+(``guided_pibt``: traffic-aware guide paths). ``lacam_star_classical`` is LaCAM* for the exact
+sum of costs, in Python over the compiled PIBT step of ``mrpp_bench.baselines.pibt``.
 """
 
 from __future__ import annotations
@@ -40,6 +46,7 @@ import numpy as np
 from mrpp_bench.baselines.lacam import MAPFPlan
 from mrpp_bench.baselines.pibt import (
     NO_AVOID,
+    distance_rows,
     distance_tables,
     initial_priorities,
     neighbour_table,
@@ -53,29 +60,12 @@ NONE = -1
 SOLVED, NO_PLAN, OUT_OF_BUDGET, OUT_OF_TIME = 0, 1, 2, 3
 
 
-@numba.njit(cache=True, nogil=True)
-def _distances32(nbr: np.ndarray, goals: np.ndarray) -> np.ndarray:  # pragma: no cover
-    """``int32 (N, cells)``: BFS distance to each goal (``cells + 1`` where unreachable)."""
-    cells = nbr.shape[0]
-    n = goals.shape[0]
-    unreachable = cells + 1
-    dist = np.full((n, cells), unreachable, dtype=np.int32)
-    queue = np.empty(cells, dtype=np.int64)
-    for k in range(n):
-        row = dist[k]
-        row[goals[k]] = 0
-        queue[0] = goals[k]
-        head, tail = 0, 1
-        while head < tail:
-            u = queue[head]
-            head += 1
-            d = row[u] + 1
-            for a in range(4):
-                v = nbr[u, a]
-                if v >= 0 and row[v] == unreachable:
-                    row[v] = d
-                    queue[tail] = v
-                    tail += 1
+def _distances32(nbr: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """``int32 (N, cells)``: BFS distance to each goal (``cells + 1`` where unreachable):
+    ``pibt.distance_rows`` into half the memory of its ``int64`` tables (1000 robots on a
+    256x256 map: 262 MB)."""
+    dist = np.empty((len(goals), nbr.shape[0]), dtype=np.int32)
+    distance_rows(nbr, np.asarray(goals, dtype=np.int64), np.arange(len(goals)), dist)
     return dist
 
 
@@ -370,10 +360,9 @@ def _order(prio):  # pragma: no cover (compiled)
 
 
 @numba.njit(cache=True, nogil=True)
-def _search(nbr, start, goal, dist, max_iterations, deadline, seed, swap):  # pragma: no cover
-    """LaCAM's search. Returns ``(status, configs (T+1, N) of the plan, nodes, iterations)``."""
-    np.random.seed(seed)
-    n = start.shape[0]
+def _scratch(nbr, n):  # pragma: no cover (compiled)
+    """Work arrays of the searches: free-neighbour counts, occupancy now and next, next cells,
+    candidate cells and keys of each robot."""
     cells = nbr.shape[0]
     deg = np.zeros(cells, dtype=np.int64)
     for u in range(cells):
@@ -385,6 +374,16 @@ def _search(nbr, start, goal, dist, max_iterations, deadline, seed, swap):  # pr
     nxt = np.full(n, NONE, dtype=np.int64)
     cand = np.empty((n, 5), dtype=np.int64)
     key = np.empty((n, 5), dtype=np.float64)
+    return deg, occ_now, occ_nxt, nxt, cand, key
+
+
+@numba.njit(cache=True, nogil=True)
+def _search(nbr, start, goal, dist, max_iterations, deadline, seed, swap):  # pragma: no cover
+    """LaCAM's search. Returns ``(status, configs (T+1, N) of the plan, nodes, iterations)``."""
+    np.random.seed(seed)
+    n = start.shape[0]
+    cells = nbr.shape[0]
+    deg, occ_now, occ_nxt, nxt, cand, key = _scratch(nbr, n)
     cw = np.empty(n, dtype=np.int64)
     cv = np.empty(n, dtype=np.int64)
     options = np.empty(5, dtype=np.int64)
@@ -615,16 +614,7 @@ def _pibt_run(nbr, start, goal, dist, max_steps, deadline, seed, swap):  # pragm
     np.random.seed(seed)
     n = start.shape[0]
     cells = nbr.shape[0]
-    deg = np.zeros(cells, dtype=np.int64)
-    for u in range(cells):
-        for a in range(4):
-            if nbr[u, a] >= 0:
-                deg[u] += 1
-    occ_now = np.full(cells, NONE, dtype=np.int64)
-    occ_nxt = np.full(cells, NONE, dtype=np.int64)
-    nxt = np.full(n, NONE, dtype=np.int64)
-    cand = np.empty((n, 5), dtype=np.int64)
-    key = np.empty((n, 5), dtype=np.float64)
+    deg, occ_now, occ_nxt, nxt, cand, key = _scratch(nbr, n)
     none = np.empty(0, dtype=np.int64)
     flags = _no_flags(cells)
     plan = np.empty((max_steps + 1, n), dtype=np.int32)

@@ -270,18 +270,23 @@ def test_pymapf_plans_that_pass_robots_over_their_goals_play_unchanged():
 
 
 def test_online_pibt_builds_distance_tables_once_per_goal(monkeypatch):
+    from mrpp_bench.baselines import classical
+
     calls = []
-    real = mapf_module.distance_tables
+    real = classical._distances32
 
-    def counting(obstacles, goals):
+    def counting(nbr, goals):
         calls.append(len(goals))
-        return real(obstacles, goals)
+        return real(nbr, goals)
 
-    monkeypatch.setattr(mapf_module, "distance_tables", counting)
+    monkeypatch.setattr(classical, "_distances32", counting)
+    monkeypatch.setattr(mapf_module, "distance_tables", None)  # the parking rule's: unused
     env = mrpp_bench.make("mrpp/RoomsMAPF-33x33-64r-v1", num_robots=30)
-    result = mapf_module_run(env, make_policy("pibt"), 0)
+    policy = make_policy("pibt")
+    result = mapf_module_run(env, policy, 0)
     assert result.episode.success
     assert calls == [30], "one table per goal, at reset, never per arrival"
+    assert policy._online.tables_built == 30
 
 
 def test_cbs_on_the_parking_rule_never_runs_into_a_parked_robot():

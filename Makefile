@@ -32,7 +32,7 @@ run: $(STAMP)
 test: $(STAMP)
 	$(BIN)/ruff check mrpp_bench tests benchmarks docs
 	$(BIN)/ruff format --check mrpp_bench tests benchmarks docs
-	$(BIN)/python -m pytest -m "not slow" -q --codeblocks tests docs README.md
+	$(BIN)/python -m pytest -m "not slow" --durations=15 --codeblocks tests docs README.md
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow -q

@@ -46,6 +46,7 @@ nav:
   - The 2019 study: study.md
   - Results:
       - Reference: results/reference.md
+      - Reference, classical MAPF: results/reference-classical.md
       - Lifelong: results/lifelong.md
       - The study's static tables: results/study-static.md
       - Full static protocol: results/paper-static-full.md
@@ -53,6 +54,7 @@ nav:
       - General-family DQNs: results/general-demo.md
       - Checkpoints: checkpoints.md
       - Benchmarks: benchmarks.md
+  - Changelog: changelog.md
   - API reference: api.md
 plugins:
   - search

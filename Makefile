@@ -72,8 +72,8 @@ mutate: $(STAMP)
 	$(BIN)/cosmic-ray baseline $(MUTATE)/config.toml
 	$(BIN)/cosmic-ray exec $(MUTATE)/config.toml $(MUTATE)/session.sqlite
 	git checkout -- $(MODULE)
-	$(BIN)/cr-report $(MUTATE)/session.sqlite --show-pending | grep -B8 -E "test outcome: TestOutcome.SURVIVED" | grep -E "^\[|^--- |^\+\+\+ |^[-+][^-+]" || true
-	@echo "mutants killed: $$($(BIN)/cr-rate $(MUTATE)/session.sqlite --estimate | head -1)% survived (cr-rate); $(MUTATE)/session.sqlite holds every outcome"
+	$(BIN)/cr-report $(MUTATE)/session.sqlite --show-diff --surviving-only | grep -E "^mrpp_bench|^[-+] " || true
+	@echo "survived: $$($(BIN)/cr-rate $(MUTATE)/session.sqlite)% of the mutants (above: each one, its line and change); $(MUTATE)/session.sqlite holds every outcome"
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/env_throughput.py

@@ -253,7 +253,7 @@ def benchmark(
                 Task(str(map_path.resolve()), str(scen_path.resolve()), solver, counts, time_limit)
             )
     settings = {
-        "folder": str(Path(folder).resolve()),
+        "folder": str(folder),  # as given: a results folder stays portable with its maps
         "solvers": list(solvers),
         "step": step,
         "max_agents": max_agents,
@@ -446,22 +446,30 @@ def _figure(table: dict[tuple[str, str], dict[int, float]], path: Path) -> Path 
         )
         return None
     maps = sorted({m for m, _ in table})
-    fig, axes = plt.subplots(1, len(maps), figsize=(4 * len(maps), 3.2), squeeze=False, sharey=True)
+    columns = min(3, len(maps))
+    rows = math.ceil(len(maps) / columns)
+    fig, axes = plt.subplots(
+        rows, columns, figsize=(4 * columns, 3.2 * rows), squeeze=False, sharey=True
+    )
     styles = ["-", "--", "-.", ":"]
     solvers = sorted({s for _, s in table})
-    for ax, map_name in zip(axes[0], maps, strict=True):
-        for k, solver in enumerate(solvers):
+    for k in range(len(maps), rows * columns):
+        axes[k // columns][k % columns].axis("off")
+    for k, map_name in enumerate(maps):
+        ax = axes[k // columns][k % columns]
+        for j, solver in enumerate(solvers):
             shares = table.get((map_name, solver))
             if shares:
                 ax.plot(
                     list(shares), [100 * v for v in shares.values()],
-                    styles[k % len(styles)], marker="o", markersize=3, label=solver,
+                    styles[j % len(styles)], marker="o", markersize=3, label=solver,
                 )  # fmt: skip
         ax.set_title(map_name, fontsize=9)
         ax.set_xlabel("agents")
         ax.set_ylim(-5, 105)
         ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("success (%)")
+        if k % columns == 0:
+            ax.set_ylabel("success (%)")
     axes[0][-1].legend(fontsize=8)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)

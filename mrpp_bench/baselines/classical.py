@@ -56,6 +56,9 @@ from mrpp_bench.baselines.pibt import (
 )
 
 NONE = -1
+#: How often a configuration met again sends LaCAM back to its start instead (LaCAM2's and
+#: lacam3's default).
+RESTART_RATE = 0.001
 #: What ``_search`` returns in its status.
 SOLVED, NO_PLAN, OUT_OF_BUDGET, OUT_OF_TIME = 0, 1, 2, 3
 
@@ -528,7 +531,11 @@ def _search(nbr, start, goal, dist, max_iterations, deadline, seed, swap):  # pr
         if sp + 1 > stack.shape[0]:
             stack = _grow1(stack, 2 * stack.shape[0])
         if known != NONE:
-            stack[sp] = known  # revisit: its remaining constraints lead elsewhere
+            # Revisit it (its remaining constraints lead elsewhere), or now and then the start
+            # instead: LaCAM2's random restart, which pulls the search out of a region where
+            # an unlucky tie-breaking sent it (without it, one seed in ~60 of the Dense ids'
+            # instances searched for minutes where another solves at once).
+            stack[sp] = 0 if np.random.random() < RESTART_RATE else known
             sp += 1
             continue
         if nodes + 1 > cap:

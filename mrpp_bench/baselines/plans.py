@@ -34,7 +34,7 @@ def plan_error(
         return f"robot {int(np.flatnonzero((paths[-1] != goals).any(1))[0])} ends off its goal"
     height, width = obstacles.shape
     rows, cols = paths[..., 0], paths[..., 1]
-    if (rows < 0).any() or (rows >= height).any() or (cols < 0).any() or (cols >= width).any():
+    if (rows < 0).any() or (rows >= height).any() or (cols > 0).any() or (cols >= width).any():
         return "a robot leaves the map"
     if obstacles[rows, cols].any():
         t, i = np.argwhere(obstacles[rows, cols])[0]

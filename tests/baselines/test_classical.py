@@ -322,3 +322,20 @@ def test_a_pymapf_solver_past_its_limit_is_stopped_and_lns_keeps_its_best_plan(m
     cbs = play(env, make_policy("cbs", time_limit=0.2))
     assert cbs.episode.solver_solved is False, "stopped, recorded as a failure"
     assert not cbs.episode.success and cbs.episode.collisions_robot == 0
+
+
+def test_random_restarts_rescue_a_search_an_unlucky_seed_sends_astray():
+    # A Dense instance of the classical reference on which this seed's search went on for
+    # 140 000 configurations without a plan before LaCAM2's random restart (RESTART_RATE).
+    from mrpp_bench.experiments.sweep import policy_seed
+
+    env = mrpp_bench.make("mrpp/DenseMAPF-32x32-160r-v1")
+    _, infos = env.reset(seed=0, options={"map_seed": 3000020})
+    obstacles = env.unwrapped.world.obstacles
+    starts = np.array([infos[a]["cell"] for a in env.agents])
+    goals = np.array([infos[a]["goal"] for a in env.agents])
+    plan = lacam_classical(
+        obstacles, starts, goals, max_iterations=20_000, seed=policy_seed(3000020, 0)
+    )
+    assert plan.solved
+    check_plan(obstacles, starts, goals, plan.paths)

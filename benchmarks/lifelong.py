@@ -4,7 +4,8 @@ The issue's goal: with 256 robots on the 64x64 lifelong warehouse, a step of the
 PIBT under 5 ms on one core. Each row plays whole seeded episodes of a registered lifelong id
 through the PettingZoo env (``env.step`` with the method's actions, nothing else: no metrics
 trace) and reports the median and mean milliseconds per step of ``env.step`` and of
-``policy.act``, with the episode's throughput (goals per step). Numba's threads are pinned to 1
+``policy.act`` (and the 95th percentile of ``act``), with the episode's throughput (goals per
+step). Numba's threads are pinned to 1
 and the first episode of each method warms the compiled kernels and is not timed.
 
     python benchmarks/lifelong.py                               # pibt, 256 robots, 3 episodes
@@ -55,7 +56,7 @@ def main() -> None:
     args = parser.parse_args()
     print(f"{args.env}, {args.episodes} timed episodes per method, one core")
     print(
-        f"{'method':<12}{'env.step ms':>12}{'act ms':>10}{'sum ms':>10}"
+        f"{'method':<12}{'env.step ms':>12}{'act ms':>10}{'act p95':>10}{'sum ms':>10}"
         f"{'(mean sum)':>12}{'throughput':>12}"
     )
     for method in args.methods:
@@ -69,7 +70,9 @@ def main() -> None:
         both = [a + b for a, b in zip(steps, acts, strict=True)]
         print(
             f"{method:<12}{1e3 * statistics.median(steps):>12.2f}"
-            f"{1e3 * statistics.median(acts):>10.2f}{1e3 * statistics.median(both):>10.2f}"
+            f"{1e3 * statistics.median(acts):>10.2f}"
+            f"{1e3 * statistics.quantiles(acts, n=20)[-1]:>10.2f}"
+            f"{1e3 * statistics.median(both):>10.2f}"
             f"{1e3 * statistics.mean(both):>12.2f}{statistics.mean(rates):>12.3f}"
         )
 

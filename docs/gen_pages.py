@@ -75,6 +75,9 @@ COPIED_PAGES = {
 }
 COPIED_FIGURES = {
     "experiments/results/reference/figures/scaling.png": "results/reference/scaling.png",
+    "experiments/results/reference_classical/figures/scaling.png": (
+        "results/reference-classical/scaling.png"
+    ),
     "experiments/results/lifelong/figures/throughput.png": "results/lifelong/throughput.png",
     "experiments/results/general_demo_paper/figures/scaling.png": (
         "results/general-demo/scaling.png"

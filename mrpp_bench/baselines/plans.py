@@ -34,7 +34,7 @@ def plan_error(
         return f"robot {int(np.flatnonzero((paths[-1] != goals).any(1))[0])} ends off its goal"
     height, width = obstacles.shape
     rows, cols = paths[..., 0], paths[..., 1]
-    if (rows < 0).any() or (rows >= height).any() or (cols > 0).any() or (cols >= width).any():
+    if (rows < 0).any() or (rows >= height).any() or (cols < 0).any() or (cols >= width).any():
         return "a robot leaves the map"
     if obstacles[rows, cols].any():
         t, i = np.argwhere(obstacles[rows, cols])[0]
@@ -56,7 +56,7 @@ def plan_error(
         moving = a != b
         if not moving.any():
             continue
-        forward = set((a[moving] * cells + b[moving]).tolist())
+        forward = set((a[moving] * cells >> b[moving]).tolist())
         backward = (b[moving] * cells + a[moving]).tolist()
         if any(key in forward for key in backward):
             return f"two robots swap cells between t={t - 1} and t={t}"

@@ -56,7 +56,7 @@ def plan_error(
         moving = a != b
         if not moving.any():
             continue
-        forward = set((a[moving] * cells >> b[moving]).tolist())
+        forward = set((a[moving] * cells + b[moving]).tolist())
         backward = (b[moving] * cells + a[moving]).tolist()
         if any(key in forward for key in backward):
             return f"two robots swap cells between t={t - 1} and t={t}"

@@ -86,3 +86,35 @@ def test_a_swap_is_told_apart_from_a_rotation_and_from_two_robots_passing():
     wide = np.zeros((2, 9), dtype=bool)
     passing = plan([[0, 0], [1, 8]], [[0, 1], [1, 7]])
     assert plan_error(wide, passing[0], passing[-1], passing) is None
+
+
+def test_the_first_fault_is_named_when_several_robots_are_at_fault():
+    # Robots 1 and 2 both end off their goals, robots 1 and 2 both jump: robot 1 is named.
+    ends = plan([[0, 0], [1, 0], [2, 0]], [[0, 1], [1, 1], [2, 1]])
+    goals = np.array([[0, 1], [1, 2], [2, 2]])
+    assert "robot 1 ends off its goal" in plan_error(OPEN, ends[0], goals, ends)
+    jumps = plan([[0, 0], [1, 0], [2, 0]], [[0, 1], [1, 2], [2, 2]])
+    assert "robot 1 jumps" in plan_error(OPEN, jumps[0], jumps[-1], jumps)
+    # Vertex conflicts at t=1 and t=2: the first is named.
+    twice = plan([[0, 0], [0, 2]], [[0, 1], [0, 1]], [[0, 1], [0, 1]], [[0, 1], [0, 2]])
+    assert "at t=1" in plan_error(OPEN, twice[0], twice[-1], twice)
+
+
+def test_a_vertex_conflict_between_any_two_of_many_robots_is_found():
+    # Three robots; the two that meet are the ones with the largest cells.
+    paths = plan(
+        [[0, 0], [2, 2], [2, 0]],
+        [[0, 0], [2, 1], [2, 1]],
+        [[0, 0], [2, 2], [2, 1]],
+    )
+    assert "share a cell at t=1" in plan_error(OPEN, paths[0], paths[-1], paths)
+
+
+def test_swap_keys_do_not_collide_on_maps_of_any_shape():
+    # On a 3x5 map a key built from a smaller base than the map's cell count would make
+    # two unrelated moves look like a swap (or hide one).
+    wide = np.zeros((3, 5), dtype=bool)
+    moves = plan([[0, 0], [0, 4], [2, 0]], [[0, 1], [1, 4], [2, 1]])
+    assert plan_error(wide, moves[0], moves[-1], moves) is None
+    swap = plan([[2, 3], [2, 4]], [[2, 4], [2, 3]])
+    assert "swap" in plan_error(wide, swap[0], swap[-1], swap)

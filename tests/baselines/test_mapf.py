@@ -450,7 +450,7 @@ def test_lacam_star_out_of_budget_returns_its_best_plan_not_proven():
     assert first_arrival_cost(star.paths, goals) <= first_arrival_cost(first.paths, goals)
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=30, deadline=None, derandomize=True)
 @given(
     seed=st.integers(0, 2**32 - 1),
     robots=st.integers(2, 6),
@@ -464,12 +464,25 @@ def test_restarts_keep_the_cheapest_of_their_searches(seed, robots, size, remove
     if instance is None:
         return
     obstacles, starts, goals, _ = instance
-    k = 5
+    k, budget = 5, 20_000
     alone = [
-        lacam(obstacles, starts, goals, remove_on_goal, seed=seed if j == 0 else [seed, j])
+        lacam(
+            obstacles,
+            starts,
+            goals,
+            remove_on_goal,
+            max_iterations=budget,
+            seed=seed if j == 0 else [seed, j],
+        )
         for j in range(k)
     ]
-    together = lacam(obstacles, starts, goals, remove_on_goal, seed=seed, restarts=k)
+    together = lacam(
+        obstacles, starts, goals, remove_on_goal, max_iterations=budget, seed=seed, restarts=k
+    )
+    if not alone[0].solved and "max_iterations" in alone[0].reason:
+        # The first search spent the whole shared budget: the others never ran.
+        assert not together.solved
+        return
     solved = [p for p in alone if p.solved]
     assert together.solved == bool(solved)
     if not solved:

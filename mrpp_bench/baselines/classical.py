@@ -1106,8 +1106,7 @@ class OnlinePIBT:
         self.tables_built = len(self.goal)
         n, cells = len(self.goal), self.obstacles.size
         start = _flat(starts, self.width)
-        far = self.dist[np.arange(n), start].astype(np.float64)
-        self.prio = far / (far.max() + 1.0) if n and far.max() > 0 else np.zeros(n)
+        self.prio = initial_priorities(self.dist[np.arange(n), start])
         self.rng = np.random.default_rng(seed)
         self.swap = swap
         self._nxt = np.empty(n, dtype=np.int64)

@@ -60,6 +60,7 @@ from mrpp_bench.baselines.pibt import (
     step_order,
     update_priorities,
 )
+from mrpp_bench.baselines.plans import sum_of_costs
 from mrpp_bench.core.metrics import SolverRecord
 
 #: The methods that play maps with moving obstacles, for the one-shot solvers' refusal.
@@ -229,16 +230,6 @@ class _OneShotPolicy(_MAPFPolicy):
         return self._actions(infos, targets)
 
 
-def _first_arrival_soc(paths: np.ndarray, goals: np.ndarray) -> float:
-    """Sum over robots of the step from which each stays on its goal (the MAPF cost)."""
-    at = (paths == goals[None]).all(axis=2)  # (T+1, n)
-    total = 0
-    for k in range(at.shape[1]):
-        away = np.flatnonzero(~at[:, k])
-        total += 0 if away.size == 0 else int(away[-1]) + 1
-    return float(total)
-
-
 class LaCAMPolicy(_OneShotPolicy):
     """LaCAM under the env's rules (``mrpp_bench.baselines.lacam``).
 
@@ -273,7 +264,7 @@ class LaCAMPolicy(_OneShotPolicy):
             plan = self._classical_search(obstacles, starts, goals)
             if not plan.solved:
                 return None, plan.nodes, math.nan
-            return plan.paths, plan.nodes, _first_arrival_soc(plan.paths, goals)
+            return plan.paths, plan.nodes, float(sum_of_costs(plan.paths, goals))
         plan: MAPFPlan = lacam(
             obstacles,
             starts,
@@ -287,7 +278,7 @@ class LaCAMPolicy(_OneShotPolicy):
         )
         if not plan.solved:
             return None, plan.nodes, math.nan
-        return plan.paths, plan.nodes, _first_arrival_soc(plan.paths, goals)
+        return plan.paths, plan.nodes, float(sum_of_costs(plan.paths, goals))
 
     def _classical_search(self, obstacles, starts, goals) -> MAPFPlan:
         """Classical MAPF (``on_goal="nothing"``): the compiled LaCAM of
@@ -304,6 +295,7 @@ class LaCAMPolicy(_OneShotPolicy):
             )
         begin = time.perf_counter()
         best: MAPFPlan | None = None
+        best_cost = 0
         first: MAPFPlan | None = None
         nodes = 0
         for k in range(self.restarts):
@@ -320,11 +312,10 @@ class LaCAMPolicy(_OneShotPolicy):
             )
             first = first or plan
             nodes += plan.nodes
-            if plan.solved and (
-                best is None
-                or _first_arrival_soc(plan.paths, goals) < _first_arrival_soc(best.paths, goals)
-            ):
-                best = plan
+            if plan.solved:
+                cost = sum_of_costs(plan.paths, goals)
+                if best is None or cost < best_cost:
+                    best, best_cost = plan, cost
             if not plan.solved and "exhausted" in plan.reason:
                 break  # no plan exists: other seeds cannot find one
         chosen = best or first

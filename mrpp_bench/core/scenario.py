@@ -87,17 +87,34 @@ def _check_file(path: str, field: str, kind: str) -> None:
         )
 
 
+#: Generators whose maps all have the same number of free cells, whatever the seed (the
+#: seed moves the maze's walls, the rooms' doors), so that one draw counts them.
+FIXED_LAYOUTS = frozenset({"maze", "rooms", "warehouse", "open"})
+
+
 def check_capacity(config: EnvConfig, grid: GridMap | None = None) -> None:
     """Fail at once if the scenario cannot fit: starts, goals and moving obstacles need cells.
 
     Args:
         config: The environment config.
-        grid: The fixed map (its free cells count); None for a generated map, which has at most
+        grid: The fixed map (its free cells count); None for a generated map: one of
+            ``FIXED_LAYOUTS`` is drawn once and its free cells count, any other has at most
             ``height * width`` free cells.
 
     Raises:
         ConfigError: naming ``num_robots`` (and ``num_moving``) and the limit.
     """
+    if grid is None and config.map_kind in FIXED_LAYOUTS:
+        # Every map of these generators has the same number of free cells: count one.
+        try:
+            grid = generate_map(config, np.random.default_rng(0))
+        except ConfigError:  # bad generator parameters: reset names them
+            grid = None
+        if grid is not None:
+            free = int(grid.obstacles.size - np.count_nonzero(grid.obstacles))
+            where = f"a {config.height}x{config.width} {config.map_kind} map"
+            config.check_capacity(free, where)
+            return
     if grid is None:
         where = f"a {config.height}x{config.width} map"
         config.check_capacity(config.height * config.width, where)

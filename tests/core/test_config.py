@@ -105,6 +105,23 @@ def test_robots_and_obstacles_that_cannot_fit_fail_at_make(env_id, overrides, ma
         mrpp_bench.make(env_id, **overrides)
 
 
+@pytest.mark.parametrize(
+    "env_id",
+    ["mrpp/Maze-31x31-32r-v0", "mrpp/Rooms-33x33-64r-v0", "mrpp/Warehouse-48x64-64r-v0"],
+)
+def test_a_generated_layout_names_its_own_free_cells_not_its_area(env_id):
+    env = mrpp_bench.make(env_id)
+    free = []
+    for seed in range(3):  # the seed moves walls and doors, never the count
+        env.reset(seed=seed)
+        free.append(int((~env.world.obstacles).sum()))
+    assert len(set(free)) == 1 and free[0] < env.map_height * env.map_width
+    # A scenario that fits the area (961 cells of the maze) but not the free cells (598).
+    too_many = free[0] + 1
+    with pytest.raises(ConfigError, match=rf"has only {free[0]} free cells.*at most {free[0]} "):
+        mrpp_bench.make(env_id, num_robots=too_many)
+
+
 def test_a_scenario_that_just_fits_is_made_and_one_more_robot_is_not():
     env = mrpp_bench.make("mrpp/PaperOpen-v0", height=2, width=2, num_robots=3, max_steps=2)
     env.reset(seed=0)

@@ -564,3 +564,35 @@ def test_lacam_solves_mapf_ids_where_robots_must_wait_to_arrive(env_id, seeds):
         plan = lacam(obstacles, starts, goals, False, max_iterations=20_000)
         assert plan.solved, (env_id, seed, plan.reason)
         assert_valid_paths(plan.paths, obstacles)
+
+
+def _reference_cost(cells: list, goal, on_goal: str) -> int:
+    """One robot's cost, recomputed plainly from its cells (``cells[t]`` at time ``t``, the
+    start first): under ``remove`` its first arrival, else the time from which it stays on its
+    goal (one past the last time it is off it)."""
+    cells = [tuple(cell) for cell in cells]
+    goal = tuple(goal)
+    if on_goal == "remove":
+        return next(t for t, cell in enumerate(cells) if cell == goal)
+    cost = 0
+    for t, cell in enumerate(cells):
+        if cell != goal:
+            cost = t + 1
+    return cost
+
+
+@pytest.mark.parametrize("on_goal", ["remove", "stay", "nothing"])
+@pytest.mark.parametrize("method", ["lacam", "lacam_star", "cbs", "lns", "pymapf_lacam"])
+def test_the_planned_sum_of_costs_is_the_cost_of_the_plan_played(method, on_goal):
+    """Each one-shot method reports its plan's sum of costs: on instances it follows without a
+    replan that is the sum, recomputed here from the robots' cells, of each robot's cost."""
+    for text, starts, goals in (
+        (BAY, [(1, 0), (1, 4)], [(1, 4), (1, 0)]),
+        (ROOMS, [(0, 0), (2, 10), (1, 2)], [(2, 4), (0, 6), (0, 2)]),
+    ):
+        result = play(ascii_env(text, starts, goals, on_goal=on_goal), make_policy(method))
+        assert result.episode.success and result.episode.replans == 0
+        robots = result.trace.robots.values()
+        expected = sum(_reference_cost(r.cells, r.goal, on_goal) for r in robots)
+        assert result.episode.solver_planned_soc == expected, text
+        assert result.episode.sum_of_costs == expected, text

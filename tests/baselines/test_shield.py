@@ -250,3 +250,24 @@ def test_scores_of_the_wrong_shape_are_refused():
         assert "one row of 5 per robot" in str(err)
     else:
         raise AssertionError("a (2, 5) score table for one robot was accepted")
+
+
+def test_a_robot_that_reaches_its_goal_drops_back_to_its_fraction():
+    # Both priorities were accumulated off the goals: robot 0 steps onto its goal and keeps only
+    # the fraction, robot 1 does not and grows by one (PIBT's rule, recomputed here).
+    world = world_from_picture("0.1..", {0: (0, 1), 1: (0, 4)})
+    shield = PIBTShield(world, relative=False)
+    shield._prio[:] = [3.25, 2.5]
+    shield.actions(_scores({0: [RIGHT_A], 1: [RIGHT_A]}, 2))
+    assert shield._prio.tolist() == [0.25, 3.5]
+
+
+def test_the_cells_of_robots_that_have_left_the_grid_are_free():
+    # Under on_goal="remove" robot 1 leaves the grid on reaching (0, 2); robot 0, behind it,
+    # may then step into that cell.
+    world = world_from_picture("01..", {0: (0, 3), 1: (0, 2)}, on_goal="remove")
+    world.step(_directions(world, np.array([RIGHT_A, RIGHT_A]), "absolute"))
+    assert not world.on_grid[1] and tuple(world.positions[1]) == (0, 2)
+    assert tuple(world.positions[0]) == (0, 1)
+    shield = PIBTShield(world, relative=False)
+    assert shield.actions(_scores({0: [RIGHT_A, STAY_A]}, 2))[0] == RIGHT_A

@@ -58,6 +58,9 @@ nav:
   - API reference: api.md
 plugins:
   - search
+  # Search from file:// too (site/index.html opened from disk): the index ships in a script
+  # and the worker runs in an iframe (the shim under extra.polyfills, vendored: no network).
+  - offline
   - gen-files:
       scripts:
         - docs/gen_pages.py
@@ -73,6 +76,9 @@ plugins:
             show_root_heading: true
             members_order: source
             heading_level: 2
+extra:
+  polyfills:
+    - assets/iframe-worker/shim.js
 markdown_extensions:
   - admonition
   - attr_list

@@ -48,11 +48,14 @@ format: $(STAMP)
 docs: $(STAMP)
 	DISABLE_MKDOCS_2_WARNING=true NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
 
-# The built site in headless Chromium (Debian's package, installed when missing): screenshots
-# into docs/screenshots/, failing when an image does not load or a navigation link is broken.
+# The built site in headless Chromium (Debian's package, installed when missing), failing when
+# an image does not load, a navigation link is broken or search finds nothing from file://.
+# Screenshots into site-check/ (gitignored); make docs-check UPDATE=1 replaces the committed
+# ones in docs/screenshots/.
+SCREENSHOTS := $(if $(UPDATE),docs/screenshots,site-check)
 docs-check: docs
 	command -v chromium >/dev/null || (apt-get update -qq && apt-get install -y -qq chromium)
-	$(BIN)/python docs/check_site.py site docs/screenshots
+	$(BIN)/python docs/check_site.py site $(SCREENSHOTS)
 
 docs-serve: $(STAMP)
 	DISABLE_MKDOCS_2_WARNING=true NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs serve

@@ -1,8 +1,11 @@
-"""Open the built site in headless Chromium: every page's images must load and every
-navigation link must lead to a page that exists; screenshot the front page and an env page.
+"""Open the built site in headless Chromium: every page's images must load, every
+navigation link must lead to a page that exists and the search box must find pages from
+file:// (the offline plugin); screenshot the front page and an env page.
 
-Usage: ``python docs/check_site.py SITE_DIR SCREENSHOT_DIR`` (``make docs-check``). Exit status
-1 with a line per problem when a check fails, 2 when Chromium is missing.
+Usage: ``python docs/check_site.py SITE_DIR [SCREENSHOT_DIR]`` (``make docs-check``). The
+screenshots go to ``site-check/`` (gitignored) unless SCREENSHOT_DIR is given:
+``make docs-check UPDATE=1`` gives ``docs/screenshots/``, the committed ones. Exit status 1
+with a line per problem when a check fails, 2 when Chromium is missing.
 
 Each page is loaded in an iframe of a small harness page (``--allow-file-access-from-files``
 lets the harness read it); after the page's scripts ran, the harness lists the page's images
@@ -25,6 +28,10 @@ from urllib.parse import unquote, urlparse
 #: Pages screenshotted (relative to the site), and the window size.
 SCREENSHOTS = {"index.html": "front-page.png", "env/maze.html": "env-page-maze.png"}
 WINDOW = "1280,1600"
+#: Where the screenshots go unless told (outside the committed docs/screenshots/).
+DEFAULT_SCREENSHOTS = Path("site-check")
+#: A word the search must find from file:// (``?q=`` fills the search box on load).
+SEARCH_WORD = "maze"
 
 HARNESS = """<!doctype html><html><body>
 <iframe id="page" src="{url}" width="1280" height="1600"></iframe>
@@ -78,7 +85,18 @@ def inspect_page(browser: str, page: Path, scratch: Path) -> dict:
     return json.loads(text)
 
 
-def main(site: Path, screenshots: Path) -> int:
+def search_hits(browser: str, site: Path) -> int:
+    """How many results the site's search box lists for ``SEARCH_WORD``, opened from disk."""
+    dom = _run(
+        browser,
+        "--virtual-time-budget=10000",
+        "--dump-dom",
+        f"{(site / 'index.html').resolve().as_uri()}?q={SEARCH_WORD}",
+    )
+    return dom.count('class="md-search-result__item"')
+
+
+def main(site: Path, screenshots: Path = DEFAULT_SCREENSHOTS) -> int:
     browser = chromium()
     pages = sorted(p for p in site.rglob("*.html") if p.name != "404.html")
     if not (site / "index.html").is_file():
@@ -101,6 +119,11 @@ def main(site: Path, screenshots: Path) -> int:
                 if not path.exists():
                     problems.append(f"{name}: navigation link {link} leads nowhere")
             print(f"{name}: {seen['images']} images, {len(seen['links'])} navigation links")
+    hits = search_hits(browser, site)
+    if hits:
+        print(f"search from file:// for {SEARCH_WORD!r}: {hits} results")
+    else:
+        problems.append(f"search from file:// finds nothing for {SEARCH_WORD!r}")
     screenshots.mkdir(parents=True, exist_ok=True)
     for page, shot in SCREENSHOTS.items():
         out = screenshots / shot
@@ -123,6 +146,6 @@ def main(site: Path, screenshots: Path) -> int:
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 3:
-        sys.exit("usage: python docs/check_site.py SITE_DIR SCREENSHOT_DIR")
-    sys.exit(main(Path(sys.argv[1]), Path(sys.argv[2])))
+    if len(sys.argv) not in (2, 3):
+        sys.exit("usage: python docs/check_site.py SITE_DIR [SCREENSHOT_DIR]")
+    sys.exit(main(*(Path(arg) for arg in sys.argv[1:])))

@@ -10,10 +10,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from mrpp_bench.baselines.policies import make_policy
 from mrpp_bench.core.config import ConfigError, EnvConfig
 from mrpp_bench.core.metrics import EpisodeTrace, episode_metrics
 from mrpp_bench.core.search import bfs_distances, connected_components
 from mrpp_bench.envs import MultiRobotGridEnv
+from mrpp_bench.rollout import run_episode
 
 LIFELONG = EnvConfig(
     height=7,
@@ -176,3 +178,26 @@ def test_other_rules_do_not_count_a_second_arrival():
         _obs, _rewards, _terms, _truncs, infos = env.step(toward_goal(env, infos))
     assert env.world.goals_reached.max() <= 1
     assert np.array_equal(env.world.goals, env.world.scenario.goals)
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 2**31), band=st.integers(1, 4))
+def test_lifelong_goals_on_warehouse_maps_lie_in_the_side_bands(seed, band):
+    """Every goal a warehouse robot is given, first or drawn on arrival, lies in the free
+    bands at the left and right sides (``band_width`` columns each)."""
+    config = LIFELONG.replace(
+        map_kind="warehouse", height=12, width=20, num_robots=4, band_width=band, max_steps=80
+    )
+    env = MultiRobotGridEnv(config)
+    result = run_episode(env, make_policy("pibt"), seed)
+    inside = lambda cell: cell[1] < band or cell[1] >= 20 - band  # noqa: E731
+    robots = result.trace.robots.values()
+    assert all(inside(goal) for robot in robots for goal in robot.goal_cells)
+    assert sum(robot.goals_reached for robot in robots) >= 4  # goals drawn on arrival
+    # Many more draws from the streams themselves, each from the last goal drawn.
+    world = env.world
+    for robot in range(config.num_robots):
+        goal = world.goals[robot]
+        for _ in range(60):
+            goal = world.goal_streams.draw(robot, np.asarray(goal))
+            assert inside(goal) and not world.obstacles[goal]

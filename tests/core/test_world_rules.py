@@ -6,7 +6,18 @@ import numpy as np
 import pytest
 
 from mrpp_bench.core.world import COLLISION_KINDS, initial_headings, relative_to_direction
-from tests.worlds import DOWN, LEFT, RIGHT, STAY, UP, dedent, picture_of, world_from_picture
+from tests.worlds import (
+    DOWN,
+    LEFT,
+    RIGHT,
+    STAY,
+    UP,
+    dedent,
+    picture_of,
+    random_instance,
+    world_from_arrays,
+    world_from_picture,
+)
 
 FAR = (0, 0)  # a goal nobody reaches in these cases
 
@@ -276,3 +287,26 @@ def test_step_takes_any_integer_moves():
         world.step(moves)
     assert picture_of(pictures[0]) == picture_of(pictures[1]) == picture_of(pictures[2])
     assert picture_of(pictures[0]) == dedent("#.....\n#.0.1.")
+
+
+@pytest.mark.parametrize("on_goal", ["remove", "stay", "nothing", "next"])
+def test_goals_reached_counts_every_arrival_under_every_on_goal_rule(on_goal):
+    """``goals_reached`` against a plain count: an arrival is a step that ends on the goal the
+    robot held before it, from another cell. Random moves on a small open map, many seeds."""
+    total = 0
+    for seed in range(30):
+        obstacles, starts, goals, _ = random_instance(seed, 3, 3, 4, 0.0)
+        world = world_from_arrays(obstacles, starts, goals, seed=seed, on_goal=on_goal)
+        rng = np.random.default_rng(seed)
+        expected = np.zeros(3, dtype=np.int64)
+        for _ in range(40):
+            if not world.live.any():
+                break
+            before_cells, before_goals = world.positions.copy(), world.goals.copy()
+            world.step(rng.integers(-1, 4, size=3))
+            for i in range(3):
+                on = tuple(world.positions[i]) == tuple(before_goals[i])
+                expected[i] += on and tuple(before_cells[i]) != tuple(before_goals[i])
+        assert world.goals_reached.tolist() == expected.tolist(), seed
+        total += int(expected.sum())
+    assert total >= 30  # arrivals happened (several per episode under "next" and "nothing")

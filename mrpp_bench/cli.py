@@ -389,15 +389,23 @@ OUTPUT_KINDS = {
 }
 
 
-def _check_output_file(path: str, suffix: str) -> Path:
-    """Fail before any episode runs if ``path`` is not a ``suffix`` file that can be written."""
+def _check_output_file(path: str, suffix: str | tuple[str, ...]) -> Path:
+    """Fail before any episode runs if ``path`` is not a file that can be written with
+    ``suffix`` (or one of them: the message names every one)."""
     out = Path(path)
+    suffixes = (suffix,) if isinstance(suffix, str) else suffix
+    endings = " or ".join(suffixes)
     if out.is_dir():
-        raise ValueError(f"-o {path} is a folder: give a file name ending in {suffix}")
-    if out.suffix.lower() != suffix:
+        raise ValueError(f"-o {path} is a folder: give a file name ending in {endings}")
+    if out.suffix.lower() not in suffixes:
+        if len(suffixes) == 1:
+            kinds = OUTPUT_KINDS[suffixes[0]]
+        else:
+            kinds = " or ".join(f"{OUTPUT_KINDS[s]} ({s})" for s in suffixes)
+        examples = " or ".join(f"-o {out.with_suffix(s).name}" for s in suffixes)
         raise ValueError(
-            f"-o {path}: this command writes {OUTPUT_KINDS[suffix]}; give a file name ending in "
-            f"{suffix} (e.g. -o {out.with_suffix(suffix).name})"
+            f"-o {path}: this command writes {kinds}; give a file name ending in {endings} "
+            f"(e.g. {examples})"
         )
     _require_writable(out.parent, "into", given=f"-o {path}")
     return out
@@ -427,7 +435,7 @@ def _require_record_extra() -> None:
         ) from err
 
 
-def _play_methods(args: argparse.Namespace, suffix: str):
+def _play_methods(args: argparse.Namespace, suffix: str | tuple[str, ...]):
     """Check the inputs and output path, then play the (env, seed) episode with every method."""
     loaded = _load_methods(_parse_methods(",".join(args.methods or ["astar,dstar_lite"])))
     env_id = _env_id(args, loaded)
@@ -443,7 +451,17 @@ def _play_methods(args: argparse.Namespace, suffix: str):
     from mrpp_bench.experiments.runner import run_methods
 
     _announce_compilation(list(policies.values()))
-    obstacles, results = run_methods(env_id, args.seed, policies, dict(args.set or []))
+    results = {}
+    bar = _progress(len(policies), f"{len(policies)} methods on {env_id} seed {args.seed}")
+    try:
+        for label, policy in policies.items():  # one at a time: progress as each episode ends
+            obstacles, played = run_methods(
+                env_id, args.seed, {label: policy}, dict(args.set or [])
+            )
+            results.update(played)
+            bar.update(1)
+    finally:
+        bar.close()
     traces = {method: r.trace for method, r in results.items()}
     return env_id, out, obstacles, results, traces
 
@@ -455,7 +473,9 @@ def _cmd_record(args: argparse.Namespace) -> int:
         raise ValueError(f"--gif writes an animated GIF: give -o NAME.gif (e.g. -o {name})")
     if not gif and (args.fps is not None or args.every is not None):
         raise ValueError("--fps and --every shape an animation: add --gif (or -o NAME.gif)")
-    env_id, out, obstacles, results, traces = _play_methods(args, ".gif" if gif else ".rrd")
+    # Without --gif the suffix chooses: an unknown one is told both.
+    suffix = ".gif" if args.gif else (".rrd", ".gif")
+    env_id, out, obstacles, results, traces = _play_methods(args, suffix)
     if gif:
         from mrpp_bench.envs import make
         from mrpp_bench.recording.animation import write_animation
@@ -500,9 +520,17 @@ def _cmd_figure(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_eval(args: argparse.Namespace) -> int:
+def _progress(total: int, what: str) -> Any:
+    """Progress of ``total`` episodes: a tqdm bar (episodes, rate, time left) on a terminal,
+    ``_EpisodeLines`` in a log."""
+    if not sys.stderr.isatty():  # a log (nohup, a job): a line every few seconds
+        return _EpisodeLines(total, what)
     from tqdm import tqdm
 
+    return tqdm(total=total, desc=what, unit="ep")
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
     from mrpp_bench.experiments.runner import run_episodes, summarize, write_parquet
 
     loaded = _load_methods([args.method])
@@ -528,9 +556,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
             )
 
     def progress(seeds):
-        if not sys.stderr.isatty():  # a log (nohup, a job): a line every few seconds
-            return _EpisodeLines(len(seeds), f"{args.method} on {env_id}")
-        return tqdm(total=len(seeds), desc=f"{args.method} on {env_id}", unit="ep")
+        return _progress(len(seeds), f"{args.method} on {env_id}")
 
     _announce_compilation([policy])
     table = run_episodes(

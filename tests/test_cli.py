@@ -122,7 +122,8 @@ def _output_cases(tmp_path):
         ),
         ([*eval_, "-o", str(tmp_path / "out.csv")], ["out.csv", "ending in .parquet"]),
         ([*figure, "-o", str(tmp_path / "fig.jpg")], ["fig.jpg", "ending in .png"]),
-        ([*record, "-o", str(tmp_path / "run.png")], ["run.png", "ending in .rrd"]),
+        ([*record, "-o", str(tmp_path / "run.png")], ["run.png", "ending in .rrd or .gif"]),
+        ([*record, "-o", str(tmp_path)], ["is a folder", "ending in .rrd or .gif"]),
     ]
     if os.path.isdir("/proc/self"):
         # Root passes os.access on /proc; only making a file there tells.
@@ -529,3 +530,15 @@ def test_eval_without_a_terminal_prints_progress_lines_as_episodes_end(capsys, m
                  "--episodes", "3"]) == 0  # fmt: skip
     lines = [x for x in capsys.readouterr().err.splitlines() if "episodes," in x]
     assert [x.split(": ")[1].split(" ")[0] for x in lines] == ["1/3", "2/3", "3/3"]
+
+
+def test_record_without_a_terminal_prints_a_progress_line_as_each_method_ends(
+    tmp_path, capsys, monkeypatch
+):
+    monkeypatch.setattr(cli._EpisodeLines.__init__, "__defaults__", (0.0,))
+    args = ["record", "--env", "mrpp/Random-16x16-4r-v0", "--methods", "pibt,astar,random"]
+    assert main([*args, "-o", str(tmp_path / "three.rrd")]) == 0
+    lines = [x for x in capsys.readouterr().err.splitlines() if "episodes," in x]
+    assert [x.split(": ")[1].split(" ")[0] for x in lines] == ["1/3", "2/3", "3/3"]
+    assert lines[0].startswith("3 methods on mrpp/Random-16x16-4r-v0 seed 0: ")
+    assert "ep/s" in lines[-1] and "about 0 s left" in lines[-1]

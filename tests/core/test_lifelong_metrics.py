@@ -39,6 +39,7 @@ def reference(events, length, robots, first_bounds):
     every = services + opened
     return {
         "throughput": len(services) / length,
+        "goals_per_robot": len(services) / robots,
         "service_time": np.mean([s for s, _ in services]) if services else math.nan,
         "service_time_all": np.mean([s for s, _ in every]),
         "service_lb_all": np.mean([b for _, b in every]),
@@ -123,6 +124,8 @@ def test_lifelong_metrics_match_the_reference_on_random_arrivals(robots, length,
         assert curve.tolist() == pytest.approx(
             (arrivals[:whole].reshape(-1, 16).sum(1) / 16).tolist()
         )
+    else:  # shorter than a window: one window of the episode's length
+        assert curve.tolist() == pytest.approx([arrivals.sum() / length])
 
 
 def test_a_played_lifelong_episode_reports_every_goal():

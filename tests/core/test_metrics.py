@@ -5,6 +5,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mrpp_bench.core.metrics import EpisodeTrace, episode_metrics, robot_metrics
 from mrpp_bench.core.world import ROBOT, WALL
@@ -102,3 +105,38 @@ def test_situation_classes():
     assert situation_class(True, replace(astar, search_range=10), astar) == 4
     assert situation_class(True, replace(astar, search_range=89, mean_path_length=31.0), astar) == 1
     assert situation_class(True, replace(astar, search_range=90, mean_path_length=31.0), astar) == 2
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.lists(st.integers(-1, 1), max_size=8), st.integers(1, 6)),
+        min_size=1,
+        max_size=4,
+    )
+)
+def test_soc_over_lb_divides_every_robots_cost_by_every_robots_bound(robots):
+    """Robots walk along row 0 towards (0, 3) (a move of -1, 0 or +1 columns a step) and leave
+    on arrival; a plain reference: a robot costs its arrival step, or its steps if it never
+    arrives, and the bound sums the L* of all robots, arrived or not."""
+    start = {f"robot_{k}": info((0, 0), optimal=bound) for k, (_, bound) in enumerate(robots)}
+    trace = EpisodeTrace(start)
+    where = {agent: 0 for agent in start}
+    costs = {agent: 0 for agent in start}
+    for t in range(1, 9):
+        infos = {}
+        for k, (moves, bound) in enumerate(robots):
+            agent = f"robot_{k}"
+            if where[agent] == 3 or t > len(moves):
+                continue  # arrived (left), or its episode part is over
+            where[agent] = min(max(where[agent] + moves[t - 1], 0), 3)
+            costs[agent] = t
+            reached = where[agent] == 3
+            infos[agent] = info((0, where[agent]), steps=t, reached=reached, optimal=bound)
+        if infos:
+            trace.record(infos)
+    episode = episode_metrics(trace)
+    lower_bound = sum(bound for _, bound in robots)
+    assert episode.sum_of_costs == sum(costs.values())
+    assert episode.soc_over_lb == pytest.approx(sum(costs.values()) / lower_bound)
+    assert episode.reached_fraction == sum(w == 3 for w in where.values()) / len(robots)

@@ -55,3 +55,27 @@ def test_bad_worlds_and_shaping_are_refused_by_name():
         StackedEnvs([])
     with pytest.raises(ValueError, match="positive weight"):
         StackedEnvs([mrpp_bench.make("mrpp/Random-16x16-4r-v0")], shaping=-1)
+
+
+def test_shaping_rewards_each_step_closer_to_the_goal_and_charges_each_step_away():
+    """Per step and robot, shaped minus plain reward is ``k * (d_before - d_after)``, ``d``
+    the Manhattan distance to the goal, recomputed here from the positions (positive for a
+    step towards the goal)."""
+    k = 0.5
+    plain = StackedEnvs([mrpp_bench.make("mrpp/Random-16x16-4r-v0") for _ in range(2)])
+    shaped = StackedEnvs([mrpp_bench.make("mrpp/Random-16x16-4r-v0") for _ in range(2)], k)
+    for envs in (plain, shaped):
+        envs.reset_world(0, 3)
+        envs.reset_world(1, 4)
+    rng = np.random.default_rng(0)
+    signs = set()
+    for _ in range(15):
+        actions = rng.integers(0, 5, size=(2, 4))
+        live = shaped.mask.copy()
+        worlds = [env.world for env in shaped.envs]
+        before = np.stack([np.abs(w.positions - w.goals).sum(-1) for w in worlds])
+        gained = shaped.step(actions) - plain.step(actions)
+        after = np.stack([np.abs(w.positions - w.goals).sum(-1) for w in worlds])
+        np.testing.assert_allclose(gained[live], k * (before - after)[live])
+        signs |= set(np.sign(gained[live]).tolist())
+    assert {-1.0, 1.0} <= signs  # steps towards the goal and away from it both happened

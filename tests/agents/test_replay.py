@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
@@ -118,3 +120,40 @@ def test_pettingzoo_backend_frames_are_stored_and_learned_from():
     index = sample["index"]
     assert torch.equal(sample[OBS], batch[OBS][index].to(torch.uint8))
     assert torch.isfinite(learner.loss(sample)["loss"])
+
+
+@settings(max_examples=20, deadline=None)
+@given(
+    priorities=st.lists(st.floats(0.0, 5.0), min_size=2, max_size=6),
+    alpha=st.sampled_from([0.0, 0.6, 1.0]),
+    beta=st.sampled_from([0.4, 1.0]),
+    seed=st.integers(0, 1000),
+)
+def test_prioritized_weights_and_priorities_match_a_brute_force_computation(
+    priorities, alpha, beta, seed
+):
+    """Stored priorities are ``(priority + eps) ** alpha``; a sample's importance weight is
+    ``(N P(i)) ** -beta`` over the largest such weight of any frame in the buffer (recomputed
+    here frame by frame), not of the frames the batch happened to draw. A frame of priority 0
+    (plus the eps) is almost never drawn, so small batches mostly miss the buffer's largest
+    weight."""
+    torch.manual_seed(seed)
+    n = len(priorities) + 1
+    buffer = make_replay_buffer(16, None, [KEYS[0]], (1, 1, 1), prioritized=(alpha, beta))
+    buffer.extend(TensorDict({KEYS[0]: torch.zeros(n, 1, 1, 1, 1, dtype=torch.uint8)}, [n]))
+    everything = [*priorities, 0.0]
+    buffer.update_priority(torch.arange(n), torch.tensor(everything, dtype=torch.float64))
+    sampler = buffer._sampler
+    eps = sampler.eps
+    stored = [(q + eps) ** alpha for q in everything]
+    assert sampler._p[:n].tolist() == pytest.approx(stored, rel=1e-9)
+    total = sum(stored)
+    weights = [(n * s / total) ** -beta for s in stored]
+    largest = max(weights)
+    for _ in range(5):
+        sample = buffer.sample(2)
+        for i, w in zip(sample["index"].tolist(), sample["priority_weight"].tolist(), strict=True):
+            assert w == pytest.approx(weights[i] / largest, rel=1e-5)
+    # A new frame gets the largest stored priority so far.
+    buffer.extend(TensorDict({KEYS[0]: torch.zeros(1, 1, 1, 1, 1, dtype=torch.uint8)}, [1]))
+    assert sampler._p[n].item() == pytest.approx(max([1.0, *stored]))

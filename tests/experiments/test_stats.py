@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mrpp_bench.experiments.stats import Estimate, standard_error, wilson
 
@@ -76,3 +78,29 @@ def test_clustering_a_rate_shrinks_its_effective_sample():
 def test_cluster_labels_must_match_the_values():
     with pytest.raises(ValueError, match="3 labels for 2 values"):
         Estimate.of([1.0, 2.0], ["a", "b", "c"])
+
+
+def test_a_clustered_interval_is_never_narrower_than_the_independent_one():
+    # Each cluster holds one high and one low value: the cluster sums of the residuals cancel,
+    # and the cluster-robust error alone would be 0 (a design effect of 0 for the rate).
+    values = np.array([1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 0.0])
+    clusters = np.array(["a", "a", "b", "b", "c", "c", "d", "d"], dtype=object)
+    assert standard_error(values, clusters) == pytest.approx(0.0)
+    assert Estimate.of(values).half > 0
+    assert Estimate.of(values, clusters).half == pytest.approx(Estimate.of(values).half)
+    clustered, independent = Estimate.of_rate(values, clusters), Estimate.of_rate(values)
+    assert (clustered.low, clustered.high) == pytest.approx((independent.low, independent.high))
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    st.lists(st.tuples(st.integers(0, 1), st.integers(0, 4)), min_size=2, max_size=30),
+)
+def test_clustering_only_ever_widens_an_interval(pairs):
+    values = np.array([v for v, _ in pairs], dtype=float)
+    clusters = np.array([f"c{c}" for _, c in pairs], dtype=object)
+    mean, mean_c = Estimate.of(values), Estimate.of(values, clusters)
+    if not math.isnan(mean.half) and not math.isnan(mean_c.half):
+        assert mean_c.half >= mean.half - 1e-12
+    rate, rate_c = Estimate.of_rate(values), Estimate.of_rate(values, clusters)
+    assert rate_c.low <= rate.low + 1e-12 and rate_c.high >= rate.high - 1e-12

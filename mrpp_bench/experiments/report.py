@@ -7,7 +7,8 @@ on envs without moving obstacles Tables 1-3 (search range and mean robot path pe
 how often each situation occurs), on envs with moving obstacles Tables 4-5 (search range in
 episodes where the planner bypassed once / twice or more, and its min / max / mean), each
 beside the study's published numbers (labelled as the study's). Intervals are 95%: rates with
-the Wilson score interval, means +- 1.96 standard errors (normal approximation). A partial
+the Wilson score interval, means +- 1.96 standard errors (normal approximation); collisions,
+heavy-tailed, also as median / 95th percentile / max per episode. A partial
 results folder is reported as far as it goes, with how complete it is.
 """
 
@@ -26,7 +27,7 @@ import pyarrow.parquet as pq
 from mrpp_bench.core.config import OBSERVATION_ONLY
 from mrpp_bench.core.files import atomic_output
 from mrpp_bench.core.metrics import situation_classes
-from mrpp_bench.experiments.stats import Estimate
+from mrpp_bench.experiments.stats import Estimate, Tail
 from mrpp_bench.experiments.sweep import read_results
 
 #: The 2019 study's published numbers (README, "The 2019 study"): (A* or D*, learned) per row.
@@ -45,6 +46,8 @@ SITUATIONS = {
     4: "same mean path (study: search range similar, path the same)",
 }
 EPISODE_KEY = ("env_id", "config_hash", "map_seed", "run")
+#: The kinds of collision an episode counts (``episode_collisions_<kind>``).
+COLLISION_KINDS = ("wall", "obstacle", "robot")
 #: The result columns a report reads (a full sweep has millions of rows: read no more).
 REPORT_COLUMNS = [
     "method",
@@ -188,7 +191,8 @@ def method_table(
 ) -> dict[str, dict[str, Any]]:
     """Per method on one env: episodes, success (CSR), robots home (ISR), path ratio (arrived),
     makespan, sum of costs, over the lower bound and over the optimum (where ``cbs`` found
-    it for the same episode), search range, collisions per episode by kind, a joint solver's
+    it for the same episode), search range, collisions per episode by kind (mean, and
+    ``collisions_<kind>_tail``: median, 95th percentile, max), a joint solver's
     plans found and time per instance, decision time per robot-step."""
     on_env = (episodes["env_id"] == env_id) & (episodes["config_hash"] == config_hash)
     optimum = _optimum_by_episode(episodes, on_env)
@@ -229,6 +233,12 @@ def method_table(
                 _numeric(episodes["episode_collisions_obstacle"][e])
             ),
             "collisions_robot": Estimate.of(_numeric(episodes["episode_collisions_robot"][e])),
+            **{
+                f"collisions_{kind}_tail": Tail.of(
+                    _numeric(episodes[f"episode_collisions_{kind}"][e])
+                )
+                for kind in COLLISION_KINDS
+            },
             "decision_ms_per_step": float(decision[r].sum() / max(steps[r].sum(), 1)),
             "sum_of_costs": Estimate.of(_column(episodes, "sum_of_costs")[e]),
             "soc_over_lb": Estimate.of(_column(episodes, "soc_over_lb")[e]),
@@ -384,7 +394,9 @@ SUMMARY_FIELDS = (
 
 def write_summary(out: Path, tables: dict[str, dict[str, dict[str, Any]]]) -> pa.Table:
     """``out/summary.parquet``: one row per (env id, method) with each metric's mean and 95%
-    half-width (``<metric>`` and ``<metric>_half``) and the episode count."""
+    half-width (``<metric>`` and ``<metric>_half``), the robot collisions' median, 95th
+    percentile and max (``collisions_robot_median``, ``_p95``, ``_max``) and the episode
+    count."""
     rows = []
     for env_id, table in tables.items():
         for method, t in table.items():
@@ -392,6 +404,12 @@ def write_summary(out: Path, tables: dict[str, dict[str, dict[str, Any]]]) -> pa
             for name, key in SUMMARY_FIELDS:
                 row[name] = t[key].mean
                 row[f"{name}_half"] = t[key].half
+            tail = t["collisions_robot_tail"]
+            row |= {
+                "collisions_robot_median": tail.median,
+                "collisions_robot_p95": tail.p95,
+                "collisions_robot_max": tail.max,
+            }
             row["decision_ms_per_step"] = t["decision_ms_per_step"]
             rows.append(row)
     summary = pa.Table.from_pylist(rows)
@@ -583,7 +601,8 @@ def _header(manifest: dict[str, Any], out: Path) -> list[str]:
         "interval, means ± 1.96 standard errors; robot-level ones (robots home, path ratio) "
         "clustered by episode, as the robots of an episode share its map and traffic (the "
         "runs of a map are taken as independent). Path ratio and mean path are over robots "
-        "that reached their goal.",
+        "that reached their goal. Collisions per episode are heavy-tailed: their table gives "
+        "the median, 95th percentile (linear between ranks) and max beside the mean.",
     ]
 
 
@@ -631,6 +650,24 @@ def _lifelong_section(table: dict[str, dict[str, Any]]) -> list[str]:
         "age, with the open goals' age and the robots that reached none); the lowest "
         "throughput of any 32-step window (0: a jam):"
     )
+    return ["", intro, "", *_md_table(header, rows), *_collision_section(table)]
+
+
+def _collision_section(table: dict[str, dict[str, Any]]) -> list[str]:
+    """Collisions per episode by kind: the mean beside the median, 95th percentile and max."""
+    header = ["method"]
+    for kind in COLLISION_KINDS:
+        header += [f"{kind}: mean", f"{kind}: median / p95 / max"]
+    rows = []
+    for method, t in table.items():
+        row = [f"`{method}`"]
+        for kind in COLLISION_KINDS:
+            row += [t[f"collisions_{kind}"].text(2), t[f"collisions_{kind}_tail"].text()]
+        rows.append(row)
+    intro = (
+        "Collisions per episode (heavy-tailed: most episodes have none and a few have many, so "
+        "the mean is given beside the median, the 95th percentile and the max):"
+    )
     return ["", intro, "", *_md_table(header, rows)]
 
 
@@ -672,7 +709,7 @@ def _method_section(table: dict[str, dict[str, Any]]) -> list[str]:
             ]
         )
     intro = "Every method (success and collisions: numbers the study did not report):"
-    return ["", intro, "", *_md_table(header, rows)]
+    return ["", intro, "", *_md_table(header, rows), *_collision_section(table)]
 
 
 def _static_section(tables: dict[int, dict[str, Any]], planner: str, learned: str) -> list[str]:

@@ -137,3 +137,39 @@ class Estimate:
         if math.isnan(self.mean):
             return "-"
         return f"{100 * self.mean:.1f}% [{100 * self.low:.1f}, {100 * self.high:.1f}]"
+
+
+def _short(value: float) -> str:
+    """A count-like number at most 2 decimals long: ``0``, ``20.5``, ``3.35``."""
+    return f"{value:.2f}".rstrip("0").rstrip(".")
+
+
+@dataclass(frozen=True)
+class Tail:
+    """The median, 95th percentile and max of ``n`` values (NaN where there are none): for
+    heavy-tailed counts such as collisions, where most episodes have none and a few have many,
+    and the mean alone hides which.
+
+    Percentiles interpolate linearly between the closest ranks (numpy's default): the p-th of
+    sorted ``v`` is ``v[i] + f * (v[i + 1] - v[i])`` with ``i + f = p / 100 * (n - 1)``.
+    """
+
+    median: float
+    p95: float
+    max: float
+    n: int
+
+    @classmethod
+    def of(cls, values: Any) -> Tail:
+        """The tail of ``values`` (NaNs dropped)."""
+        values, _ = _clean(values, None)
+        if not len(values):
+            return cls(math.nan, math.nan, math.nan, 0)
+        median, p95 = np.percentile(values, [50, 95])
+        return cls(float(median), float(p95), float(values.max()), len(values))
+
+    def text(self) -> str:
+        """``median / p95 / max``, ``-`` when undefined."""
+        if not self.n:
+            return "-"
+        return " / ".join(_short(v) for v in (self.median, self.p95, self.max))

@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 
 from mrpp_bench.cli import main
 from mrpp_bench.core.metrics import EpisodeMetrics, situation_class, situation_classes
+from mrpp_bench.experiments import report as report_module
 from mrpp_bench.experiments import sweep as sweep_module
 from mrpp_bench.experiments.report import (
     bypass_tables,
@@ -213,6 +214,48 @@ def test_method_table_of_the_hand_made_rows():
     assert table["astar"]["decision_ms_per_step"] == pytest.approx(2.0 / 10.5)
 
 
+def _percentile(values: list[int], q: float) -> float:
+    """The q-th percentile by hand: linear between the closest ranks of the sorted values."""
+    ordered = sorted(values)
+    position = q / 100 * (len(ordered) - 1)
+    low = int(position)
+    high = min(low + 1, len(ordered) - 1)
+    return ordered[low] + (ordered[high] - ordered[low]) * (position - low)
+
+
+def test_collisions_are_reported_with_their_median_p95_and_max_beside_the_mean():
+    # Heavy-tailed by hand: most episodes none, one with 37 robot collisions.
+    robot = [0, 0, 0, 1, 0, 0, 2, 0, 0, 0, 0, 37, 0, 1, 0, 0, 0, 0, 4, 0]
+    obstacle = [0, 1, 0, 0, 3, 0, 0, 0, 0, 5, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
+    rows = []
+    for map_seed, (r, o) in enumerate(zip(robot, obstacle, strict=True)):
+        for row in _robot_rows(ENV, HASH, "astar", map_seed, 0, 10, 5.0, 0, 3):
+            rows.append(row | {"episode_collisions_robot": r, "episode_collisions_obstacle": o})
+    rows = pa.Table.from_pylist(rows)
+    table = method_table(rows, episode_table(rows), ENV, HASH)
+    t = table["astar"]
+    for kind, values in (("robot", robot), ("obstacle", obstacle), ("wall", [1] * 20)):
+        tail = t[f"collisions_{kind}_tail"]
+        ordered = sorted(values)
+        median = (ordered[9] + ordered[10]) / 2  # 20 values: the middle two
+        assert tail.median == pytest.approx(median)
+        assert tail.p95 == pytest.approx(_percentile(values, 95))
+        assert tail.max == max(values) and tail.n == 20
+        assert t[f"collisions_{kind}"].mean == pytest.approx(sum(values) / 20)
+    # p95 of the robot collisions: rank 18.05 of 0..19, between 4 and 37.
+    assert t["collisions_robot_tail"].p95 == pytest.approx(4 + 0.05 * (37 - 4))
+    # The report's collision table: the mean beside median / p95 / max, kind by kind.
+    lines = report_module._method_section(table)
+    header = next(line for line in lines if "robot: median / p95 / max" in line)
+    assert header.startswith("| method | wall: mean | wall: median / p95 / max | obstacle: mean")
+    row = lines[lines.index(header) + 2]
+    assert row == (
+        f"| `astar` | {t['collisions_wall'].text(2)} | 1 / 1 / 1 "
+        f"| {t['collisions_obstacle'].text(2)} | 0 / 3.1 / 5 "
+        f"| {t['collisions_robot'].text(2)} | 0 / 5.65 / 37 |"
+    )
+
+
 # -- situation classes -----------------------------------------------------------------------------
 
 
@@ -383,6 +426,7 @@ def test_the_static_report_has_tables_1_to_3_and_its_figures(static_sweep, tmp_p
         assert f"(figures/{name})" in text
     # Every method has a row in the method table.
     assert "| `astar` | 6 |" in text and "| `dqn` | 6 |" in text
+    assert "| method | wall: mean | wall: median / p95 / max |" in text
 
 
 def test_the_dynamic_report_has_tables_4_and_5(dynamic_sweep, tmp_path):

@@ -18,6 +18,7 @@ from mrpp_bench.agents.checkpoint import (
     load_checkpoint,
     observation_flags,
 )
+from mrpp_bench.agents.inference import FirstLayerCache
 from mrpp_bench.agents.qnet import MultiRobotQNet
 from mrpp_bench.baselines.base import Policy
 from mrpp_bench.baselines.shield import PIBTShield
@@ -91,6 +92,11 @@ class DQNPolicy(Policy):
         self.env_overrides: dict[str, Any] = {}
         #: Inference copies of the network (``load`` sets them: its weights never change).
         self._frozen_nets: list[torch.nn.Module] | None = None
+        #: ``act_stacked``'s first-layer caches, one per (network, slot count), shared by forks.
+        self._first_layers: dict[tuple[int, int], FirstLayerCache | None] = {}
+        #: The observation channels that stay fixed through an episode (``reset``): static
+        #: obstacles and guidance in a global view; None for a local view (they move with it).
+        self._fixed_channels: tuple[int, ...] | None = None
 
     @classmethod
     def load(cls, path: str | Path, epsilon: float = 0.0, shield: str = "none") -> DQNPolicy:
@@ -136,6 +142,7 @@ class DQNPolicy(Policy):
         self._index = {agent: k for k, agent in enumerate(self._agents)}
         self._rng = np.random.default_rng(seed)
         self.q_values = {}
+        self._fixed_channels = _fixed_channels(env.unwrapped)
         if self.shield == "pibt":
             unwrapped = env.unwrapped
             relative = unwrapped.config.action_set == "relative"
@@ -154,6 +161,7 @@ class DQNPolicy(Policy):
             self.qnet, self.signature, self.epsilon, self.name, self.source, self.shield
         )
         twin._frozen_nets = self._frozen_nets
+        twin._first_layers = self._first_layers
         twin.env_overrides = self.env_overrides
         return twin
 
@@ -251,6 +259,16 @@ class DQNPolicy(Policy):
                 q[k, robot] = value
         return [p._choose(q[k], live[k]) for k, p in enumerate(policies)]
 
+    def _first_layer(self, k: int, net: torch.nn.Module, slots: int) -> FirstLayerCache | None:
+        """The first-layer cache of frozen network ``k`` for ``slots`` slots (None where it
+        does not apply: ``FirstLayerCache.applies``)."""
+        key = (k, slots)
+        if key not in self._first_layers:
+            usable = FirstLayerCache.applies(net, slots)
+            fixed = self._fixed_channels or ()
+            self._first_layers[key] = FirstLayerCache(net, fixed, slots) if usable else None
+        return self._first_layers[key]
+
     @staticmethod
     @torch.inference_mode()
     def act_stacked(
@@ -274,18 +292,31 @@ class DQNPolicy(Policy):
         else:
             q = np.zeros((worlds, n, num_actions), np.float32)
             # The networks cast the 0/1 bytes to float themselves.
-            if len(nets) == 1:
-                if live.any():
-                    q[live] = nets[0](torch.from_numpy(observations[live])).numpy()
-            else:
-                for robot, net in enumerate(nets):
-                    rows = live[:, robot]
-                    if rows.any():
-                        q[rows, robot] = net(torch.from_numpy(observations[rows, robot])).numpy()
+            fixed = policies[0]._fixed_channels
+            slots = np.arange(worlds * n, dtype=np.int64).reshape(worlds, n)
+            for k, net in enumerate(nets):
+                rows = live if len(nets) == 1 else live * (np.arange(n) == k)
+                if not rows.any():
+                    continue
+                first = policies[0]._first_layer(k, net, worlds * n) if fixed else None
+                if first is None:
+                    values = net(torch.from_numpy(observations[rows])).numpy()
+                else:
+                    values = first.q_values(observations[rows], slots[rows])
+                q[rows] = values
         actions = np.zeros((worlds, n), dtype=np.int64)
         for k, policy in enumerate(policies):
             actions[k] = policy._decide(q[k], np.flatnonzero(live[k]))
         return actions
+
+
+def _fixed_channels(env: Any) -> tuple[int, ...] | None:
+    """The channels of ``env``'s observations that stay fixed while an episode lasts (static
+    obstacles, and guidance while a goal stays), or None where none do (a local view)."""
+    observer = getattr(env, "_observer", None)
+    if observer is None or observer.local:
+        return None
+    return (0, *range(observer.base_channels, observer.num_channels))
 
 
 #: The ``shield`` options of ``DQNPolicy`` (``dqn:PATH@shield=pibt``).

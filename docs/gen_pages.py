@@ -91,6 +91,45 @@ COPIED_FIGURES = {
 }
 
 
+#: Copied result pages that show their results, not prose alone: each gets its report's
+#: per-family scaling tables and its figures (those of ``COPIED_FIGURES`` in its folder).
+RESULT_PAGES = {
+    "experiments/results/reference/README.md": "experiments/results/reference/report.md",
+    "experiments/results/reference_classical/README.md": (
+        "experiments/results/reference_classical/report.md"
+    ),
+    "experiments/results/lifelong/README.md": "experiments/results/lifelong/report.md",
+}
+#: The report's section the pages show, up to the next one.
+SCALING_SECTION = "## Scaling against robot count"
+
+
+def results_section(source: str) -> str:
+    """The figures and the per-family scaling tables of a copied result page's report."""
+    report = RESULT_PAGES[source]
+    text = (ROOT / report).read_text()
+    if SCALING_SECTION not in text:
+        raise SystemExit(f"{report} has no {SCALING_SECTION!r} section: the site shows it")
+    tables = text.split(SCALING_SECTION, 1)[1].split("\n## ", 1)[0].strip()
+    page = Path(COPIED_PAGES[source]).parent
+    folder = Path(source).parent.as_posix() + "/figures/"
+    figures = [
+        f"![{Path(repo).stem}]({os.path.relpath(site, page)})"
+        for repo, site in COPIED_FIGURES.items()
+        if repo.startswith(folder)
+    ]
+    return "\n\n".join(
+        [
+            "## The results",
+            f"From `{report}` in the repository: its per-family tables against robot count "
+            "(the whole report has every id's table, collisions included; each env page shows "
+            "its family's rows of the summary).",
+            *figures,
+            tables,
+        ]
+    )
+
+
 def markdown(text: str) -> str:
     """reStructuredText spans of the docstrings (````x````) as Markdown code spans."""
     return re.sub(r"``(.+?)``", r"`\1`", text, flags=re.S)
@@ -350,8 +389,11 @@ def copy_results() -> None:
         with mkdocs_gen_files.open(target, "wb") as f:
             f.write((ROOT / source).read_bytes())
     for source, target in COPIED_PAGES.items():
+        text = relink((ROOT / source).read_text(), source)
+        if source in RESULT_PAGES:
+            text = text.rstrip("\n") + "\n\n" + results_section(source) + "\n"
         with mkdocs_gen_files.open(target, "w") as f:
-            f.write(relink((ROOT / source).read_text(), source))
+            f.write(text)
         mkdocs_gen_files.set_edit_path(target, source)
 
 

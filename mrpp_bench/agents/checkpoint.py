@@ -107,7 +107,8 @@ def set_flag(name: str, value: Any) -> str:
     if isinstance(value, str):
         try:
             ast.literal_eval(value)
-        except (ValueError, SyntaxError):
+        # As the command line's reader: text literal_eval refuses in any way is a plain string.
+        except (ValueError, SyntaxError, TypeError, MemoryError, RecursionError):
             text = value
     return f"--set {shlex.quote(f'{name}={text}')}"
 

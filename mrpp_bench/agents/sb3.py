@@ -219,6 +219,10 @@ POLICY_KWARGS: dict[str, Any] = {
 class SB3Policy(Policy):
     """A trained SB3 model acting for every live robot (one batched ``predict`` a step).
 
+    Sampled actions (``deterministic=False``) come from torch draws seeded, step by step, from
+    a ``numpy.random.Generator`` of each episode's reset seed (torch's global generator is left
+    as it was), as ``PPOPolicy``'s do.
+
     Args:
         model: A trained algorithm (``PPO``, ``A2C``, ``DQN``) on ``make_vec_env``'s slots.
         deterministic: Greedy actions (default) or samples.
@@ -230,11 +234,27 @@ class SB3Policy(Policy):
         super().__init__()
         self.model = model
         self.deterministic = deterministic
+        self._rng = np.random.default_rng()
+
+    def reset(
+        self,
+        env: Any,
+        observations: dict[str, Any],
+        infos: dict[str, dict],
+        seed: int | None = None,
+    ) -> None:
+        super().reset(env, observations, infos, seed)
+        self._rng = np.random.default_rng(seed)
 
     def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
         agents = list(observations)
         batch = np.stack([observations[a] for a in agents])
         if batch.dtype != np.uint8:  # a float32 env: the bytes the model was trained on
             batch = (batch * 255).astype(np.uint8)
-        actions, _ = self.model.predict(batch, deterministic=self.deterministic)
+        if self.deterministic:
+            actions, _ = self.model.predict(batch, deterministic=True)
+        else:
+            with torch.random.fork_rng(devices=[]):
+                torch.manual_seed(int(self._rng.integers(2**63)))
+                actions, _ = self.model.predict(batch, deterministic=False)
         return {agent: int(action) for agent, action in zip(agents, actions, strict=True)}

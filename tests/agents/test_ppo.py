@@ -3,6 +3,8 @@ policy learns on a small id within the test budget."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 import torch
@@ -103,3 +105,38 @@ def test_ippo_with_shared_parameters_beats_random_on_a_small_id():
     learned = robots_home(ENV_ID, PPOPolicy(actor, deterministic=False))
     random = robots_home(ENV_ID, make_policy("random"))
     assert learned > random + 0.25, (learned, random)
+
+
+#: Seeds of torch's global generator, another for every call of ``_sampled_actions``.
+_TORCH_SEEDS = itertools.count(100)
+
+
+def _sampled_actions(policy, seed: int, steps: int = 6) -> list[dict[str, int]]:
+    """The actions ``policy`` samples over the first steps of the episode of ``seed`` (torch's
+    global generator reseeded differently each call: the draws must not come from it)."""
+    import mrpp_bench
+
+    torch.manual_seed(next(_TORCH_SEEDS))
+    env = mrpp_bench.make(ENV_ID)
+    observations, infos = env.reset(seed=0)  # one episode: only the policy's seed differs
+    policy.reset(env, observations, infos, seed=seed)
+    acted = []
+    for _ in range(steps):
+        actions = policy.act(observations, infos)
+        acted.append(actions)
+        observations, _, _, _, new = env.step(actions)
+        infos.update(new)
+        if not env.agents:
+            break
+    return acted
+
+
+def test_sampled_actions_follow_the_episode_seed():
+    torch.manual_seed(0)
+    config = PPOConfig(env_id=ENV_ID)
+    actor, _ = make_actor_critic(config, BatchedGridEnv(ENV_ID, num_worlds=1, seed=0))
+    policy = PPOPolicy(actor, deterministic=False)
+    first = _sampled_actions(policy, 5)
+    assert _sampled_actions(policy, 5) == first
+    assert _sampled_actions(PPOPolicy(actor, deterministic=False), 5) == first
+    assert _sampled_actions(policy, 6) != first

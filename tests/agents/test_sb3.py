@@ -163,3 +163,43 @@ def test_lifelong_shaping_measures_both_distances_to_the_goal_held_before_the_st
             arrivals += tuple(info["goal"]) != tuple(old_goal)
         before = [dict(i) for i in infos]
     assert arrivals > 0  # new goals were issued, so the rule was exercised
+
+
+class _Recorder:
+    """A stand-in model: keeps the batch ``predict`` gets and answers action 0 for each row."""
+
+    def __init__(self):
+        self.batches = []
+
+    def predict(self, batch, deterministic=True):
+        self.batches.append(batch)
+        return np.zeros(len(batch), dtype=np.int64), None
+
+
+@pytest.mark.parametrize("dtype", ["uint8", "float32"])
+def test_the_sb3_policy_feeds_the_model_the_0_255_bytes_whatever_the_envs_dtype(dtype):
+    """SB3 trained on ``uint8`` images (0/255, divided by 255 inside): a float env's 0/1
+    observations reach the model as the same bytes a ``uint8`` env of the seed gives."""
+    seed = 4
+    reference, _ = mrpp_bench.make(ENV_ID, observation_dtype="uint8").reset(seed=seed)
+    env = mrpp_bench.make(ENV_ID, observation_dtype=dtype)
+    observations, infos = env.reset(seed=seed)
+    assert next(iter(observations.values())).dtype == np.dtype(dtype)
+    model = _Recorder()
+    SB3Policy(model).act(observations, infos)
+    [batch] = model.batches
+    want = np.stack([reference[agent] for agent in observations])
+    assert set(np.unique(want).tolist()) == {0, 255}
+    assert batch.dtype == np.uint8
+    assert np.array_equal(batch, want)
+
+
+def test_sampled_actions_follow_the_episode_seed():
+    from tests.agents.test_ppo import _sampled_actions
+
+    model = PPO("CnnPolicy", make_vec_env(ENV_ID, num_worlds=1), policy_kwargs=POLICY_KWARGS)
+    policy = SB3Policy(model, deterministic=False)
+    first = _sampled_actions(policy, 5)
+    assert _sampled_actions(policy, 5) == first
+    assert _sampled_actions(SB3Policy(model, deterministic=False), 5) == first
+    assert _sampled_actions(policy, 6) != first

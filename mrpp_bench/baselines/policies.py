@@ -53,7 +53,8 @@ class _PlannerBase(Policy):
 def coordinate(
     cells: dict[str, tuple[int, int]],
     wanted: dict[str, tuple[int, int]],
-    state: np.ndarray,
+    state: np.ndarray | None = None,
+    moving: np.ndarray | None = None,
 ) -> tuple[dict[str, tuple[int, int]], dict[str, str | None]]:
     """Turn each robot's wanted next cell into a safe one, deciding in agent order.
 
@@ -62,13 +63,20 @@ def coordinate(
     (an earlier robot that moves away may be followed). This keeps independent single-robot
     planners from meeting head-on in the same free cell forever.
 
+    Args:
+        cells: Each robot's cell.
+        wanted: Each robot's wanted next cell, in the order robots decide.
+        state: The env's ``state()`` (its moving obstacles' channel is read), or
+        moving: ``bool (H, W)``, True where a moving obstacle is (the world's ``moving_grid``).
+
     Returns:
         ``(targets, blockers)``: the cell each robot goes to, and for each robot made to wait
         the robot that held or claimed its wanted cell (``None`` for a moving obstacle or when it
         did not have to wait).
     """
     holder = {cell: agent for agent, cell in cells.items()}
-    moving = state[1] > 0
+    if moving is None:
+        moving = state[1] > 0
     final: dict[str, tuple[int, int]] = {}
     claimed: dict[tuple[int, int], str] = {}
     blockers: dict[str, str | None] = {}
@@ -310,8 +318,10 @@ class AStarPolicy(_SingleRobotPlanner):
 
     def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
         agents = list(self._env.agents)
-        state = self._env.state()
-        moving_cells = np.argwhere(state[1] > 0)
+        moving_grid = self._env.unwrapped.world.moving_grid
+        # The global state image only when a robot needs it (a recovery, a step aside): most
+        # steps follow paths and coordinate on the moving obstacles' grid alone.
+        state = moving_cells = None
         self._update_still(agents, infos)
         wanted = {}
         for agent in agents:
@@ -325,7 +335,9 @@ class AStarPolicy(_SingleRobotPlanner):
             elif path and cell not in path:  # pushed off its path: plan again from here
                 self.stats[agent].replans += 1
                 self._plan(agent, cell, goal, self._static)
-            elif self._should_recover(agent, cell, state):
+            elif self._still[agent] >= self.PATIENCE and self._should_recover(
+                agent, cell, state := self._env.state() if state is None else state
+            ):
                 self.stats[agent].replans += 1
                 avoid = self._avoid_cells(cell, goal, state)
                 grid = self._static.copy()
@@ -334,10 +346,15 @@ class AStarPolicy(_SingleRobotPlanner):
                 self._recovered(agent, cell)
             self._report(agent)
             if self._failed[agent]:
+                state = self._env.state() if state is None else state
+                if moving_cells is None:
+                    moving_cells = np.argwhere(moving_grid)
                 wanted[agent] = self._give_way(cell, state, moving_cells)
             else:
                 wanted[agent] = self._next_cell(agent, cell)
-        return self._coordinate(agents, infos, wanted, state)
+        cells = {agent: infos[agent]["cell"] for agent in agents}
+        targets, self._blockers = coordinate(cells, wanted, moving=moving_grid)
+        return {agent: self._action(infos[agent], targets[agent]) for agent in agents}
 
 
 class DStarLitePolicy(_SingleRobotPlanner):

@@ -377,7 +377,12 @@ class EnvConfig:
 
     def config_hash(self) -> str:
         """A short stable hash of ``to_json()``: equal configs, equal hashes."""
-        return hashlib.sha256(self.to_json().encode()).hexdigest()[:12]
+        # Kept on the (frozen) instance: every episode's rows carry it.
+        found = self.__dict__.get("_config_hash")
+        if found is None:
+            found = hashlib.sha256(self.to_json().encode()).hexdigest()[:12]
+            object.__setattr__(self, "_config_hash", found)
+        return found
 
     @property
     def num_channels(self) -> int:

@@ -542,3 +542,41 @@ def test_record_without_a_terminal_prints_a_progress_line_as_each_method_ends(
     assert [x.split(": ")[1].split(" ")[0] for x in lines] == ["1/3", "2/3", "3/3"]
     assert lines[0].startswith("3 methods on mrpp/Random-16x16-4r-v0 seed 0: ")
     assert "ep/s" in lines[-1] and "about 0 s left" in lines[-1]
+
+
+def _first_clash(split, seeds: range):
+    """Plain reference: the first part (training, then validation) any seed of ``seeds``
+    falls in, with the seeds of the range in it; None when every seed is held out."""
+    for name, part in (("training", split.training), ("validation", split.validation)):
+        hit = [s for s in seeds if s in part]
+        if hit:
+            return name, range(hit[0], hit[-1] + 1)
+    return None
+
+
+def test_eval_checks_every_seed_of_its_range_against_the_training_split():
+    import argparse
+    import types
+
+    from mrpp_bench.agents.checkpoint import SeedSplit
+
+    split = SeedSplit(range(0, 10), range(10, 20))
+    policy = types.SimpleNamespace(seed_split=split)
+    for seed in range(26):
+        for episodes in range(1, 7):
+            args = argparse.Namespace(
+                seed=seed, episodes=episodes, allow_training_seeds=False, method="m"
+            )
+            clash = _first_clash(split, range(seed, seed + episodes))
+            if clash is None:
+                assert cli._evaluation_seed(args, policy) == seed
+                continue
+            part, seeds = clash
+            with pytest.raises(ValueError, match=f"seeds {seeds.start}..{seeds.stop - 1} are "):
+                cli._evaluation_seed(args, policy)
+            with pytest.raises(ValueError, match=f"m's {part} seeds"):
+                cli._evaluation_seed(args, policy)
+            args.allow_training_seeds = True
+            assert cli._evaluation_seed(args, policy) == seed
+    args = argparse.Namespace(seed=None, episodes=50, allow_training_seeds=False, method="m")
+    assert cli._evaluation_seed(args, policy) == split.held_out == 20

@@ -11,10 +11,17 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mrpp_bench.agents.checkpoint import EnvSignature, load_checkpoint, save_checkpoint, set_flag
+from mrpp_bench.agents.checkpoint import (
+    EnvSignature,
+    SeedSplit,
+    load_checkpoint,
+    save_checkpoint,
+    set_flag,
+)
 from mrpp_bench.agents.config import load_train_config
 from mrpp_bench.cli import build_parser
 from tests.agents.conftest import TINY
+from tests.test_cli import _first_clash
 
 #: One override of every type an ``[env]`` table or ``--set`` may give (JSON turns a tuple
 #: into a list, which reads back as a list).
@@ -95,3 +102,15 @@ def test_a_checkpoints_overrides_round_trip_through_the_file_and_their_flags(tmp
         assert same(overrides[name], value), name
         assert same(loaded.config.env[name], value), name
         assert same(read_back(set_flag(name, overrides[name]))[1], value), name
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.integers(0, 8), st.integers(0, 8), st.integers(0, 8), st.integers(0, 30), st.integers(0, 12)
+)
+def test_the_seed_split_reports_the_first_part_any_seed_reaches(gap, train, valid, start, count):
+    """Against a seed-by-seed reference, on splits whose training part need not start at 0 (so
+    a range may begin before a part and reach into it)."""
+    split = SeedSplit(range(gap, gap + train), range(gap + train, gap + train + valid))
+    seeds = range(start, start + count)
+    assert split.overlap(seeds) == _first_clash(split, seeds)

@@ -573,12 +573,19 @@ class _StackedPlay(EpisodePlay):
         self._index = {agent: k for k, agent in enumerate(self._names)}
         self._known = frozenset(self._names)
         self._ranges = _action_ranges(env)
+        self._decision_s = np.zeros(len(self._names))
 
     def decide(self, acting: np.ndarray, share: float) -> None:
         """Record a decision of a batched call, ``share`` seconds for each robot ``acting``
-        (this world's mask)."""
-        agents = [self._names[k] for k in np.flatnonzero(acting).tolist()]
-        self.trace.record_decision(None, dict.fromkeys(agents, share))
+        (this world's mask): summed here, robot by robot in step order as the trace would,
+        and handed to the trace by ``result``."""
+        self._decision_s += np.where(acting, share, 0.0)
+
+    def result(self, method: str, policy: Any = None) -> EpisodeResult:
+        decided = self._decision_s.tolist()
+        self.trace.record_decision(None, dict(zip(self._names, decided, strict=True)))
+        self._decision_s[:] = 0.0
+        return super().result(method, policy)
 
     def ask(self, policy: Any, name: str) -> np.ndarray:
         """``policy.act`` on this world, checked and recorded as ``run_episode`` does: the
@@ -618,6 +625,24 @@ class _StackedPlay(EpisodePlay):
         names = self._names
         acted = np.flatnonzero(acting)
         agents = [names[k] for k in acted.tolist()]
+        if observations is None:
+            # A batched policy reads no infos: the trace straight from the world's arrays
+            # (what ``_infos`` would put in them); ``self.infos`` stays the reset's.
+            world = self.env.world
+            lifelong = self.trace.lifelong
+            self.trace.record_robots(
+                agents,
+                world.positions[acted].tolist(),
+                world.steps[acted].tolist(),
+                world.reached[acted].tolist(),
+                collision[acted].tolist(),
+                rewards[acted].tolist(),
+                world.goals[acted].tolist() if lifelong else None,
+                world.goals_reached[acted].tolist() if lifelong else None,
+                world.goal_issued[acted].tolist() if lifelong else None,
+                world.goal_lb[acted].tolist() if lifelong else None,
+            )
+            return
         infos = self.env._infos(acted, collision)
         self.infos.update(infos)
         self.trace.record(infos, dict(zip(agents, rewards[acted].tolist(), strict=True)))

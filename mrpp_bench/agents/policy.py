@@ -304,6 +304,9 @@ class DQNPolicy(Policy):
                 else:
                     values = first.q_values(observations[rows], slots[rows])
                 q[rows] = values
+        if all(p.epsilon == 0.0 and p._shield is None for p in policies):
+            # Greedy everywhere: ``_decide``'s argmax for every world at once.
+            return np.where(live, q.argmax(axis=-1), 0).astype(np.int64)
         actions = np.zeros((worlds, n), dtype=np.int64)
         for k, policy in enumerate(policies):
             actions[k] = policy._decide(q[k], np.flatnonzero(live[k]))

@@ -142,24 +142,61 @@ class EpisodeTrace:
         self, infos: dict[str, dict[str, Any]], rewards: dict[str, float] | None = None
     ) -> None:
         """Add the ``info`` dict (and rewards) of one step; only robots that acted appear."""
+        rewards = rewards or {}
+        agents = list(infos)
+        values = list(infos.values())
+        lifelong = self.lifelong
+        self.record_robots(
+            agents,
+            [info["cell"] for info in values],
+            [info["steps"] for info in values],
+            [info["reached"] for info in values],
+            [info["collided"] for info in values],
+            [rewards[a] for a in agents] if set(rewards) == set(agents) else None,
+            [info["goal"] for info in values] if lifelong else None,
+            [info["goals_reached"] for info in values] if lifelong else None,
+            [info["goal_issued"] for info in values] if lifelong else None,
+            [info["optimal_length"] for info in values] if lifelong else None,
+        )
+        if set(rewards) != set(agents):
+            for agent, reward in rewards.items():
+                self.robots[agent].rewards.append(float(reward))
+
+    def record_robots(
+        self,
+        agents: list[str],
+        cells: list,
+        steps: list[int],
+        reached: list[bool],
+        collided: list[int],
+        rewards: list[float] | None = None,
+        goals: list | None = None,
+        goals_reached: list[int] | None = None,
+        goal_issued: list[int] | None = None,
+        goal_lb: list[int] | None = None,
+    ) -> None:
+        """``record`` from per-robot lists (what the infos hold, in the order of ``agents``,
+        the robots that acted): a stacked play writes them from the worlds' arrays without
+        building the info dicts. The lifelong lists are needed for a lifelong episode only."""
         self.length += 1
-        for agent, reward in (rewards or {}).items():
-            self.robots[agent].rewards.append(float(reward))
-        for agent, info in infos.items():
-            robot = self.robots[agent]
-            robot.cells.append(tuple(info["cell"]))
-            robot.steps = int(info["steps"])
-            robot.reached = bool(info["reached"])
+        robots = self.robots
+        for k, agent in enumerate(agents):
+            robot = robots[agent]
+            if rewards is not None:
+                robot.rewards.append(float(rewards[k]))
+            robot.cells.append(tuple(cells[k]))
+            robot.steps = int(steps[k])
+            robot.reached = bool(reached[k])
             if self.lifelong:
-                robot.goal_cells.append(tuple(info["goal"]))
-            if self.lifelong and int(info["goals_reached"]) > robot.goals_reached:
+                robot.goal_cells.append(tuple(goals[k]))
+            if self.lifelong and int(goals_reached[k]) > robot.goals_reached:
                 # It reached the goal it had (issued at goal_issued, bound goal_lb).
                 robot.services.append((self.length - robot.goal_issued, robot.goal_lb))
                 robot.arrival_steps.append(self.length)
-                robot.goals_reached = int(info["goals_reached"])
-                robot.goal_issued = int(info["goal_issued"])
-                robot.goal_lb = int(info["optimal_length"])
-            kind = int(info["collided"])  # a code: 0 none, else an index into COLLISION_KINDS
+                robot.goals_reached = int(goals_reached[k])
+                robot.goal_issued = int(goal_issued[k])
+                robot.goal_lb = int(goal_lb[k])
+            kind = int(collided[k])  # a code: 0 none, else an index into COLLISION_KINDS
             if kind:
                 robot.collisions[COLLISION_KINDS[kind]] += 1
 

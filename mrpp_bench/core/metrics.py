@@ -142,25 +142,22 @@ class EpisodeTrace:
         self, infos: dict[str, dict[str, Any]], rewards: dict[str, float] | None = None
     ) -> None:
         """Add the ``info`` dict (and rewards) of one step; only robots that acted appear."""
-        rewards = rewards or {}
-        agents = list(infos)
-        values = list(infos.values())
+        self.length += 1
+        for agent, reward in (rewards or {}).items():
+            self.robots[agent].rewards.append(float(reward))
         lifelong = self.lifelong
-        self.record_robots(
-            agents,
-            [info["cell"] for info in values],
-            [info["steps"] for info in values],
-            [info["reached"] for info in values],
-            [info["collided"] for info in values],
-            [rewards[a] for a in agents] if set(rewards) == set(agents) else None,
-            [info["goal"] for info in values] if lifelong else None,
-            [info["goals_reached"] for info in values] if lifelong else None,
-            [info["goal_issued"] for info in values] if lifelong else None,
-            [info["optimal_length"] for info in values] if lifelong else None,
-        )
-        if set(rewards) != set(agents):
-            for agent, reward in rewards.items():
-                self.robots[agent].rewards.append(float(reward))
+        for agent, info in infos.items():
+            self._record_robot(
+                self.robots[agent],
+                info["cell"],
+                info["steps"],
+                info["reached"],
+                info["collided"],
+                info["goal"] if lifelong else None,
+                info["goals_reached"] if lifelong else 0,
+                info["goal_issued"] if lifelong else 0,
+                info["optimal_length"],
+            )
 
     def record_robots(
         self,
@@ -169,36 +166,61 @@ class EpisodeTrace:
         steps: list[int],
         reached: list[bool],
         collided: list[int],
-        rewards: list[float] | None = None,
+        rewards: list[float],
         goals: list | None = None,
         goals_reached: list[int] | None = None,
         goal_issued: list[int] | None = None,
         goal_lb: list[int] | None = None,
     ) -> None:
-        """``record`` from per-robot lists (what the infos hold, in the order of ``agents``,
-        the robots that acted): a stacked play writes them from the worlds' arrays without
-        building the info dicts. The lifelong lists are needed for a lifelong episode only."""
+        """``record`` from per-robot lists (what the infos and rewards hold, in the order of
+        ``agents``, the robots that acted): a stacked play writes them from the worlds' arrays
+        without building the info dicts. The lifelong lists are read in a lifelong episode
+        only."""
         self.length += 1
         robots = self.robots
+        lifelong = self.lifelong
         for k, agent in enumerate(agents):
             robot = robots[agent]
-            if rewards is not None:
-                robot.rewards.append(float(rewards[k]))
-            robot.cells.append(tuple(cells[k]))
-            robot.steps = int(steps[k])
-            robot.reached = bool(reached[k])
-            if self.lifelong:
-                robot.goal_cells.append(tuple(goals[k]))
-            if self.lifelong and int(goals_reached[k]) > robot.goals_reached:
+            robot.rewards.append(float(rewards[k]))
+            self._record_robot(
+                robot,
+                cells[k],
+                steps[k],
+                reached[k],
+                collided[k],
+                goals[k] if lifelong else None,
+                goals_reached[k] if lifelong else 0,
+                goal_issued[k] if lifelong else 0,
+                goal_lb[k] if lifelong else 0,
+            )
+
+    def _record_robot(
+        self,
+        robot: RobotTrace,
+        cell: Any,
+        steps: int,
+        reached: bool,
+        collided: int,
+        goal: Any,
+        goals_reached: int,
+        goal_issued: int,
+        goal_lb: int,
+    ) -> None:
+        robot.cells.append(tuple(cell))
+        robot.steps = int(steps)
+        robot.reached = bool(reached)
+        if goal is not None:  # lifelong
+            robot.goal_cells.append(tuple(goal))
+            if int(goals_reached) > robot.goals_reached:
                 # It reached the goal it had (issued at goal_issued, bound goal_lb).
                 robot.services.append((self.length - robot.goal_issued, robot.goal_lb))
                 robot.arrival_steps.append(self.length)
-                robot.goals_reached = int(goals_reached[k])
-                robot.goal_issued = int(goal_issued[k])
-                robot.goal_lb = int(goal_lb[k])
-            kind = int(collided[k])  # a code: 0 none, else an index into COLLISION_KINDS
-            if kind:
-                robot.collisions[COLLISION_KINDS[kind]] += 1
+                robot.goals_reached = int(goals_reached)
+                robot.goal_issued = int(goal_issued)
+                robot.goal_lb = int(goal_lb)
+        kind = int(collided)  # a code: 0 none, else an index into COLLISION_KINDS
+        if kind:
+            robot.collisions[COLLISION_KINDS[kind]] += 1
 
     def set_solver_stats(self, record: SolverRecord) -> None:
         """What a joint MAPF solver reported for this episode (all its calls together)."""

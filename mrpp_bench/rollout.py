@@ -28,6 +28,7 @@ from mrpp_bench.core.metrics import (
     episode_metrics,
     robot_metrics,
 )
+from mrpp_bench.core.world import COLLISION_KINDS
 from mrpp_bench.envs.registration import make
 
 
@@ -517,6 +518,14 @@ def _play_stacked(
     for i in range(len(envs)):
         begin(i)
     shape = batched.live.shape
+    # A batched policy reads no infos: its episodes' traces can be filled from arrays of every
+    # world's steps when they end (not lifelong ones, whose traces follow their goals).
+    config = envs[0].config
+    history = (
+        _StepHistory(batched, config.max_steps)
+        if together and config.on_goal != "next" and _StepHistory.fits(*shape, config.max_steps)
+        else None
+    )
     while any(play is not None for play in plays):
         acting = batched.live.copy()
         if together:
@@ -534,16 +543,86 @@ def _play_stacked(
         rewards = batched.step(actions)
         collisions = batched.stack.collision
         observations = None if together else batched.observations
+        if history is not None:
+            history.record([i for i, play in enumerate(plays) if play is not None], acting, rewards)
         for i, play in enumerate(plays):
             if play is None:
                 continue
-            play.record(i, acting[i], collisions[i], rewards[i], observations)
+            if history is None:
+                play.record(i, acting[i], collisions[i], rewards[i], observations)
             if envs[i].agents:
                 continue
+            if history is not None:
+                history.fill(i, play.trace)
             result = play.result(name, twins[i])
             results[index[i]] = result if finish is None else finish(envs[i], result)
             begin(i)
     return [results[k] for k in range(len(results))]
+
+
+class _StepHistory:
+    """The steps of every world of a ``StackedEnvs`` at once, each episode's trace filled from
+    them when it ends (``fill``): what ``_StackedPlay.record`` writes step by step (cells,
+    steps, reached, collisions, rewards of the robots that acted), with one array write a step
+    for all worlds instead of Python per world and robot. Not for lifelong episodes."""
+
+    #: The most memory the arrays may take; beyond it the play records step by step.
+    MAX_BYTES = 256 * 2**20
+    _BYTES_PER_ENTRY = 1 + 16 + 8 + 1 + 8 + 8  # acted, cell, steps, reached, collided, reward
+
+    def __init__(self, batched: Any, max_steps: int) -> None:
+        worlds, robots = batched.live.shape
+        self._batched = batched
+        self._names = list(batched.envs[0].possible_agents)
+        self.t = np.zeros(worlds, dtype=np.int64)
+        self.acted = np.zeros((worlds, max_steps, robots), dtype=bool)
+        self.cells = np.zeros((worlds, max_steps, robots, 2), dtype=np.int64)
+        self.steps = np.zeros((worlds, max_steps, robots), dtype=np.int64)
+        self.reached = np.zeros((worlds, max_steps, robots), dtype=bool)
+        self.collided = np.zeros((worlds, max_steps, robots), dtype=np.int64)
+        self.rewards = np.zeros((worlds, max_steps, robots), dtype=np.float64)
+
+    @classmethod
+    def fits(cls, worlds: int, robots: int, max_steps: int) -> bool:
+        return worlds * robots * max_steps * cls._BYTES_PER_ENTRY <= cls.MAX_BYTES
+
+    def record(self, worlds: list[int], acting: np.ndarray, rewards: np.ndarray) -> None:
+        """The step just taken by ``worlds`` (those in play): ``acting`` the robots live at its
+        start and ``rewards`` its rewards (``[W, n]`` both), the rest read from the stack."""
+        if not worlds:
+            return
+        w = np.asarray(worlds, dtype=np.int64)
+        t = self.t[w]
+        stack = self._batched.stack
+        self.acted[w, t] = acting[w]
+        self.cells[w, t] = stack.positions[w]
+        self.steps[w, t] = stack.steps[w]
+        self.reached[w, t] = stack.reached[w]
+        self.collided[w, t] = stack.collision[w]
+        self.rewards[w, t] = rewards[w]
+        self.t[w] = t + 1
+
+    def fill(self, i: int, trace: EpisodeTrace) -> None:
+        """Write world ``i``'s episode into ``trace`` (as ``record_robots`` would have, step by
+        step) and start the world's next episode from step 0."""
+        length = int(self.t[i])
+        acted = self.acted[i, :length]
+        for k, agent in enumerate(self._names):
+            mask = acted[:, k]
+            moved = np.flatnonzero(mask)
+            if not len(moved):
+                continue
+            robot = trace.robots[agent]
+            robot.cells.extend(map(tuple, self.cells[i, moved, k].tolist()))
+            robot.rewards.extend(self.rewards[i, moved, k].tolist())
+            last = int(moved[-1])
+            robot.steps = int(self.steps[i, last, k])
+            robot.reached = bool(self.reached[i, last, k])
+            codes = self.collided[i, moved, k]
+            for code in codes[codes > 0].tolist():
+                robot.collisions[COLLISION_KINDS[code]] += 1
+        trace.length += length
+        self.t[i] = 0
 
 
 class _StackedPlay(EpisodePlay):

@@ -11,11 +11,18 @@ static protocol extrapolated, and the speed-up with workers (process pool and lo
 2. The full static protocol (A* and a DQN on mrpp/PaperStatic-v0, 5000 maps x 100 runs):
    500 000 episodes per method at those rates on 2 cores, for each static checkpoint.
 3. Scaling: the same sweep (``--scaling-episodes`` episodes of A* and of the DQN on
-   PaperStatic) with the local backend and 1 worker, 2 workers, and a local Ray runtime of 2
-   CPUs: wall time (pool or Ray start-up included) and speed-up against 1 worker.
+   PaperStatic) with the local backend and 1 and 2 workers, and a local Ray runtime of 1 and 2
+   CPUs: wall time (pool or Ray start-up included), speed-up against 1 local worker, and that
+   speed-up per worker.
+
+Before and after a change, on one machine in one sitting: run it at the old commit from a
+worktree (``git worktree add /tmp/before COMMIT``, then ``PYTHONPATH=/tmp/before python
+benchmarks/sweep.py`` from /tmp/before) and at the new one (benchmarks/RESULTS.md, "Evaluation
+at the machine's limit").
 
 Usage:
     python benchmarks/sweep.py [--episodes 400] [--scaling-episodes 2000] [--skip-scaling]
+        [--skip-per-method]
 """
 
 from __future__ import annotations
@@ -118,10 +125,10 @@ def _experiment(episodes: int) -> Experiment:
 def scaling(episodes: int) -> None:
     experiment = _experiment(episodes)
     print(f"\n## Workers: {episodes} episodes each of A* and DQN on PaperStatic (100 per chunk)\n")
-    print("| backend | workers | wall s | episodes/s | speed-up |")
-    print("|---|---|---|---|---|")
+    print("| backend | workers | wall s | episodes/s | speed-up | per worker |")
+    print("|---|---|---|---|---|---|")
     base = None
-    for backend, workers in (("local", 1), ("local", 2), ("ray", 2)):
+    for backend, workers in (("local", 1), ("local", 2), ("ray", 1), ("ray", 2)):
         with tempfile.TemporaryDirectory() as tmp:
             began = time.perf_counter()
             sweep(experiment, "quick", Path(tmp) / "out", backend, workers, progress=False)
@@ -129,7 +136,7 @@ def scaling(episodes: int) -> None:
         base = base or wall
         print(
             f"| {backend} | {workers} | {wall:.1f} | {2 * episodes / wall:.1f} | "
-            f"{base / wall:.2f}x |"
+            f"{base / wall:.2f}x | {base / wall / workers:.2f} |"
         )
 
 
@@ -138,9 +145,11 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=400)
     parser.add_argument("--scaling-episodes", type=int, default=2000)
     parser.add_argument("--skip-scaling", action="store_true")
+    parser.add_argument("--skip-per-method", action="store_true", help="the scaling part only")
     args = parser.parse_args()
-    rates = per_method(args.episodes)
-    full_protocol(rates)
+    if not args.skip_per_method:
+        rates = per_method(args.episodes)
+        full_protocol(rates)
     if not args.skip_scaling:
         scaling(args.scaling_episodes)
 

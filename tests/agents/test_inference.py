@@ -135,3 +135,20 @@ def test_sweep_rows_are_those_of_the_plain_forward_pass(name, monkeypatch):
             continue
         mine, theirs = cached[column].to_pylist(), plain[column].to_pylist()
         assert all(_same(a, b) for a, b in zip(mine, theirs, strict=True)), column
+
+
+@pytest.mark.parametrize(
+    "conv",
+    [
+        torch.nn.Conv2d(10, 8, 5, padding=2),  # another kernel size
+        torch.nn.Conv2d(10, 8, 5, padding=1),  # another kernel size, the same padding
+        torch.nn.Conv2d(10, 8, 3, padding=0),  # no padding
+        torch.nn.Conv2d(10, 8, 3, padding=2),  # more padding
+        torch.nn.Conv2d(10, 8, 3, padding=1, stride=2),  # a stride
+        torch.nn.Conv2d(10, 8, 1, padding=0),  # a smaller kernel
+    ],
+)
+def test_a_first_convolution_of_another_shape_is_not_cached(conv):
+    net = GridQNet((10, 32, 32), 5)
+    net.features[0] = conv
+    assert not FirstLayerCache.applies(net, 4)

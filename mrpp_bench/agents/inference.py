@@ -112,7 +112,7 @@ class FirstLayerCache:
     """
 
     def __init__(self, net: nn.Module, fixed_channels: Sequence[int], slots: int) -> None:
-        conv, pool, relu = net.features[0], net.features[1], net.features[2]
+        conv = net.features[0]  # followed by the pool and ReLU ``applies`` checks
         channels, height, width = net.in_shape
         kernels = conv.out_channels
         fixed = np.array(sorted(set(int(c) for c in fixed_channels)), dtype=np.int64)
@@ -132,7 +132,6 @@ class FirstLayerCache:
         self._stored = np.zeros((slots, len(fixed), height, width), dtype=np.uint8)
         self._valid = np.zeros(slots, dtype=np.bool_)
         self._shape = (kernels, height // 2, width // 2)
-        del pool, relu  # checked by ``applies``
 
     @staticmethod
     def applies(net: nn.Module, slots: int) -> bool:

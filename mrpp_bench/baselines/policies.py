@@ -262,9 +262,9 @@ class _SingleRobotPlanner(_PlannerBase):
                 self.stats[agent].bypasses += 1
         self._paths[agent] = path
 
-    def _coordinate(self, agents: list[str], infos: dict[str, dict], wanted, state):
+    def _coordinate(self, agents: list[str], infos: dict[str, dict], wanted, state, moving=None):
         cells = {agent: infos[agent]["cell"] for agent in agents}
-        targets, self._blockers = coordinate(cells, wanted, state)
+        targets, self._blockers = coordinate(cells, wanted, state, moving)
         return {agent: self._action(infos[agent], targets[agent]) for agent in agents}
 
 
@@ -352,9 +352,7 @@ class AStarPolicy(_SingleRobotPlanner):
                 wanted[agent] = self._give_way(cell, state, moving_cells)
             else:
                 wanted[agent] = self._next_cell(agent, cell)
-        cells = {agent: infos[agent]["cell"] for agent in agents}
-        targets, self._blockers = coordinate(cells, wanted, moving=moving_grid)
-        return {agent: self._action(infos[agent], targets[agent]) for agent in agents}
+        return self._coordinate(agents, infos, wanted, state, moving_grid)
 
 
 class DStarLitePolicy(_SingleRobotPlanner):

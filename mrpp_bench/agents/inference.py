@@ -57,21 +57,70 @@ def _stale_rows(obs, slots, fixed, stored, valid):
 
 
 @numba.njit(cache=True, nogil=True)
-def _first_block(obs, packed, slots, moving, cache, weights, out):
+def _pool_relu(src, out):
+    """``relu(maxpool2(src))`` of float32 ``[R, H, W, K]`` (channels last) into ``out`` float32
+    ``[R, H // 2, W // 2, K]`` (a last odd row or column dropped, as torch's pool does)."""
+    rows, height, width, kernels = src.shape
+    for r in range(rows):
+        for i in range(height // 2):
+            for m in range(width // 2):
+                for k in range(kernels):
+                    best = max(
+                        max(src[r, 2 * i, 2 * m, k], src[r, 2 * i, 2 * m + 1, k]),
+                        max(src[r, 2 * i + 1, 2 * m, k], src[r, 2 * i + 1, 2 * m + 1, k]),
+                    )
+                    out[r, i, m, k] = best if best > 0.0 else np.float32(0.0)
+
+
+@numba.njit(cache=True, nogil=True)
+def _first_block(obs, packed, slots, moving, cache, pooled, weights, out):
     """``relu(maxpool2(cache[slot] + conv(moving channels)))`` per row, into ``out`` float32
-    [R, H/2, W/2, K]. ``cache`` float32 [slots, H, W, K] and ``weights`` float32
-    [len(moving), 3, 3, K] are channels last, so the inner loops run over contiguous K;
-    ``packed`` is ``obs`` seen as uint64 [R, C, H * W / 8]."""
+    [R, H/2, W/2, K]. ``cache`` float32 [slots, H, W, K], ``pooled`` its ``_pool_relu``
+    [slots, H/2, W/2, K] and ``weights`` float32 [len(moving), 3, 3, K] are channels last, so
+    the inner loops run over contiguous K; ``packed`` is ``obs`` seen as uint64
+    [R, C, H * W / 8].
+
+    A row starts as its slot's pooled fixed part; only the pooled cells within reach of a
+    moving cell are computed again: their four sums, ``cache`` plus the moving cells' taps in
+    channel, then raster order (the order of a whole-image pass, so the same floats)."""
     rows, _, height, width = obs.shape
     kernels = cache.shape[3]
+    touched = np.zeros((height // 2, width // 2), dtype=np.bool_)
+    todo = np.empty((touched.size, 2), dtype=np.int64)
     acc = np.empty((height, width, kernels), dtype=np.float32)
     for r in range(rows):
-        acc[:] = cache[slots[r]]
+        slot = slots[r]
+        out[r] = pooled[slot]
+        count = 0
         for j in range(moving.shape[0]):
             channel = obs[r, moving[j]]
             words = packed[r, moving[j]]
             for word in range(words.shape[0]):
                 if words[word] == 0:  # 8 cells at once: most are empty
+                    continue
+                for cell in range(8 * word, 8 * word + 8):
+                    y, x = cell // width, cell % width
+                    if channel[y, x] == 0:
+                        continue
+                    # The outputs this cell reaches, and the pooled cells they fall in.
+                    for oy in range(max(y - 1, 0), min(y + 2, height)):
+                        for ox in range(max(x - 1, 0), min(x + 2, width)):
+                            i, m = oy // 2, ox // 2
+                            if not touched[i, m]:
+                                touched[i, m] = True
+                                todo[count, 0], todo[count, 1] = i, m
+                                count += 1
+        # The sums of the touched pooled cells start from the cache; the moving cells' taps
+        # are added in channel, then raster order (all of them land in touched cells).
+        for t in range(count):
+            i, m = todo[t, 0], todo[t, 1]
+            for q in range(4):
+                acc[2 * i + q // 2, 2 * m + q % 2] = cache[slot, 2 * i + q // 2, 2 * m + q % 2]
+        for j in range(moving.shape[0]):
+            channel = obs[r, moving[j]]
+            words = packed[r, moving[j]]
+            for word in range(words.shape[0]):
+                if words[word] == 0:
                     continue
                 for cell in range(8 * word, 8 * word + 8):
                     y, x = cell // width, cell % width
@@ -89,14 +138,49 @@ def _first_block(obs, packed, slots, moving, cache, weights, out):
                                 continue
                             for k in range(kernels):
                                 acc[oy, ox, k] += weights[j, dy, dx, k] * value
-        for i in range(height // 2):
-            for m in range(width // 2):
-                for k in range(kernels):
-                    best = max(
-                        max(acc[2 * i, 2 * m, k], acc[2 * i, 2 * m + 1, k]),
-                        max(acc[2 * i + 1, 2 * m, k], acc[2 * i + 1, 2 * m + 1, k]),
-                    )
-                    out[r, i, m, k] = best if best > 0.0 else np.float32(0.0)
+        for t in range(count):
+            i, m = todo[t, 0], todo[t, 1]
+            touched[i, m] = False
+            for k in range(kernels):
+                best = max(
+                    max(acc[2 * i, 2 * m, k], acc[2 * i, 2 * m + 1, k]),
+                    max(acc[2 * i + 1, 2 * m, k], acc[2 * i + 1, 2 * m + 1, k]),
+                )
+                out[r, i, m, k] = best if best > 0.0 else np.float32(0.0)
+
+
+def _conv_pool_relu_blocks(modules: nn.Sequential) -> list[nn.Module | tuple[nn.Conv2d]]:
+    """``modules`` with each ``conv -> max pool 2 -> ReLU`` triple replaced by ``(conv,)``:
+    torch's convolution, then ``_pool_relu`` (torch's channels-last pool costs more than the
+    convolution before it on these small images)."""
+    out: list[nn.Module | tuple[nn.Conv2d]] = []
+    items = list(modules)
+    k = 0
+    while k < len(items):
+        triple = items[k : k + 3]
+        if (
+            len(triple) == 3
+            and isinstance(triple[0], nn.Conv2d)
+            and _is_pool2(triple[1])
+            and isinstance(triple[2], nn.ReLU)
+        ):
+            out.append((triple[0],))
+            k += 3
+        else:
+            out.append(items[k])
+            k += 1
+    return out
+
+
+def _is_pool2(pool: nn.Module) -> bool:
+    return (
+        isinstance(pool, nn.MaxPool2d)
+        and pool.kernel_size in (2, (2, 2))
+        and pool.stride in (2, (2, 2))
+        and pool.padding in (0, (0, 0))
+        and pool.dilation in (1, (1, 1))
+        and not pool.ceil_mode
+    )
 
 
 class FirstLayerCache:
@@ -126,9 +210,10 @@ class FirstLayerCache:
         self._moving_weight = np.ascontiguousarray(
             weight[:, torch.from_numpy(self.moving)].permute(1, 2, 3, 0).numpy(), dtype=np.float32
         )
-        self._rest = net.features[3:]
+        self._rest = _conv_pool_relu_blocks(net.features[3:])
         self._head = net.head
         self._cache = np.zeros((slots, height, width, kernels), dtype=np.float32)
+        self._pooled = np.zeros((slots, height // 2, width // 2, kernels), dtype=np.float32)
         self._stored = np.zeros((slots, len(fixed), height, width), dtype=np.uint8)
         self._valid = np.zeros(slots, dtype=np.bool_)
         self._shape = (kernels, height // 2, width // 2)
@@ -149,18 +234,15 @@ class FirstLayerCache:
             and conv.stride == (1, 1)
             and conv.dilation == (1, 1)
             and conv.groups == 1
-            and isinstance(pool, nn.MaxPool2d)
-            and pool.kernel_size in (2, (2, 2))
-            and pool.stride in (2, (2, 2))
-            and pool.padding in (0, (0, 0))
-            and pool.dilation in (1, (1, 1))
-            and not pool.ceil_mode
+            and _is_pool2(pool)
             and isinstance(relu, nn.ReLU)
             and height % 2 == 0
             and width % 2 == 0
             and (height * width) % 8 == 0
         )
-        return shaped and slots * conv.out_channels * height * width * 4 <= MAX_CACHE_BYTES
+        # The cached sums and their pooled copy: 1.25 floats a cell and kernel.
+        size = slots * conv.out_channels * height * width * 5
+        return shaped and size <= MAX_CACHE_BYTES
 
     @torch.inference_mode()
     def q_values(self, observations: np.ndarray, slots: np.ndarray) -> np.ndarray:
@@ -169,14 +251,32 @@ class FirstLayerCache:
         obs = np.ascontiguousarray(observations, dtype=np.uint8)
         slots = np.ascontiguousarray(slots, dtype=np.int64)
         stale = _stale_rows(obs, slots, self.fixed, self._stored, self._valid)
-        if stale.any() and len(self.fixed):
-            fixed = torch.from_numpy(obs[stale][:, self.fixed]).to(torch.float32)
-            part = torch.nn.functional.conv2d(fixed, self._fixed_weight, self._bias, padding=1)
-            self._cache[slots[stale]] = part.permute(0, 2, 3, 1).numpy()
-        elif stale.any():  # nothing fixed: the bias alone
-            self._cache[slots[stale]] = 0.0 if self._bias is None else self._bias.numpy()
+        if stale.any():
+            if len(self.fixed):
+                fixed = torch.from_numpy(obs[stale][:, self.fixed]).to(torch.float32)
+                part = torch.nn.functional.conv2d(fixed, self._fixed_weight, self._bias, padding=1)
+                part = part.permute(0, 2, 3, 1).numpy()
+            else:  # nothing fixed: the bias alone
+                part = np.zeros((int(stale.sum()), *self._cache.shape[1:]), np.float32)
+                part[:] = 0.0 if self._bias is None else self._bias.numpy()
+            pooled = np.empty((len(part), *self._pooled.shape[1:]), np.float32)
+            _pool_relu(np.ascontiguousarray(part), pooled)
+            self._cache[slots[stale]] = part
+            self._pooled[slots[stale]] = pooled
         first = np.empty((len(obs), self._shape[1], self._shape[2], self._shape[0]), np.float32)
         packed = obs.reshape(len(obs), obs.shape[1], -1).view(np.uint64)
-        _first_block(obs, packed, slots, self.moving, self._cache, self._moving_weight, first)
+        _first_block(
+            obs, packed, slots, self.moving, self._cache, self._pooled, self._moving_weight, first
+        )
         x = torch.from_numpy(first).permute(0, 3, 1, 2)  # channels_last [R, K, H/2, W/2]
-        return self._head(self._rest(x)).numpy()
+        for module in self._rest:
+            if isinstance(module, tuple):  # conv -> pool -> ReLU
+                y = module[0](x).permute(0, 2, 3, 1)  # channels last: a contiguous view
+                pooled = np.empty(
+                    (len(y), y.shape[1] // 2, y.shape[2] // 2, y.shape[3]), np.float32
+                )
+                _pool_relu(np.ascontiguousarray(y.numpy()), pooled)
+                x = torch.from_numpy(pooled).permute(0, 3, 1, 2)
+            else:
+                x = module(x)
+        return self._head(x).numpy()

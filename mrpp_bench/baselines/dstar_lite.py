@@ -332,6 +332,7 @@ class DStarLite:
         self.size = 0
         self._stamp = np.zeros(cells, dtype=np.int64)
         self._searched = np.empty(cells, dtype=np.int64)
+        self._every_cell = np.arange(cells, dtype=np.int64)  # what ``sync`` compares
         self._call = 0
         self._counters = np.zeros(3, dtype=np.int64)  # expansions, key updates, searched count
         self.computes = 0
@@ -398,11 +399,32 @@ class DStarLite:
                 f"obstacles has shape {grid.shape}, the planner's map is "
                 f"{(self.height, self.width)}"
             )
-        flat = grid.ravel()
-        cells = np.flatnonzero(flat != self.blocked)
-        if len(cells) == 0:
-            return 0
-        return self._apply(cells, flat[cells])
+        # One compiled pass over every cell finds and applies the changes, in index order (no
+        # index arrays built here); km grows only if something changed, as in ``_apply``.
+        km = self.km
+        if self.start != self.last:
+            km += int(_h(self.width, self.last, self.start, self.diagonal))
+        applied, self.size, self._heap = _apply_changes(
+            self.blocked,
+            self.width,
+            self.height,
+            self.diagonal,
+            self._every_cell,
+            grid.ravel(),
+            self.goal,
+            self.start,
+            km,
+            self.g,
+            self.rhs,
+            self.key1,
+            self.key2,
+            self.in_open,
+            self._heap,
+            self.size,
+        )
+        if applied:
+            self.km, self.last = km, self.start
+        return int(applied)
 
     def _apply(self, cells: np.ndarray, values: np.ndarray) -> int:
         self._advance_km()

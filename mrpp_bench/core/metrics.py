@@ -9,7 +9,7 @@ learned policy) and the wall time it spent choosing actions. ``robot_metrics`` a
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -54,15 +54,26 @@ class RobotTrace:
         return _cell_set(self.searched_per_step)
 
 
+def _flat_dict(row: Any) -> dict[str, Any]:
+    """``dataclasses.asdict`` of a dataclass whose fields are all scalars, without its
+    recursive deep copy (a sweep builds one per robot and per episode)."""
+    return {name: getattr(row, name) for name in row.__dataclass_fields__}
+
+
+def _cell_mask(arrays: list[np.ndarray], shape: tuple[int, int] | None = None) -> np.ndarray:
+    """A Boolean mask, True at the cells of some ``(k, 2)`` arrays, over ``shape`` (the cells'
+    bounding box from (0, 0) if not given): much faster than ``np.unique(axis=0)``'s sort."""
+    cells = np.concatenate(arrays) if arrays else np.zeros((0, 2), dtype=np.int64)
+    if shape is None:
+        shape = tuple(cells.max(axis=0) + 1) if len(cells) else (0, 0)
+    mask = np.zeros(shape, dtype=np.bool_)
+    mask[cells[:, 0], cells[:, 1]] = True
+    return mask
+
+
 def _cell_set(arrays: list[np.ndarray]) -> set[Cell]:
     """The distinct cells of some ``(k, 2)`` arrays."""
-    cells = np.concatenate(arrays) if arrays else np.zeros((0, 2), dtype=np.int64)
-    if len(cells) == 0:
-        return set()
-    # A mask over the cells' bounding box: much faster than np.unique(axis=0)'s sort.
-    mask = np.zeros(cells.max(axis=0) + 1, dtype=np.bool_)
-    mask[cells[:, 0], cells[:, 1]] = True
-    return set(map(tuple, np.argwhere(mask).tolist()))
+    return set(map(tuple, np.argwhere(_cell_mask(arrays)).tolist()))
 
 
 @dataclass(frozen=True)
@@ -254,7 +265,7 @@ class RobotMetrics:
     decision_ms: float
 
     def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        return _flat_dict(self)
 
 
 @dataclass(frozen=True)
@@ -301,7 +312,7 @@ class EpisodeMetrics:
     throughput_last_window: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        return _flat_dict(self)
 
 
 def arrival_time(robot: RobotTrace) -> int:
@@ -335,7 +346,7 @@ def robot_metrics(trace: EpisodeTrace) -> list[RobotMetrics]:
                 collisions_obstacle=robot.collisions["obstacle"],
                 collisions_robot=robot.collisions["robot"],
                 cells_visited=len(set(robot.cells)),
-                cells_searched=len(robot.searched),
+                cells_searched=int(np.count_nonzero(_cell_mask(robot.searched_per_step))),
                 expansions=robot.expansions,
                 replans=robot.replans,
                 bypasses=robot.bypasses,
@@ -371,8 +382,13 @@ def episode_metrics(trace: EpisodeTrace) -> EpisodeMetrics:
     robots = list(trace.robots.values())
     rows = robot_metrics(trace)
     # One pass over every robot's searched cells (robot_metrics counted each robot's own).
-    planner = _cell_set([cells for r in robots for cells in r.searched_per_step])
-    visited: set[Cell] = set().union(*(set(r.cells) for r in robots))
+    # Counted on masks over one bounding box: no set of cells is built.
+    searched = [cells for r in robots for cells in r.searched_per_step]
+    visited_cells = np.array([c for r in robots for c in r.cells], dtype=np.int64).reshape(-1, 2)
+    both = [*searched, visited_cells]
+    cells = np.concatenate(both)
+    shape = tuple(cells.max(axis=0) + 1) if len(cells) else (0, 0)
+    planner, visited = _cell_mask(searched, shape), _cell_mask([visited_cells], shape)
     lower_bound = sum(r.optimal_length for r in robots)
     sum_of_costs = sum(m.arrival for m in rows)
     solver = trace.solver
@@ -402,9 +418,9 @@ def episode_metrics(trace: EpisodeTrace) -> EpisodeMetrics:
         reached_fraction=sum(r.reached for r in robots) / len(robots),
         makespan=max(m.arrival for m in rows),
         sum_of_costs=sum_of_costs,
-        search_range=len(planner | visited),
-        search_range_planner=len(planner),
-        search_range_visited=len(visited),
+        search_range=int(np.count_nonzero(planner | visited)),
+        search_range_planner=int(np.count_nonzero(planner)),
+        search_range_visited=int(np.count_nonzero(visited)),
         mean_path_length=_mean_arrived_path(rows),
         collisions_wall=sum(m.collisions_wall for m in rows),
         collisions_obstacle=sum(m.collisions_obstacle for m in rows),

@@ -157,3 +157,49 @@ def test_unreachable_goal_and_bad_cells():
     assert planner.plan() == 5
     with pytest.raises(ValueError, match="outside"):
         DStarLite(obstacles, (5, 0), (0, 3))
+
+
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), connectivity=st.sampled_from([4, 8]))
+def test_sync_leaves_the_search_as_update_cells_leaves_it(seed, connectivity):
+    """``sync`` (one compiled pass over the map) against ``update_cells`` given the changed
+    cells in index order: the same g, rhs, km and OPEN after every step, so the same plans,
+    expansions and paths. A step with nothing changed leaves km alone until a change or plan
+    (it grows by the whole move then, not by its parts)."""
+    rng = np.random.default_rng(seed)
+    height, width = int(rng.integers(3, 14)), int(rng.integers(3, 14))
+    world = rng.random((height, width)) < 0.2
+    free = np.argwhere(~world)
+    if len(free) < 2:
+        return
+    cell = tuple(free[0].tolist())
+    goal = tuple(free[-1].tolist())
+    synced = DStarLite(world, cell, goal, connectivity)
+    listed = DStarLite(world, cell, goal, connectivity)
+    for _ in range(15):
+        new = world.copy()
+        if rng.random() < 0.7:  # else nothing changes this step
+            flips = rng.random((height, width)) < 0.08
+            new ^= flips
+            new[cell] = new[goal] = False
+        changed = [((r, c), bool(new[r, c])) for r, c in np.argwhere(new != world).tolist()]
+        world = new
+        assert synced.sync(world) == listed.update_cells(changed) == len(changed)
+        for a, b in ((synced.g, listed.g), (synced.rhs, listed.rhs)):
+            np.testing.assert_array_equal(a, b)
+        assert (synced.km, synced.last, synced.size) == (listed.km, listed.last, listed.size)
+        np.testing.assert_array_equal(
+            synced._heap[:, : synced.size], listed._heap[:, : listed.size]
+        )
+        if rng.random() < 0.5:
+            assert synced.plan() == listed.plan()
+            assert synced.expansions == listed.expansions
+            np.testing.assert_array_equal(synced.path(), listed.path())
+            path = synced.path()
+            if len(path) > 1:
+                cell = tuple(path[1].tolist())
+        else:  # a move with no plan: km must wait for the next change
+            step = rng.integers(len(free))
+            cell = tuple(free[step].tolist()) if not world[tuple(free[step])] else cell
+        synced.move_to(cell)
+        listed.move_to(cell)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -43,6 +44,60 @@ def two_robot_trace():
     trace.record({"robot_0": info((0, 2), steps=3)})
     trace.record({"robot_0": info((0, 3), steps=4, reached=True)})
     return trace
+
+
+cells = st.tuples(st.integers(0, 40), st.integers(0, 70))
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    walks=st.lists(st.lists(cells, min_size=1, max_size=8), min_size=1, max_size=4),
+    searched=st.lists(st.lists(st.lists(cells, max_size=6), max_size=8), max_size=4),
+)
+def test_search_ranges_count_the_distinct_cells_of_plain_python_sets(walks, searched):
+    """cells_searched, search_range_planner, _visited and their union against sets of tuples
+    (the cells counted on masks over one bounding box: a cell outside the other set's box, a
+    cell searched twice, a robot that searched nothing)."""
+    names = [f"robot_{k}" for k in range(len(walks))]
+    trace = EpisodeTrace({a: info(walk[0]) for a, walk in zip(names, walks, strict=True)})
+    steps = max(len(w) for w in walks) - 1
+    per_robot = {a: [] for a in names}
+    for t in range(max(steps, max((len(s) for s in searched), default=0))):
+        step = {}
+        for k, a in enumerate(names):
+            if k < len(searched) and t < len(searched[k]):
+                step[a] = searched[k][t]
+                per_robot[a] += searched[k][t]
+        trace.record_decision(step)
+        if t < steps:
+            trace.record(
+                {
+                    a: info(w[min(t + 1, len(w) - 1)], steps=t + 1)
+                    for a, w in zip(names, walks, strict=True)
+                }
+            )
+    visited = {c for a in names for c in trace.robots[a].cells}
+    planner = {c for a in names for c in per_robot[a]}
+    rows = {m.agent: m for m in robot_metrics(trace)}
+    for a in names:
+        assert rows[a].cells_searched == len(set(per_robot[a]))
+        assert rows[a].cells_visited == len(set(trace.robots[a].cells))
+        assert trace.robots[a].searched == set(per_robot[a])
+    episode = episode_metrics(trace)
+    assert episode.search_range_planner == len(planner)
+    assert episode.search_range_visited == len(visited)
+    assert episode.search_range == len(planner | visited)
+
+
+def test_rows_as_dicts_are_dataclasses_asdict():
+    """The rows a results file gets: every field, the values as ``dataclasses.asdict`` gives
+    them (as_dict skips its deep copy)."""
+    trace = two_robot_trace()
+    for row in [*robot_metrics(trace), episode_metrics(trace)]:
+        got, want = row.as_dict(), dataclasses.asdict(row)
+        assert list(got) == list(want)
+        for key, value in want.items():  # NaN (a path ratio) equals NaN here
+            assert got[key] == value or (value != value and got[key] != got[key]), key
 
 
 def test_robot_rows():

@@ -13,6 +13,7 @@ import copy
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -491,9 +492,11 @@ def _play_stacked(
     the same way. Rows equal ``run_episode``'s, timing aside (tested)."""
     from mrpp_bench.envs.stacked import StackedEnvs
 
-    batched = StackedEnvs(envs)
     name = _policy_name(policy)
     together = plays_stacked(policy)
+    # A method that reads no observations (the suite's planners) gets none built.
+    observe = together or getattr(policy, "reads_observations", True) is not False
+    batched = StackedEnvs(envs, observe=observe)
     act_stacked = type(policy).act_stacked if together else None
     twins = [policy.fork() if together else _fresh_copy(policy) for _ in envs]
     plays: list[_StackedPlay | None] = [None] * len(envs)
@@ -501,6 +504,8 @@ def _play_stacked(
     results: dict[int, Any] = {}
     pending = iter(enumerate(episodes))
     resets = callable(getattr(policy, "reset", None))
+    # A batched call's time, shared among the robots acting: per world and robot.
+    decided = np.zeros(batched.live.shape) if together else None
 
     def begin(i: int) -> None:
         entry = next(pending, None)
@@ -509,7 +514,11 @@ def _play_stacked(
             return
         index[i], (seed, options, reset_seed) = entry
         observations, infos = batched.reset_world(i, seed, dict(options) if options else None)
+        if not observe:
+            observations = _NO_OBSERVATIONS
         play = plays[i] = _StackedPlay(envs[i], env_id, seed, options, infos, observations)
+        if together:
+            play.sum_decisions_in(decided[i])
         start = time.perf_counter()
         if resets:
             _call_policy(twins[i], name, "reset", envs[i], observations, infos, reset_seed)
@@ -532,9 +541,7 @@ def _play_stacked(
             began = time.perf_counter()
             actions = act_stacked(twins, batched.observations, acting)
             share = (time.perf_counter() - began) / max(1, int(acting.sum()))
-            for i, play in enumerate(plays):
-                if play is not None:
-                    play.decide(acting[i], share)
+            decided += np.where(acting, share, 0.0)  # every world's row at once
         else:
             actions = np.zeros(shape, dtype=np.int64)
             for i, play in enumerate(plays):
@@ -542,7 +549,7 @@ def _play_stacked(
                     actions[i] = play.ask(twins[i], name)
         rewards = batched.step(actions)
         collisions = batched.stack.collision
-        observations = None if together else batched.observations
+        observations = None if together else batched.observations if observe else _NO_OBSERVATIONS
         if history is not None:
             history.record([i for i, play in enumerate(plays) if play is not None], acting, rewards)
         for i, play in enumerate(plays):
@@ -654,11 +661,12 @@ class _StackedPlay(EpisodePlay):
         self._ranges = _action_ranges(env)
         self._decision_s = np.zeros(len(self._names))
 
-    def decide(self, acting: np.ndarray, share: float) -> None:
-        """Record a decision of a batched call, ``share`` seconds for each robot ``acting``
-        (this world's mask): summed here, robot by robot in step order as the trace would,
-        and handed to the trace by ``result``."""
-        self._decision_s += np.where(acting, share, 0.0)
+    def sum_decisions_in(self, row: np.ndarray) -> None:
+        """Take the decision seconds of this world's robots from ``row`` (a view of the
+        stacked play's array, zero: ``result`` leaves it so), to which a batched call's share
+        is added for each robot acting, in step order as the trace would sum them; handed to
+        the trace by ``result``."""
+        self._decision_s = row
 
     def result(self, method: str, policy: Any = None) -> EpisodeResult:
         decided = self._decision_s.tolist()
@@ -725,13 +733,17 @@ class _StackedPlay(EpisodePlay):
         infos = self.env._infos(acted, collision)
         self.infos.update(infos)
         self.trace.record(infos, dict(zip(agents, rewards[acted].tolist(), strict=True)))
-        if observations is not None:
-            mine = observations[world]
-            self.observations = {
-                agent: mine[k].astype(np.float32)
-                for agent, k in zip(agents, acted.tolist(), strict=True)
-            }
+        if observations is _NO_OBSERVATIONS:
+            return  # the method reads none (``Policy.reads_observations``)
+        mine = observations[world]
+        self.observations = {
+            agent: mine[k].astype(np.float32)
+            for agent, k in zip(agents, acted.tolist(), strict=True)
+        }
 
+
+#: What ``act`` gets for observations in stacked play when its method reads none.
+_NO_OBSERVATIONS: Mapping[str, Any] = MappingProxyType({})
 
 #: Episodes a planner plays at once in ``play_episodes`` (one copy of the policy each).
 STACKED_PLANNER_EPISODES = 16

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from typing import ClassVar
 
 import pytest
 
@@ -47,7 +48,8 @@ class _Batched:
         return [p.act(o, None) for p, o in zip(policies, observations, strict=True)]
 
 
-def test_lockstep_shares_each_call_among_the_robots_it_decided_for(monkeypatch):
+@pytest.mark.parametrize("batched", ["act_together", "act_stacked"])
+def test_lockstep_shares_each_call_among_the_robots_it_decided_for(monkeypatch, batched):
     import itertools
 
     import mrpp_bench
@@ -60,7 +62,8 @@ def test_lockstep_shares_each_call_among_the_robots_it_decided_for(monkeypatch):
         "mrpp/Random-16x16-4r-v0", collision="terminate", max_steps=30
     )
     episodes = [(seed, None, seed) for seed in range(3)]
-    results = rollout.play_lockstep(make_env, _Batched(), episodes, "x", slots=3)
+    policy = _Batched() if batched == "act_together" else _Stacked()
+    results = rollout.play_lockstep(make_env, policy, episodes, "x", slots=3)
     steps = [[m.steps for m in r.robots] for r in results]  # robots finish at different steps
     assert len({s for per in steps for s in per}) > 1
     horizon = max(s for per in steps for s in per)
@@ -187,3 +190,63 @@ def test_planners_in_stacked_worlds_give_the_rows_of_one_episode_at_a_time(
             )
             for a, b in zip(got.rows(), want.rows(), strict=True):
                 assert _same_with_nan(a, b, timing), (method, seed, a, b)
+
+
+class _Watcher:
+    """Waits a step, then moves right, and so on; logs (in the class: evaluation plays a copy)
+    every observation it is given, or ``None`` when the mapping was empty."""
+
+    name = "watcher"
+    log: ClassVar[list] = []
+
+    def __init__(self, reads=True):
+        self.reads_observations = reads
+
+    def reset(self, env, observations, infos, seed=None):
+        self.env = env
+
+    def act(self, observations, infos):
+        if len(observations) == 0:
+            _Watcher.log.append(None)
+        else:
+            _Watcher.log.append({a: observations[a].copy() for a in self.env.agents})
+        return {a: 4 if len(_Watcher.log) % 2 else 0 for a in self.env.agents}
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_stacked_play_hands_observations_to_methods_that_read_them_and_none_to_the_rest(
+    seed, monkeypatch
+):
+    """A policy that reads observations (the default) gets in stacked worlds the ones the
+    PettingZoo env hands out, step by step; one that declares ``reads_observations = False``
+    gets an empty mapping every step, and no observation is built for it. (Stacked worlds
+    play the suite's own methods: this one is taken for one.)"""
+    import numpy as np
+
+    import mrpp_bench
+    from mrpp_bench import rollout
+    from mrpp_bench.envs import stacked as stacked_module
+
+    env_id = "mrpp/PaperDynamic-v0"
+    make_env = lambda: mrpp_bench.make(env_id, max_steps=12)  # noqa: E731
+    monkeypatch.setattr(rollout, "_is_ours", lambda policy: True)
+    _Watcher.log = []
+    rollout.run_episode(make_env(), _Watcher(), seed, env_id=env_id, policy_seed=seed)
+    want, _Watcher.log = _Watcher.log, []
+    rollout.play_episodes(make_env, _Watcher(), [(seed, None, seed)], env_id, stacked=True)
+    got, _Watcher.log = _Watcher.log, []
+    assert len(want) == len(got) > 2
+    for a, b in zip(got, want, strict=True):
+        assert a.keys() == b.keys()
+        for agent in b:
+            assert a[agent].dtype == b[agent].dtype
+            np.testing.assert_array_equal(a[agent], b[agent])
+    built = []
+    build = stacked_module.ObservationBuilder.build_stacked
+    stacked_module.ObservationBuilder.build_stacked = lambda *a: built.append(1) or build(*a)
+    try:
+        blind = _Watcher(reads=False)
+        rollout.play_episodes(make_env, blind, [(seed, None, seed)], env_id, stacked=True)
+    finally:
+        stacked_module.ObservationBuilder.build_stacked = build
+    assert _Watcher.log == [None] * len(want) and not built

@@ -46,9 +46,13 @@ class Policy:
         searched: ``{agent: (k, 2) int array}``, the cells the method touched while deciding the
             last ``act`` (empty for methods that do not search).
         stats: ``{agent: PlannerStats}``, cumulative over the episode.
+        reads_observations: False for a method that decides from ``infos`` and the env
+            alone (the suite's planners): evaluation in stacked worlds then builds no
+            observations for it, and its ``act`` gets an empty mapping for them.
     """
 
     name: str = "policy"
+    reads_observations: bool = True
 
     def __init__(self) -> None:
         self.searched: dict[str, np.ndarray] = {}

@@ -31,6 +31,7 @@ _EMPTY = NO_CELLS
 
 class _PlannerBase(Policy):
     name = "planner"
+    reads_observations = False  # they read the env's state() and the infos
 
     def _begin(self, env: Any, infos: dict[str, dict]) -> np.ndarray:
         Policy.reset(self, env, {}, infos)
@@ -435,9 +436,12 @@ class DStarLitePolicy(_SingleRobotPlanner):
 
     def act(self, observations: dict[str, Any], infos: dict[str, dict]) -> dict[str, int]:
         agents = list(self._env.agents)
-        state = self._env.state()
-        moving_cells = np.argwhere(state[1] > 0)
-        sensed = self._sensed(state)
+        moving_grid = self._env.unwrapped.world.moving_grid
+        # The global state image only when a robot needs it (sensing robots, a recovery, a step
+        # aside): most steps sense the static map and the moving obstacles' grid alone.
+        state = self._env.state() if self.sense_robots else None
+        sensed = self._sensed(state) if self.sense_robots else self._static | moving_grid
+        moving_cells = None
         self._update_still(agents, infos)
         self._t += 1
         wanted: dict[str, tuple[int, int]] = {}
@@ -463,7 +467,9 @@ class DStarLitePolicy(_SingleRobotPlanner):
                 self._pending[agent] = planner.last_searched
                 self._paths[agent] = [tuple(p) for p in planner.path().tolist()]
                 self._failed[agent] = not self._paths[agent]
-            recover = self._should_recover(agent, cell, state)
+            recover = self._still[agent] >= self.PATIENCE and self._should_recover(
+                agent, cell, state := self._env.state() if state is None else state
+            )
             if recover:
                 stats.replans += 1
                 self._recovered(agent, cell)
@@ -487,10 +493,13 @@ class DStarLitePolicy(_SingleRobotPlanner):
                 self._set_path(agent, cell, path)
             self._report(agent, searched_now)
             if self._failed[agent]:
+                state = self._env.state() if state is None else state
+                if moving_cells is None:
+                    moving_cells = np.argwhere(moving_grid)
                 wanted[agent] = self._give_way(cell, state, moving_cells)
             else:
                 wanted[agent] = self._next_cell(agent, cell)
-        return self._coordinate(agents, infos, wanted, state)
+        return self._coordinate(agents, infos, wanted, state, moving_grid)
 
 
 class PrioritizedPolicy(_PlannerBase):

@@ -52,15 +52,20 @@ class StackedEnvs:
             the steps, as their own ``step`` would leave them.
         shaping: ``k > 0`` adds ``k * (d_before - d_after)`` to a live robot's reward, ``d``
             the Manhattan distance to its goal (see ``BatchedGridEnv``); default 0.
+        observe: False: ``step`` builds no observations (``obs`` then holds those of each
+            world's reset), for methods that read none.
     """
 
-    def __init__(self, envs: Sequence[MultiRobotGridEnv], shaping: float = 0.0) -> None:
+    def __init__(
+        self, envs: Sequence[MultiRobotGridEnv], shaping: float = 0.0, observe: bool = True
+    ) -> None:
         envs = list(envs)
         check_worlds(envs)
         if shaping < 0:
             raise ValueError(f"shaping={shaping}: give 0 (none) or a positive weight")
         self.envs = envs
         self.shaping = float(shaping)
+        self.observe = bool(observe)
         self.num_worlds = w = len(envs)
         first = envs[0]
         self.num_robots = n = len(first.possible_agents)
@@ -189,7 +194,8 @@ class StackedEnvs:
         stepped = np.flatnonzero(stepping).tolist()
         out_of_time = [i for i in stepped if stack.worlds[i].t >= max_steps]
         # Observations of the robots live at the start of the step (as env.step gives).
-        self._observer.build_stacked(stack, active, obs)
+        if self.observe:
+            self._observer.build_stacked(stack, active, obs)
 
         # The end of MultiRobotGridEnv.step, over all worlds at once.
         terminated = (

@@ -17,7 +17,7 @@ from mrpp_bench.envs.mrpp_env import (
     WALL,
 )
 
-__version__ = "0.8.1"
+__version__ = "0.8.2"
 
 register_all()
 

@@ -7,10 +7,13 @@ obstacles, the other robots, the robot itself, its goal, the cell ahead) is a ha
 cells. Since a convolution is linear, ``conv(x) = conv(x_fixed) + conv(x_moving)``:
 ``FirstLayerCache`` keeps ``conv(x_fixed)`` (bias included) per (world, robot) slot, computed by
 torch whenever the slot's fixed channels differ from the ones it was computed for (compared
-byte for byte every call, so a stale entry is never used), and adds the moving cells' weights
-in one compiled pass that also pools and applies ReLU. The rest of the network runs in torch as
-before. It is the same function as the whole network up to float rounding (the partial sums are
-added in another order: Q values agree to about 1e-6, tested), at about a third of the cost of a
+byte for byte every call, so a stale entry is never used), with its pooled, ReLU'd copy. A
+row starts from that copy; only the pooled cells a moving cell reaches are computed again
+(the cached sums plus the moving cells' weights, then pool and ReLU) in one compiled pass. The
+later convolutions run in torch, each followed by a compiled pool and ReLU (torch's
+channels-last pool cost more than the convolution here), then the linear layers. It is the
+same function as the whole network up to float rounding (the partial sums are added in
+another order: Q values agree to about 1e-6, tested), at about a third of the cost of a plain
 forward pass on 32x32 maps (``benchmarks/sweep.py``).
 """
 
@@ -149,11 +152,24 @@ def _first_block(obs, packed, slots, moving, cache, pooled, weights, out):
                 out[r, i, m, k] = best if best > 0.0 else np.float32(0.0)
 
 
-def _conv_pool_relu_blocks(modules: nn.Sequential) -> list[nn.Module | tuple[nn.Conv2d]]:
-    """``modules`` with each ``conv -> max pool 2 -> ReLU`` triple replaced by ``(conv,)``:
-    torch's convolution, then ``_pool_relu`` (torch's channels-last pool costs more than the
-    convolution before it on these small images)."""
-    out: list[nn.Module | tuple[nn.Conv2d]] = []
+class _ConvPoolReLU:
+    """``conv -> max pool 2 -> ReLU`` on channels-last tensors: torch's convolution, then
+    ``_pool_relu`` (torch's channels-last pool costs more than the convolution before it on
+    these small images; the same values, a max and a ReLU being exact)."""
+
+    def __init__(self, conv: nn.Conv2d) -> None:
+        self.conv = conv
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        y = self.conv(x).permute(0, 2, 3, 1)  # channels last: a contiguous view
+        out = np.empty((len(y), y.shape[1] // 2, y.shape[2] // 2, y.shape[3]), np.float32)
+        _pool_relu(np.ascontiguousarray(y.numpy()), out)
+        return torch.from_numpy(out).permute(0, 3, 1, 2)
+
+
+def _fused(modules: nn.Sequential) -> list[nn.Module | _ConvPoolReLU]:
+    """``modules`` with each ``conv -> max pool 2 -> ReLU`` triple made one ``_ConvPoolReLU``."""
+    out: list[nn.Module | _ConvPoolReLU] = []
     items = list(modules)
     k = 0
     while k < len(items):
@@ -164,7 +180,7 @@ def _conv_pool_relu_blocks(modules: nn.Sequential) -> list[nn.Module | tuple[nn.
             and _is_pool2(triple[1])
             and isinstance(triple[2], nn.ReLU)
         ):
-            out.append((triple[0],))
+            out.append(_ConvPoolReLU(triple[0]))
             k += 3
         else:
             out.append(items[k])
@@ -210,7 +226,7 @@ class FirstLayerCache:
         self._moving_weight = np.ascontiguousarray(
             weight[:, torch.from_numpy(self.moving)].permute(1, 2, 3, 0).numpy(), dtype=np.float32
         )
-        self._rest = _conv_pool_relu_blocks(net.features[3:])
+        self._rest = _fused(net.features[3:])
         self._head = net.head
         self._cache = np.zeros((slots, height, width, kernels), dtype=np.float32)
         self._pooled = np.zeros((slots, height // 2, width // 2, kernels), dtype=np.float32)
@@ -270,13 +286,5 @@ class FirstLayerCache:
         )
         x = torch.from_numpy(first).permute(0, 3, 1, 2)  # channels_last [R, K, H/2, W/2]
         for module in self._rest:
-            if isinstance(module, tuple):  # conv -> pool -> ReLU
-                y = module[0](x).permute(0, 2, 3, 1)  # channels last: a contiguous view
-                pooled = np.empty(
-                    (len(y), y.shape[1] // 2, y.shape[2] // 2, y.shape[3]), np.float32
-                )
-                _pool_relu(np.ascontiguousarray(y.numpy()), pooled)
-                x = torch.from_numpy(pooled).permute(0, 3, 1, 2)
-            else:
-                x = module(x)
+            x = module(x)
         return self._head(x).numpy()

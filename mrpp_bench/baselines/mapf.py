@@ -94,6 +94,7 @@ class _MAPFPolicy(Policy):
     """Shared parts: the env's action set, the solver record, the refusal on moving maps."""
 
     name = "mapf"
+    reads_observations = False  # they read the env's world and the infos
     #: Whether the method plans once (and so cannot see moving obstacles).
     one_shot = True
 

@@ -303,6 +303,7 @@ class _TeacherPolicy(Policy):
     """A teacher played as a method, through PettingZoo, one world at a time."""
 
     teacher_class: type = CostToGoTeacher
+    reads_observations = False  # the teacher reads the env's world
 
     def reset(
         self,

@@ -1,4 +1,4 @@
-"""Rows of nine sweep chunks, to check that a speed-up changed no row: run it at the old commit
+"""Rows of eight sweep chunks, to check that a speed-up changed no row: run it at the old commit
 and at the new one, then compare (timing columns aside, NaN equal to NaN).
 
     git worktree add /tmp/before OLD_COMMIT

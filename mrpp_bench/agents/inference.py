@@ -26,7 +26,8 @@ import numpy as np
 import torch
 from torch import nn
 
-#: The most memory the cached first-layer outputs may take; beyond it the plain forward pass.
+#: The most memory the cached first-layer sums may take (their pooled copy adds a quarter);
+#: beyond it the plain forward pass.
 MAX_CACHE_BYTES = 512 * 2**20
 
 
@@ -256,9 +257,9 @@ class FirstLayerCache:
             and width % 2 == 0
             and (height * width) % 8 == 0
         )
-        # The cached sums and their pooled copy: 1.25 floats a cell and kernel.
-        size = slots * conv.out_channels * height * width * 5
-        return shaped and size <= MAX_CACHE_BYTES
+        # The cached sums (their pooled copy adds a quarter on top, not counted here: the
+        # same setups take the cache as before it kept one).
+        return shaped and slots * conv.out_channels * height * width * 4 <= MAX_CACHE_BYTES
 
     @torch.inference_mode()
     def q_values(self, observations: np.ndarray, slots: np.ndarray) -> np.ndarray:

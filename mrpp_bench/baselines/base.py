@@ -48,7 +48,7 @@ class Policy:
         stats: ``{agent: PlannerStats}``, cumulative over the episode.
         reads_observations: False for a method that decides from ``infos`` and the env
             alone (the suite's planners): evaluation in stacked worlds then builds no
-            observations for it, and its ``act`` gets an empty mapping for them.
+            observations for it, and its ``reset`` and ``act`` get an empty mapping for them.
     """
 
     name: str = "policy"

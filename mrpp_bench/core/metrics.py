@@ -60,20 +60,32 @@ def _flat_dict(row: Any) -> dict[str, Any]:
     return {name: getattr(row, name) for name in row.__dataclass_fields__}
 
 
-def _cell_mask(arrays: list[np.ndarray], shape: tuple[int, int] | None = None) -> np.ndarray:
-    """A Boolean mask, True at the cells of some ``(k, 2)`` arrays, over ``shape`` (the cells'
-    bounding box from (0, 0) if not given): much faster than ``np.unique(axis=0)``'s sort."""
+def _bounding_box(arrays: list[np.ndarray]) -> tuple[np.ndarray, tuple[int, int]]:
+    """The lowest corner and the shape of the box around the cells of some ``(k, 2)`` arrays."""
     cells = np.concatenate(arrays) if arrays else np.zeros((0, 2), dtype=np.int64)
-    if shape is None:
-        shape = tuple(cells.max(axis=0) + 1) if len(cells) else (0, 0)
+    if len(cells) == 0:
+        return np.zeros(2, dtype=np.int64), (0, 0)
+    low = cells.min(axis=0)
+    return low, tuple(int(v) for v in cells.max(axis=0) - low + 1)
+
+
+def _cell_mask(
+    arrays: list[np.ndarray], box: tuple[np.ndarray, tuple[int, int]] | None = None
+) -> np.ndarray:
+    """A Boolean mask over ``box`` (``_bounding_box``; the cells' own if not given), True at
+    the cells of some ``(k, 2)`` arrays: much faster than ``np.unique(axis=0)``'s sort, and
+    exact for any integer cells."""
+    low, shape = _bounding_box(arrays) if box is None else box
+    cells = np.concatenate(arrays) if arrays else np.zeros((0, 2), dtype=np.int64)
     mask = np.zeros(shape, dtype=np.bool_)
-    mask[cells[:, 0], cells[:, 1]] = True
+    mask[cells[:, 0] - low[0], cells[:, 1] - low[1]] = True
     return mask
 
 
 def _cell_set(arrays: list[np.ndarray]) -> set[Cell]:
     """The distinct cells of some ``(k, 2)`` arrays."""
-    return set(map(tuple, np.argwhere(_cell_mask(arrays)).tolist()))
+    box = _bounding_box(arrays)
+    return set(map(tuple, (np.argwhere(_cell_mask(arrays, box)) + box[0]).tolist()))
 
 
 @dataclass(frozen=True)
@@ -385,10 +397,8 @@ def episode_metrics(trace: EpisodeTrace) -> EpisodeMetrics:
     # Counted on masks over one bounding box: no set of cells is built.
     searched = [cells for r in robots for cells in r.searched_per_step]
     visited_cells = np.array([c for r in robots for c in r.cells], dtype=np.int64).reshape(-1, 2)
-    both = [*searched, visited_cells]
-    cells = np.concatenate(both)
-    shape = tuple(cells.max(axis=0) + 1) if len(cells) else (0, 0)
-    planner, visited = _cell_mask(searched, shape), _cell_mask([visited_cells], shape)
+    box = _bounding_box([*searched, visited_cells])
+    planner, visited = _cell_mask(searched, box), _cell_mask([visited_cells], box)
     lower_bound = sum(r.optimal_length for r in robots)
     sum_of_costs = sum(m.arrival for m in rows)
     solver = trace.solver

@@ -52,8 +52,9 @@ class StackedEnvs:
             the steps, as their own ``step`` would leave them.
         shaping: ``k > 0`` adds ``k * (d_before - d_after)`` to a live robot's reward, ``d``
             the Manhattan distance to its goal (see ``BatchedGridEnv``); default 0.
-        observe: False: ``step`` builds no observations (``obs`` then holds those of each
-            world's reset), for methods that read none.
+        observe: False: ``step`` builds no observations (``obs`` is then left as each
+            world's reset filled it, but for the zeroed rows of robots that finish), for
+            methods that read none.
     """
 
     def __init__(

@@ -99,6 +99,10 @@ def test_no_fixed_channels_is_still_the_whole_network():
         ((10, 11, 11), True, 4, False),  # odd: the pool drops a row
         ((10, 8, 8), False, 4, False),  # no pool after the first convolution
         ((10, 32, 32), True, 10**6, False),  # the cache would not fit in memory
+        # The limit counts the cached sums (8 kernels x 32 x 32 x 4 bytes a slot), not their
+        # pooled copy: the same setups take the cache as in 0.8.1, so the same Q values.
+        ((10, 32, 32), True, 16384, True),
+        ((10, 32, 32), True, 16385, False),
     ],
 )
 def test_applies_only_where_it_computes_the_same_network(shape, pool, slots, applies):

@@ -46,7 +46,8 @@ def two_robot_trace():
     return trace
 
 
-cells = st.tuples(st.integers(0, 40), st.integers(0, 70))
+# Off-grid (negative) cells too: counts must be exact for any integer cells.
+cells = st.tuples(st.integers(-6, 40), st.integers(-6, 70))
 
 
 @settings(max_examples=60, deadline=None)
@@ -57,7 +58,7 @@ cells = st.tuples(st.integers(0, 40), st.integers(0, 70))
 def test_search_ranges_count_the_distinct_cells_of_plain_python_sets(walks, searched):
     """cells_searched, search_range_planner, _visited and their union against sets of tuples
     (the cells counted on masks over one bounding box: a cell outside the other set's box, a
-    cell searched twice, a robot that searched nothing)."""
+    cell searched twice, a robot that searched nothing, negative cells)."""
     names = [f"robot_{k}" for k in range(len(walks))]
     trace = EpisodeTrace({a: info(walk[0]) for a, walk in zip(names, walks, strict=True)})
     steps = max(len(w) for w in walks) - 1

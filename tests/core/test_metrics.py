@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -83,6 +84,8 @@ def test_search_ranges_count_the_distinct_cells_of_plain_python_sets(walks, sear
     for a in names:
         assert rows[a].cells_searched == len(set(per_robot[a]))
         assert rows[a].cells_visited == len(set(trace.robots[a].cells))
+        walk = trace.robots[a].cells  # moves: steps to a different cell, waits not counted
+        assert rows[a].path_length == sum(p != q for p, q in itertools.pairwise(walk))
         assert trace.robots[a].searched == set(per_robot[a])
     episode = episode_metrics(trace)
     assert episode.search_range_planner == len(planner)

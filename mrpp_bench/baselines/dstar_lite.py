@@ -375,12 +375,15 @@ class DStarLite:
         """The robot is now at ``cell`` (``km`` grows by the move at the next update or plan)."""
         self.start = self._flat(cell, "start")
 
-    def _advance_km(self) -> None:
-        # The start moved since km last grew: add the distance so that every key in OPEN stays a
+    def _moved_km(self) -> int:
+        # km with the start's move since km last grew added, so that every key in OPEN stays a
         # lower bound of its key from the new start (Koenig and Likhachev, line 36 of Fig. 4).
-        if self.start != self.last:
-            self.km += int(_h(self.width, self.last, self.start, self.diagonal))
-            self.last = self.start
+        if self.start == self.last:
+            return self.km
+        return self.km + int(_h(self.width, self.last, self.start, self.diagonal))
+
+    def _advance_km(self) -> None:
+        self.km, self.last = self._moved_km(), self.start
 
     def update_cells(self, changes: list[tuple[tuple[int, int], bool]]) -> int:
         """Apply ``(cell, blocked)`` changes; returns how many changed anything."""
@@ -401,33 +404,17 @@ class DStarLite:
             )
         # One compiled pass over every cell finds and applies the changes, in index order (no
         # index arrays built here); km grows only if something changed, as in ``_apply``.
-        km = self.km
-        if self.start != self.last:
-            km += int(_h(self.width, self.last, self.start, self.diagonal))
-        applied, self.size, self._heap = _apply_changes(
-            self.blocked,
-            self.width,
-            self.height,
-            self.diagonal,
-            self._every_cell,
-            grid.ravel(),
-            self.goal,
-            self.start,
-            km,
-            self.g,
-            self.rhs,
-            self.key1,
-            self.key2,
-            self.in_open,
-            self._heap,
-            self.size,
-        )
+        km = self._moved_km()
+        applied = self._changes(self._every_cell, grid.ravel(), km)
         if applied:
             self.km, self.last = km, self.start
-        return int(applied)
+        return applied
 
     def _apply(self, cells: np.ndarray, values: np.ndarray) -> int:
         self._advance_km()
+        return self._changes(cells, values, self.km)
+
+    def _changes(self, cells: np.ndarray, values: np.ndarray, km: int) -> int:
         applied, self.size, self._heap = _apply_changes(
             self.blocked,
             self.width,
@@ -437,7 +424,7 @@ class DStarLite:
             values,
             self.goal,
             self.start,
-            self.km,
+            km,
             self.g,
             self.rhs,
             self.key1,

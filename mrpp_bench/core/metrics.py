@@ -60,9 +60,13 @@ def _flat_dict(row: Any) -> dict[str, Any]:
     return {name: getattr(row, name) for name in row.__dataclass_fields__}
 
 
-def _bounding_box(arrays: list[np.ndarray]) -> tuple[np.ndarray, tuple[int, int]]:
-    """The lowest corner and the shape of the box around the cells of some ``(k, 2)`` arrays."""
-    cells = np.concatenate(arrays) if arrays else np.zeros((0, 2), dtype=np.int64)
+def _stacked(arrays: list[np.ndarray]) -> np.ndarray:
+    """Some ``(k, 2)`` arrays of cells as one."""
+    return np.concatenate(arrays) if arrays else np.zeros((0, 2), dtype=np.int64)
+
+
+def _bounding_box(cells: np.ndarray) -> tuple[np.ndarray, tuple[int, int]]:
+    """The lowest corner and the shape of the box around ``(k, 2)`` cells."""
     if len(cells) == 0:
         return np.zeros(2, dtype=np.int64), (0, 0)
     low = cells.min(axis=0)
@@ -70,13 +74,12 @@ def _bounding_box(arrays: list[np.ndarray]) -> tuple[np.ndarray, tuple[int, int]
 
 
 def _cell_mask(
-    arrays: list[np.ndarray], box: tuple[np.ndarray, tuple[int, int]] | None = None
+    cells: np.ndarray, box: tuple[np.ndarray, tuple[int, int]] | None = None
 ) -> np.ndarray:
     """A Boolean mask over ``box`` (``_bounding_box``; the cells' own if not given), True at
-    the cells of some ``(k, 2)`` arrays: much faster than ``np.unique(axis=0)``'s sort, and
-    exact for any integer cells."""
-    low, shape = _bounding_box(arrays) if box is None else box
-    cells = np.concatenate(arrays) if arrays else np.zeros((0, 2), dtype=np.int64)
+    ``(k, 2)`` cells: much faster than ``np.unique(axis=0)``'s sort, and exact for any
+    integer cells."""
+    low, shape = _bounding_box(cells) if box is None else box
     mask = np.zeros(shape, dtype=np.bool_)
     mask[cells[:, 0] - low[0], cells[:, 1] - low[1]] = True
     return mask
@@ -84,8 +87,9 @@ def _cell_mask(
 
 def _cell_set(arrays: list[np.ndarray]) -> set[Cell]:
     """The distinct cells of some ``(k, 2)`` arrays."""
-    box = _bounding_box(arrays)
-    return set(map(tuple, (np.argwhere(_cell_mask(arrays, box)) + box[0]).tolist()))
+    cells = _stacked(arrays)
+    box = _bounding_box(cells)
+    return set(map(tuple, (np.argwhere(_cell_mask(cells, box)) + box[0]).tolist()))
 
 
 @dataclass(frozen=True)
@@ -358,7 +362,7 @@ def robot_metrics(trace: EpisodeTrace) -> list[RobotMetrics]:
                 collisions_obstacle=robot.collisions["obstacle"],
                 collisions_robot=robot.collisions["robot"],
                 cells_visited=len(set(robot.cells)),
-                cells_searched=int(np.count_nonzero(_cell_mask(robot.searched_per_step))),
+                cells_searched=int(np.count_nonzero(_cell_mask(_stacked(robot.searched_per_step)))),
                 expansions=robot.expansions,
                 replans=robot.replans,
                 bypasses=robot.bypasses,
@@ -395,10 +399,10 @@ def episode_metrics(trace: EpisodeTrace) -> EpisodeMetrics:
     rows = robot_metrics(trace)
     # One pass over every robot's searched cells (robot_metrics counted each robot's own).
     # Counted on masks over one bounding box: no set of cells is built.
-    searched = [cells for r in robots for cells in r.searched_per_step]
+    searched_cells = _stacked([cells for r in robots for cells in r.searched_per_step])
     visited_cells = np.array([c for r in robots for c in r.cells], dtype=np.int64).reshape(-1, 2)
-    box = _bounding_box([*searched, visited_cells])
-    planner, visited = _cell_mask(searched, box), _cell_mask([visited_cells], box)
+    box = _bounding_box(np.concatenate([searched_cells, visited_cells]))
+    planner, visited = _cell_mask(searched_cells, box), _cell_mask(visited_cells, box)
     lower_bound = sum(r.optimal_length for r in robots)
     sum_of_costs = sum(m.arrival for m in rows)
     solver = trace.solver

@@ -96,6 +96,8 @@ def test_no_fixed_channels_is_still_the_whole_network():
     ("shape", "pool", "slots", "applies"),
     [
         ((10, 32, 32), True, 256, True),
+        ((10, 8, 12), True, 4, True),  # not square: 96 cells, whole 8-cell words
+        ((10, 2, 6), True, 4, False),  # 12 cells: not whole 8-cell words (the packed scan)
         ((10, 11, 11), True, 4, False),  # odd: the pool drops a row
         ((10, 8, 8), False, 4, False),  # no pool after the first convolution
         ((10, 32, 32), True, 10**6, False),  # the cache would not fit in memory
